@@ -1,0 +1,239 @@
+"""The racing environment of the paper as pure functions over state pytrees.
+
+Everything is written for one drone; ``jax.vmap`` over ``reset``/``step`` (and over params, for
+randomized quadrotors or tracks) batches it. ``step`` auto-resets finished episodes and keeps
+``terminated`` (crash, course finished) apart from ``truncated`` (time limit).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+from jax import Array
+
+from droneracing.dynamics import QuadParams, QuadState, SimConfig, hover_state, linear_acceleration, make_step
+from droneracing.gates import gate_events
+from droneracing.math import quat_from_yaw
+from droneracing.observation import GATE_OBS_SIZE, QUAD_OBS_SIZE, observe
+from droneracing.rewards import (RewardParams, RewardTerms, body_rate_penalty, crash_reward, gate_distances,
+                                 progress_reward, reward_params, safety_reward, total_reward)
+from droneracing.track import Track
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Static settings of the racing environment."""
+
+    sim: SimConfig = SimConfig()
+    """Simulator settings (control period, RK4 sub-step, motor lag, drag)."""
+    num_gates_observed: int = 2
+    """N, the number of future gates in the observation (the paper's default is two)."""
+    max_steps: int = 1000
+    """Episode length in control steps before truncation (1000 steps = 20 s at 50 Hz)."""
+    init: str = "distributed"
+    """'distributed': hover around random path-segment centres, or from the state pool in params;
+    'start': at rest at the track's start position."""
+    init_pos_noise: float = 1.0
+    """Half-width (m) of the box around a segment centre where distributed starts are drawn."""
+    init_yaw_noise: float = 0.5
+    """Half-width (rad) of the heading noise around the direction to the next gate."""
+    frame_width: float = 0.3
+    """Width (m) of the gate frame around the opening; crossing a gate plane there is a crash."""
+    bounds_margin: float = 5.0
+    """Margin (m) around the track's bounding box; leaving it is a crash, and so is z < 0."""
+
+    @property
+    def obs_size(self) -> int:
+        return QUAD_OBS_SIZE + GATE_OBS_SIZE * self.num_gates_observed
+
+
+@struct.dataclass
+class StatePool:
+    """Initial states sampled from earlier trajectories (distributed initialization, stage two)."""
+
+    quad: QuadState  # batched (P, ...)
+    next_gate: Array  # (P,) int
+    count: Array  # () int, how many entries are valid
+    prob: Array  # () probability that a reset draws from the pool
+
+
+@struct.dataclass
+class EnvParams:
+    """Everything a step reads that is not static: arrays, so each env may have its own."""
+
+    quad: QuadParams
+    track: Track
+    reward: RewardParams
+    pool: StatePool
+
+
+@struct.dataclass
+class EnvState:
+    """State of one racing episode."""
+
+    quad: QuadState
+    acc: Array  # (3,) world-frame linear acceleration, m/s^2 (observed)
+    next_gate: Array  # () int, index of the gate to pass next
+    gates_passed: Array  # () int, gates passed this episode
+    laps: Array  # () int, completed flying laps (closed tracks)
+    lap_start: Array  # () s, time of the last crossing of gate 1 (-1 before the first)
+    last_lap_time: Array  # () s, duration of the last completed lap (0 before the first)
+    time: Array  # () s since the episode started
+    steps: Array  # () int, control steps taken
+
+
+@struct.dataclass
+class StepInfo:
+    """Per-step diagnostics; ``final_obs`` is the observation before an auto-reset."""
+
+    terms: RewardTerms
+    gate_passed: Array
+    lap_completed: Array
+    lap_time: Array
+    crashed: Array
+    finished: Array
+    final_obs: Array
+    final_state: EnvState
+
+
+class Env(NamedTuple):
+    """The environment's pure functions, built for one static EnvConfig."""
+
+    cfg: EnvConfig
+    reset: Callable[[Array, EnvParams], tuple[EnvState, Array]]
+    step: Callable[[Array, EnvParams, EnvState, Array], tuple]
+    observe: Callable[[EnvParams, EnvState], Array]
+    reset_to: Callable[[EnvParams, QuadState, Array], tuple[EnvState, Array]]
+
+
+def empty_pool(quad: QuadParams, size: int = 1) -> StatePool:
+    """A pool with room for ``size`` states and none valid (resets never use it)."""
+    h = hover_state(quad, jnp.zeros(3), jnp.array([1.0, 0, 0, 0]))
+    return StatePool(quad=jax.tree.map(lambda x: jnp.broadcast_to(x, (size,) + x.shape), h),
+                     next_gate=jnp.zeros(size, jnp.int32), count=jnp.int32(0), prob=jnp.float32(0.0))
+
+
+def make_params(quad: QuadParams, track: Track, reward: RewardParams | None = None, pool_size: int = 1) -> EnvParams:
+    """EnvParams with default rewards (progress and crash terms) and an empty state pool."""
+    return EnvParams(quad=quad, track=track, reward=reward or reward_params(), pool=empty_pool(quad, pool_size))
+
+
+def action_to_thrust(quad: QuadParams, action: Array) -> Array:
+    """Map actions in [-1, 1] to rotor thrusts in [thrust_min, thrust_max] (N)."""
+    a = jnp.clip(action, -1.0, 1.0)
+    return quad.thrust_min + 0.5 * (a + 1.0) * (quad.thrust_max - quad.thrust_min)
+
+
+def thrust_to_action(quad: QuadParams, thrust: Array) -> Array:
+    """Inverse of :func:`action_to_thrust`."""
+    return 2.0 * (thrust - quad.thrust_min) / (quad.thrust_max - quad.thrust_min) - 1.0
+
+
+def previous_centre(track: Track, next_gate: Array) -> Array:
+    """Start of the path segment that ends at ``next_gate``: the previous gate, or the start."""
+    prev = track.pos[(next_gate - 1) % track.num_gates]
+    return prev if track.closed else jnp.where(next_gate == 0, track.start_pos, prev)
+
+
+def _initial_state(params: EnvParams, quad: QuadState, next_gate: Array) -> EnvState:
+    z, zi = jnp.float32(0.0), jnp.int32(0)
+    return EnvState(quad=quad, acc=jnp.zeros(3), next_gate=jnp.asarray(next_gate, jnp.int32), gates_passed=zi,
+                    laps=zi, lap_start=jnp.float32(-1.0), last_lap_time=z, time=z, steps=zi)
+
+
+def _start_quad(key: Array, params: EnvParams) -> tuple[QuadState, Array]:
+    t = params.track
+    return hover_state(params.quad, t.start_pos, quat_from_yaw(t.start_yaw)), jnp.int32(0)
+
+
+def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams) -> tuple[QuadState, Array]:
+    """Hover around a random segment centre, or, with probability pool.prob, a pooled state."""
+    t, pool = params.track, params.pool
+    k_gate, k_pos, k_yaw, k_use, k_pick = jax.random.split(key, 5)
+    gate = jax.random.randint(k_gate, (), 0, t.num_gates)
+    centre = 0.5 * (previous_centre(t, gate) + t.pos[gate])
+    pos = centre + jax.random.uniform(k_pos, (3,), minval=-cfg.init_pos_noise, maxval=cfg.init_pos_noise)
+    pos = pos.at[2].set(jnp.maximum(pos[2], 0.5))
+    d = t.pos[gate] - pos
+    yaw = jnp.arctan2(d[1], d[0]) + jax.random.uniform(k_yaw, (), minval=-cfg.init_yaw_noise, maxval=cfg.init_yaw_noise)
+    hover = hover_state(params.quad, pos, quat_from_yaw(yaw))
+    pick = jax.random.randint(k_pick, (), 0, jnp.maximum(pool.count, 1))
+    use_pool = (jax.random.uniform(k_use) < pool.prob) & (pool.count > 0)
+    pooled = jax.tree.map(lambda x: x[pick], pool.quad)
+    quad = jax.tree.map(lambda a, b: jnp.where(use_pool, a, b), pooled, hover)
+    return quad, jnp.where(use_pool, pool.next_gate[pick], gate)
+
+
+def _out_of_bounds(track: Track, pos: Array, margin: float) -> Array:
+    pts = jnp.concatenate([track.pos, track.start_pos[None]])
+    lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
+    return (pos[2] < 0.0) | jnp.any(pos < lo) | jnp.any(pos > hi)
+
+
+def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
+    """Build the environment's functions for a static config."""
+    sim_step = make_step(cfg.sim)
+    dt = cfg.sim.ctrl_dt
+    if cfg.init == "distributed":
+        init_quad = lambda key, params: _distributed_quad(cfg, key, params)
+    elif cfg.init == "start":
+        init_quad = _start_quad
+    else:
+        raise ValueError(f"EnvConfig.init must be 'distributed' or 'start', got {cfg.init!r}")
+
+    def observe_state(params: EnvParams, state: EnvState) -> Array:
+        return observe(params.track, state.quad, state.acc, state.next_gate, cfg.num_gates_observed)
+
+    def reset_to(params: EnvParams, quad: QuadState, next_gate: Array) -> tuple[EnvState, Array]:
+        state = _initial_state(params, quad, next_gate)
+        return state, observe_state(params, state)
+
+    def reset(key: Array, params: EnvParams) -> tuple[EnvState, Array]:
+        return reset_to(params, *init_quad(key, params))
+
+    def advance(params: EnvParams, state: EnvState, action: Array) -> tuple[EnvState, RewardTerms, tuple]:
+        track, gate = params.track, state.next_gate
+        quad = sim_step(params.quad, state.quad, action_to_thrust(params.quad, action))
+        p0, p1 = state.quad.pos, quad.pos
+        event = gate_events(track, gate, p0, p1, cfg.frame_width)
+        crashed = event.crashed | _out_of_bounds(track, p1, cfg.bounds_margin)
+        passed = event.passed & ~crashed
+        centre, normal, size = track.pos[gate], track.normal[gate], track.size[gate]
+        d_plane, d_axis = gate_distances(p1, centre, normal)
+        terms = RewardTerms(
+            progress=progress_reward(p0, p1, previous_centre(track, gate), centre),
+            safety=safety_reward(d_plane, d_axis, params.reward.d_max, size),
+            body_rate=body_rate_penalty(quad.ang_vel),
+            crash=jnp.where(crashed, crash_reward(p1, centre, size), 0.0))
+        # Laps are timed at the crossing of gate 1, interpolated within the control period.
+        t_cross = state.time + event.frac * dt
+        lap_done = passed & (gate == 0) & (state.lap_start >= 0.0)
+        lap_time = jnp.where(lap_done, t_cross - state.lap_start, state.last_lap_time)
+        finished = passed & (gate == track.num_gates - 1) & (not track.closed)
+        new = EnvState(
+            quad=quad, acc=linear_acceleration(params.quad, quad, cfg.sim.drag),
+            next_gate=jnp.where(passed, (gate + 1) % track.num_gates, gate),
+            gates_passed=state.gates_passed + passed, laps=state.laps + lap_done,
+            lap_start=jnp.where(passed & (gate == 0), t_cross, state.lap_start), last_lap_time=lap_time,
+            time=state.time + dt, steps=state.steps + 1)
+        return new, terms, (passed, lap_done, crashed, finished)
+
+    def step(key: Array, params: EnvParams, state: EnvState, action: Array):
+        """Returns (state, obs, reward, terminated, truncated, info); finished episodes restart."""
+        new, terms, (passed, lap_done, crashed, finished) = advance(params, state, action)
+        terminated = crashed | finished
+        truncated = (new.steps >= cfg.max_steps) & ~terminated
+        final_obs = observe_state(params, new)
+        reset_state, reset_obs = reset(key, params)
+        done = terminated | truncated
+        next_state = jax.tree.map(lambda a, b: jnp.where(done, a, b), reset_state, new)
+        obs = jnp.where(done, reset_obs, final_obs)
+        info = StepInfo(terms=terms, gate_passed=passed, lap_completed=lap_done, lap_time=new.last_lap_time,
+                        crashed=crashed, finished=finished, final_obs=final_obs, final_state=new)
+        return next_state, obs, total_reward(params.reward, terms), terminated, truncated, info
+
+    return Env(cfg=cfg, reset=reset, step=step, observe=observe_state, reset_to=reset_to)

@@ -1,0 +1,85 @@
+"""Reward terms of the paper (section III-B); each term is unweighted, weights live in params."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from flax import struct
+from jax import Array
+
+
+@struct.dataclass
+class RewardParams:
+    """Weights of the reward terms and the safety-reward threshold; arrays, so they can change
+    during training (the body-rate penalty is used only in an initial stage) without recompiling."""
+
+    progress: Array  # () weight of the path-progress reward
+    safety: Array  # () a, weight of the safety reward
+    body_rate: Array  # () b, weight of the body-rate penalty |omega|^2
+    crash: Array  # () weight of the terminal crash reward
+    d_max: Array  # () m, distance to the gate plane below which the safety reward acts
+
+
+def reward_params(progress=1.0, safety=0.0, body_rate=0.0, crash=1.0, d_max=2.5) -> RewardParams:
+    """RewardParams from plain numbers."""
+    f = lambda v: jnp.asarray(v, jnp.float32)
+    return RewardParams(progress=f(progress), safety=f(safety), body_rate=f(body_rate), crash=f(crash), d_max=f(d_max))
+
+
+@struct.dataclass
+class RewardTerms:
+    """Unweighted per-step reward terms, reported separately as reward/<term>."""
+
+    progress: Array
+    safety: Array
+    body_rate: Array
+    crash: Array
+
+
+def path_progress(p: Array, g1: Array, g2: Array) -> Array:
+    """s(p) = (p - g1) . (g2 - g1) / |g2 - g1|: progress along the segment from g1 to g2."""
+    d = g2 - g1
+    return jnp.dot(p - g1, d) / jnp.sqrt(jnp.dot(d, d) + 1e-12)
+
+
+def progress_reward(p_prev: Array, p: Array, g1: Array, g2: Array) -> Array:
+    """r_p = s(p_t) - s(p_{t-1})."""
+    return path_progress(p, g1, g2) - path_progress(p_prev, g1, g2)
+
+
+def safety_reward(d_p: Array, d_n: Array, d_max: Array, gate_size: Array) -> Array:
+    """r_s = -f^2 (1 - exp(-0.5 d_n^2 / v)), f = max(1 - d_p / d_max, 0), v = max((1 - f) w_g / 6, 0.05).
+
+    d_p is the distance to the gate plane and d_n the distance from the gate's normal axis: the
+    term acts within d_max of the plane and penalizes flying off-centre, most sharply near the
+    plane. (The paper's sentence defining them reads the other way round; taken literally it would
+    penalize flying along the gate axis and reward passing beside it. ``d_max = 0`` switches the
+    term off, as in the paper's Table V.)
+    """
+    f = jnp.where(d_max > 0.0, jnp.maximum(1.0 - d_p / jnp.maximum(d_max, 1e-9), 0.0), 0.0)
+    v = jnp.maximum((1.0 - f) * gate_size / 6.0, 0.05)
+    return -f ** 2 * (1.0 - jnp.exp(-0.5 * d_n ** 2 / v))
+
+
+def gate_distances(p: Array, centre: Array, normal: Array) -> tuple[Array, Array]:
+    """(distance to the gate plane, distance from the gate's normal axis) of position p."""
+    rel = p - centre
+    along = jnp.dot(rel, normal)
+    off_axis = rel - along * normal
+    return jnp.abs(along), jnp.sqrt(jnp.dot(off_axis, off_axis) + 1e-12)
+
+
+def body_rate_penalty(ang_vel: Array) -> Array:
+    """|omega|^2; enters the reward with weight -b."""
+    return jnp.dot(ang_vel, ang_vel)
+
+
+def crash_reward(p: Array, centre: Array, gate_size: Array) -> Array:
+    """r_T = -min((d_g / w_g)^2, 20), d_g the distance of the crash position to the gate centre."""
+    d_g = jnp.sqrt(jnp.sum((p - centre) ** 2))
+    return -jnp.minimum((d_g / gate_size) ** 2, 20.0)
+
+
+def total_reward(w: RewardParams, terms: RewardTerms) -> Array:
+    """r = w_p r_p + a r_s - b |omega|^2 + w_c r_T."""
+    return (w.progress * terms.progress + w.safety * terms.safety - w.body_rate * terms.body_rate
+            + w.crash * terms.crash)

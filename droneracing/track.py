@@ -1,0 +1,257 @@
+"""Race tracks: gates as data, loaded from YAML files into a :class:`Track` pytree.
+
+A gate is a square opening of side ``size`` whose frame has x along the traversal direction
+(the gate normal), y to the left and z up (see :mod:`droneracing.math`).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+import yaml
+from flax import struct
+from jax import Array
+
+TRACK_DIR = Path(__file__).parent / "track_data"
+DEFAULT_GATE_SIZE = 1.6  # m, square inner opening (see track_data/*.yaml)
+
+
+class TrackError(ValueError):
+    """A track file or track definition is invalid; the message names file, gate and field."""
+
+
+@struct.dataclass
+class Track:
+    """Gates of a race track. Arrays have a leading gate axis G."""
+
+    pos: Array  # (G, 3) world frame, m: centre of each gate opening
+    rot: Array  # (G, 3, 3) gate frame axes as columns; column 0 is the traversal direction
+    size: Array  # (G,) m, side of the square opening
+    start_pos: Array  # (3,) world frame, m: where a race starts, at rest and level
+    start_yaw: Array  # () rad, heading at the start
+    closed: bool = struct.field(pytree_node=False, default=True)  # the last gate leads to the first
+
+    @property
+    def num_gates(self) -> int:
+        return self.pos.shape[0]
+
+    @property
+    def normal(self) -> Array:
+        """(G, 3) unit traversal directions."""
+        return self.rot[..., :, 0]
+
+
+def _yaw_rot(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _quat_rot(q) -> np.ndarray:
+    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def make_track(pos, yaw=None, *, rot=None, size=DEFAULT_GATE_SIZE, start_pos=None, start_yaw=None,
+               closed: bool = True, source: str = "track") -> Track:
+    """Build and validate a Track from gate centres and headings (rad) or rotation matrices."""
+    pos = np.asarray(pos, float)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise TrackError(f"{source}: gate positions must be a list of [x, y, z], got shape {pos.shape}")
+    g = pos.shape[0]
+    if g < 2:
+        raise TrackError(f"{source}: a track needs at least two gates, got {g}")
+    if rot is None:
+        yaw = np.broadcast_to(np.asarray(yaw, float), (g,))
+        rot = np.stack([_yaw_rot(y) for y in yaw])
+    rot = np.asarray(rot, float)
+    size = np.broadcast_to(np.asarray(size, float), (g,)).copy()
+    for i in range(g):
+        if not np.all(np.isfinite(pos[i])):
+            raise TrackError(f"{source}: gate {i + 1} field 'position' is not finite: {pos[i].tolist()}")
+        if not np.all(np.isfinite(rot[i])):
+            raise TrackError(f"{source}: gate {i + 1} orientation is not finite")
+        if not (np.isfinite(size[i]) and size[i] > 0):
+            raise TrackError(f"{source}: gate {i + 1} field 'size' must be a positive number, got {size[i]}")
+    for i in range(g):
+        for j in range(i + 1, g):
+            d = float(np.linalg.norm(pos[i] - pos[j]))
+            if d < max(size[i], size[j]):
+                raise TrackError(
+                    f"{source}: gates {i + 1} and {j + 1} are {d:.3f} m apart, closer than their "
+                    f"size {max(size[i], size[j]):.3f} m (field 'position')")
+    if start_pos is None:
+        start_pos = pos[-1] if closed else pos[0] - 2.0 * rot[0][:, 0]
+    start_pos = np.asarray(start_pos, float)
+    if start_pos.shape != (3,) or not np.all(np.isfinite(start_pos)):
+        raise TrackError(f"{source}: field 'start.position' must be three finite numbers, got {start_pos.tolist()}")
+    if start_yaw is None:
+        d = pos[0] - start_pos
+        start_yaw = math.atan2(d[1], d[0]) if np.linalg.norm(d[:2]) > 1e-6 else 0.0
+    f32 = lambda v: jnp.asarray(v, jnp.float32)
+    return Track(pos=f32(pos), rot=f32(rot), size=f32(size), start_pos=f32(start_pos),
+                 start_yaw=f32(start_yaw), closed=bool(closed))
+
+
+def _vector(value: Any, n: int, where: str) -> list[float]:
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        raise TrackError(f"{where} must be a list of {n} numbers, got {value!r}")
+    try:
+        out = [float(v) for v in value]
+    except (TypeError, ValueError):
+        raise TrackError(f"{where} must be a list of {n} numbers, got {value!r}") from None
+    if not all(math.isfinite(v) for v in out):
+        raise TrackError(f"{where} is not finite: {value!r}")
+    return out
+
+
+def _number(value: Any, where: str) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise TrackError(f"{where} must be a number, got {value!r}") from None
+    if not math.isfinite(out):
+        raise TrackError(f"{where} is not finite: {value!r}")
+    return out
+
+
+def parse_track(data: dict, source: str = "track", traversal_axis: str = "-x") -> tuple[Track, dict]:
+    """Track and its metadata from a parsed YAML mapping, in our format or Flightmare's."""
+    if not isinstance(data, dict):
+        raise TrackError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
+    if "start_pos" in data or any(str(k).startswith("Gate") for k in data.get("gates", {}) or {}):
+        return _parse_flightmare(data, source, traversal_axis)
+    if "gates" not in data:
+        raise TrackError(f"{source}: missing field 'gates'")
+    gates = data["gates"]
+    if not isinstance(gates, list):
+        raise TrackError(f"{source}: field 'gates' must be a list, got {type(gates).__name__}")
+    default_size = _number(data.get("gate_size", DEFAULT_GATE_SIZE), f"{source}: field 'gate_size'")
+    pos, rot, size = [], [], []
+    for i, gate in enumerate(gates):
+        where = f"{source}: gate {i + 1}" + (f" ({gate.get('name')})" if isinstance(gate, dict) and "name" in gate else "")
+        if not isinstance(gate, dict):
+            raise TrackError(f"{where} must be a mapping, got {gate!r}")
+        if "position" not in gate:
+            raise TrackError(f"{where}: missing field 'position'")
+        pos.append(_vector(gate["position"], 3, f"{where}: field 'position'"))
+        if "quaternion" in gate:
+            rot.append(_quat_rot(_vector(gate["quaternion"], 4, f"{where}: field 'quaternion'")))
+        elif "yaw_deg" in gate:
+            rot.append(_yaw_rot(math.radians(_number(gate["yaw_deg"], f"{where}: field 'yaw_deg'"))))
+        else:
+            raise TrackError(f"{where}: missing field 'yaw_deg' (or 'quaternion')")
+        size.append(_number(gate.get("size", default_size), f"{where}: field 'size'"))
+    start = data.get("start", {}) or {}
+    start_pos = _vector(start["position"], 3, f"{source}: field 'start.position'") if "position" in start else None
+    start_yaw = math.radians(_number(start["yaw_deg"], f"{source}: field 'start.yaw_deg'")) if "yaw_deg" in start else None
+    track = make_track(pos, rot=np.array(rot) if rot else None, size=size, start_pos=start_pos,
+                       start_yaw=start_yaw, closed=bool(data.get("closed", True)), source=source)
+    meta = {k: v for k, v in data.items() if k not in ("gates", "start")}
+    return track, meta
+
+
+_AXES = {"x": (0, 1.0), "-x": (0, -1.0), "y": (1, 1.0), "-y": (1, -1.0)}
+
+
+def _parse_flightmare(data: dict, source: str, traversal_axis: str) -> tuple[Track, dict]:
+    """The Flightmare / agile_flight layout: start_pos, gates: {GateN: {position, rotation, scale}}."""
+    if traversal_axis not in _AXES:
+        raise TrackError(f"{source}: traversal axis must be one of {sorted(_AXES)}, got {traversal_axis!r}")
+    axis, sign = _AXES[traversal_axis]
+    gates = data.get("gates")
+    if not isinstance(gates, dict) or not gates:
+        raise TrackError(f"{source}: field 'gates' must map GateN to {{position, rotation}}")
+    names = sorted(gates, key=lambda k: int("".join(c for c in str(k) if c.isdigit()) or 0))
+    pos, rot, size = [], [], []
+    for i, name in enumerate(names):
+        gate, where = gates[name], f"{source}: gate {i + 1} ({name})"
+        if not isinstance(gate, dict) or "position" not in gate:
+            raise TrackError(f"{where}: missing field 'position'")
+        pos.append(_vector(gate["position"], 3, f"{where}: field 'position'"))
+        if "rotation" not in gate:
+            raise TrackError(f"{where}: missing field 'rotation'")
+        r = _quat_rot(_vector(gate["rotation"], 4, f"{where}: field 'rotation'"))
+        normal = sign * r[:, axis]
+        yaw = math.atan2(normal[1], normal[0])
+        # Re-derive an upright-consistent frame from the traversal direction and the gate's up axis.
+        up = r[:, 2] - np.dot(r[:, 2], normal) * normal
+        up = up / np.linalg.norm(up) if np.linalg.norm(up) > 1e-6 else np.array([0.0, 0.0, 1.0])
+        rot.append(np.stack([normal, np.cross(up, normal), up], axis=1) if abs(normal[2]) > 1e-6 else _yaw_rot(yaw))
+        size.append(DEFAULT_GATE_SIZE)  # Flightmare's "scale" is of its mesh, not the opening
+    start = _vector(data["start_pos"], 3, f"{source}: field 'start_pos'") if "start_pos" in data else None
+    track = make_track(pos, rot=np.array(rot), size=size, start_pos=start, closed=True, source=source)
+    return track, {"format": "flightmare"}
+
+
+def load_track(path: str | Path, traversal_axis: str = "-x") -> tuple[Track, dict]:
+    """Load a track file (our YAML format or Flightmare's); returns the track and its metadata."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise TrackError(f"{path}: no such track file") from None
+    except yaml.YAMLError as err:
+        raise TrackError(f"{path}: not valid YAML: {err}") from None
+    return parse_track(data, str(path), traversal_axis)
+
+
+def builtin_tracks() -> list[str]:
+    """Names of the built-in tracks."""
+    return sorted(p.stem for p in TRACK_DIR.glob("*.yaml"))
+
+
+def get_track(name_or_path: str, traversal_axis: str = "-x") -> tuple[Track, dict]:
+    """A built-in track by name, or a track file by path."""
+    if name_or_path in builtin_tracks():
+        return load_track(TRACK_DIR / f"{name_or_path}.yaml")
+    if Path(name_or_path).suffix in (".yaml", ".yml") or Path(name_or_path).exists():
+        return load_track(name_or_path, traversal_axis)
+    raise TrackError(f"unknown track {name_or_path!r}: built-in tracks are {', '.join(builtin_tracks())}, "
+                     "or give the path of a .yaml track file")
+
+
+def track_length(track: Track) -> float:
+    """Length (m) of the polyline through the gate centres (closing segment included if closed)."""
+    pos = np.asarray(track.pos)
+    pts = np.concatenate([pos, pos[:1]]) if track.closed else np.concatenate([np.asarray(track.start_pos)[None], pos])
+    return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+
+
+def track_to_yaml(track: Track, name: str = "track", **meta) -> str:
+    """Serialize a track (upright gates as yaw_deg, others as quaternion) to our YAML format."""
+    gates = []
+    for i in range(track.num_gates):
+        r = np.asarray(track.rot[i], float)
+        p = [round(float(v), 4) for v in track.pos[i]]
+        entry = {"name": f"G{i + 1}", "position": p}
+        if abs(r[2, 2] - 1.0) < 1e-6:
+            entry["yaw_deg"] = round(math.degrees(math.atan2(r[1, 0], r[0, 0])), 4)
+        else:
+            entry["quaternion"] = [round(float(v), 6) for v in _rot_quat(r)]
+        entry["size"] = round(float(track.size[i]), 4)
+        gates.append(entry)
+    data = {"name": name, **meta, "closed": track.closed,
+            "start": {"position": [round(float(v), 4) for v in track.start_pos],
+                      "yaw_deg": round(math.degrees(float(track.start_yaw)), 4)},
+            "gates": gates}
+    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
+
+
+def _rot_quat(r: np.ndarray) -> np.ndarray:
+    w = math.sqrt(max(0.0, 1.0 + r[0, 0] + r[1, 1] + r[2, 2])) / 2.0
+    if w > 1e-6:
+        return np.array([w, (r[2, 1] - r[1, 2]) / (4 * w), (r[0, 2] - r[2, 0]) / (4 * w), (r[1, 0] - r[0, 1]) / (4 * w)])
+    i = int(np.argmax(np.diag(r)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = math.sqrt(max(0.0, 1.0 + r[i, i] - r[j, j] - r[k, k])) * 2.0
+    q = np.zeros(4)
+    q[0] = (r[k, j] - r[j, k]) / s
+    q[1 + i], q[1 + j], q[1 + k] = s / 4, (r[j, i] + r[i, j]) / s, (r[k, i] + r[i, k]) / s
+    return q
