@@ -91,7 +91,10 @@ class StepInfo:
     """Per-step diagnostics; ``final_obs`` is the observation before an auto-reset."""
 
     terms: RewardTerms
-    gate_passed: Array
+    gate_passed: Array  # () bool
+    gate_index: Array  # () int, the gate that was the target during this step
+    gate_offset: Array  # (2,) m, (y, z) in that gate's frame where its plane was crossed
+    cross_time: Array  # () s, interpolated time at which that plane was crossed
     lap_completed: Array
     lap_time: Array
     crashed: Array
@@ -220,11 +223,11 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
             gates_passed=state.gates_passed + passed, laps=state.laps + lap_done,
             lap_start=jnp.where(passed & (gate == 0), t_cross, state.lap_start), last_lap_time=lap_time,
             time=state.time + dt, steps=state.steps + 1)
-        return new, terms, (passed, lap_done, crashed, finished)
+        return new, terms, (passed, lap_done, crashed, finished, event)
 
     def step(key: Array, params: EnvParams, state: EnvState, action: Array):
         """Returns (state, obs, reward, terminated, truncated, info); finished episodes restart."""
-        new, terms, (passed, lap_done, crashed, finished) = advance(params, state, action)
+        new, terms, (passed, lap_done, crashed, finished, event) = advance(params, state, action)
         terminated = crashed | finished
         truncated = (new.steps >= cfg.max_steps) & ~terminated
         final_obs = observe_state(params, new)
@@ -232,7 +235,9 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
         done = terminated | truncated
         next_state = jax.tree.map(lambda a, b: jnp.where(done, a, b), reset_state, new)
         obs = jnp.where(done, reset_obs, final_obs)
-        info = StepInfo(terms=terms, gate_passed=passed, lap_completed=lap_done, lap_time=new.last_lap_time,
+        info = StepInfo(terms=terms, gate_passed=passed, gate_index=state.next_gate, gate_offset=event.offset,
+                        cross_time=state.time + event.frac * dt,
+                        lap_completed=lap_done, lap_time=new.last_lap_time,
                         crashed=crashed, finished=finished, final_obs=final_obs, final_state=new)
         return next_state, obs, total_reward(params.reward, terms), terminated, truncated, info
 

@@ -1,0 +1,120 @@
+"""One evaluation path for every method: a deterministic rollout from the start for K laps.
+
+A policy is a function ``policy(state, obs, key) -> action`` (actions in [-1, 1], four rotors):
+the PPO actor ignores ``state``, a tracking controller ignores ``obs``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from droneracing.dynamics import to_vector
+from droneracing.env import EnvConfig, EnvParams, EnvState, action_to_thrust, make_env
+
+Policy = Callable[[EnvState, Array, Array], Array]
+
+
+@dataclasses.dataclass
+class Rollout:
+    """A recorded evaluation rollout, cut at the first crash or after the last timed lap."""
+
+    t: np.ndarray  # (N,) s, time of each row
+    states: np.ndarray  # (N, 13) [pos, quat, vel, ang_vel] at t
+    thrusts: np.ndarray  # (N, 4) N, commanded from t to the next row
+    lap_times: list[float]  # s, each flying lap (gate 1 to gate 1)
+    crashed: bool
+    gates_passed: int
+    gate_index: list[int]  # which gate each crossing passed
+    gate_offsets: np.ndarray  # (P, 2) m, crossing point in the gate frame
+    gate_sizes: np.ndarray  # (P,) m, side of each crossed gate
+    first_crossing_time: float  # s, start of the first flying lap (nan if gate 1 never passed)
+
+
+def make_rollout(env_cfg: EnvConfig, policy: Policy, num_steps: int) -> Callable:
+    """Build rollout(params, key) -> stacked (state_before, thrust_cmd, info) over num_steps."""
+    cfg = dataclasses.replace(env_cfg, init="start", max_steps=num_steps + 1)
+    env = make_env(cfg)
+
+    def rollout(params: EnvParams, key: Array):
+        state, obs = env.reset(key, params)
+
+        def body(carry, k):
+            state, obs = carry
+            k_pol, k_env = jax.random.split(k)
+            action = policy(state, obs, k_pol)
+            nxt, obs2, _, _, _, info = env.step(k_env, params, state, action)
+            return (nxt, obs2), (state, action_to_thrust(params.quad, action), info)
+
+        _, out = jax.lax.scan(body, (state, obs), jax.random.split(key, num_steps))
+        return out
+
+    return rollout
+
+
+def evaluate(env_cfg: EnvConfig, params: EnvParams, policy: Policy, laps: int = 4,
+             max_time: float | None = None, key: Array | None = None, rollout_fn: Callable | None = None) -> Rollout:
+    """Fly ``laps`` flying laps (closed tracks) or the course once (open) from the start, at rest.
+
+    ``max_time`` (s) bounds the rollout; by default 60 s per lap. Pass a prebuilt, jitted
+    ``rollout_fn`` from :func:`make_rollout` to avoid recompiling on repeated calls.
+    """
+    dt = env_cfg.sim.ctrl_dt
+    max_time = max_time or 60.0 * (laps + 1)
+    num_steps = int(math.ceil(max_time / dt))
+    rollout_fn = rollout_fn or jax.jit(make_rollout(env_cfg, policy, num_steps))
+    state, thrust, info = jax.device_get(rollout_fn(params, key if key is not None else jax.random.PRNGKey(0)))
+    return _cut(params, state, thrust, info, laps, dt)
+
+
+def _cut(params: EnvParams, state, thrust, info, laps: int, dt: float) -> Rollout:
+    """Keep the rollout up to the first crash, course end, or the end of the last timed lap."""
+    closed = params.track.closed
+    done = np.asarray(info.crashed) | np.asarray(info.finished)
+    lap_idx = np.flatnonzero(np.asarray(info.lap_completed))
+    end = len(done)
+    if done.any():
+        end = int(np.argmax(done)) + 1
+    if closed and len(lap_idx) >= laps:
+        end = min(end, int(lap_idx[laps - 1]) + 1)
+    crashed = bool(np.asarray(info.crashed)[:end].any())
+    passed = np.flatnonzero(np.asarray(info.gate_passed)[:end])
+    lap_times = [float(info.lap_time[i]) for i in lap_idx if i < end] if closed else []
+    if not closed and bool(np.asarray(info.finished)[:end].any()):
+        lap_times = [float(info.cross_time[end - 1])]  # course time from the start at rest
+    first = passed[np.asarray(info.gate_index)[passed] == 0]
+    first_t = float(info.cross_time[first[0]]) if len(first) else float("nan")
+    # One row past the cut: the state after the last step, with that step's thrust repeated.
+    final = jax.tree.map(lambda x: np.asarray(x)[end - 1], info.final_state.quad)
+    states = np.concatenate([np.asarray(jax.vmap(to_vector)(state.quad))[:end], np.asarray(to_vector(final))[None]])
+    thrusts = np.concatenate([np.asarray(thrust)[:end], np.asarray(thrust)[end - 1:end]])
+    gate_idx = np.asarray(info.gate_index)[passed]
+    return Rollout(t=np.arange(end + 1) * dt, states=states, thrusts=thrusts, lap_times=lap_times,
+                   crashed=crashed, gates_passed=int(len(passed)), gate_index=gate_idx.tolist(),
+                   gate_offsets=np.asarray(info.gate_offset)[passed],
+                   gate_sizes=np.asarray(params.track.size)[gate_idx], first_crossing_time=first_t)
+
+
+def summarize(rollout: Rollout, laps: int) -> dict:
+    """Figures of a rollout: lap times, crash, gates passed, safety margins."""
+    centre = np.linalg.norm(rollout.gate_offsets, axis=1) if len(rollout.gate_offsets) else np.zeros(0)
+    margin = 0.5 * rollout.gate_sizes - np.max(np.abs(rollout.gate_offsets), axis=1) if len(centre) else np.zeros(0)
+    stat = lambda v: {"mean": float(v.mean()), "std": float(v.std()), "min": float(v.min())} if len(v) else None
+    return {
+        "lap_time_s": float(np.mean(rollout.lap_times)) if rollout.lap_times else None,
+        "lap_times_s": [float(x) for x in rollout.lap_times],
+        "laps_requested": laps,
+        "laps_completed": len(rollout.lap_times),
+        "crashed": rollout.crashed,
+        "gates_passed": rollout.gates_passed,
+        "safety_margin_m": stat(margin),
+        "gate_distance_m": stat(centre),
+        "max_gate_error_m": float(centre.max()) if len(centre) else None,
+        "duration_s": float(rollout.t[-1]),
+    }

@@ -1,0 +1,219 @@
+"""Minimum-snap polynomial baseline (Mellinger & Kumar 2011; Richter, Bry & Roy 2013).
+
+Per axis, degree-7 piecewise polynomials through the gate centres minimizing the integral of
+squared snap. With only positions fixed at the knots, the optimality conditions of that problem
+make the spline C^6 at every knot (and snap, crackle, pop zero at a free end), so the closed-form
+optimum is one square linear system per track: the same optimum as Richter's
+d_P* = -R_PP^-1 R_FP^T d_F, without forming the mapping. Closed circuits are periodic.
+
+Time allocation: gradient descent on the log segment-time ratios at fixed total time
+(finite-difference gradient, Armijo backtracking), then one global time scale found by
+bisection so that every rotor thrust from differential flatness lies in [f_min, f_max] (and body
+rates within a bound, if given) on a 1 kHz grid.
+
+Heading: constant, the yaw of gate 1's traversal direction. The model's translational dynamics
+do not depend on yaw, a constant heading has no velocity singularity at rest, and it keeps the
+yaw torque demand (small, kappa = 0.01 m) to what the turns themselves induce.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from droneracing.dynamics import QuadParams
+from droneracing.planning.flatness import flat_to_state
+from droneracing.planning.trajectory import Plan, crossing_error
+from droneracing.track import Track
+
+DEGREE = 7
+NC = DEGREE + 1  # coefficients per segment and axis
+
+
+@dataclasses.dataclass(frozen=True)
+class MinSnapConfig:
+    """Settings of the minimum-snap planner."""
+
+    max_body_rate: float | None = None
+    """Bound on |omega_i| (rad/s) in the time-scale check; None: no bound."""
+    opt_iters: int = 60
+    """Gradient-descent iterations of the segment-time ratios."""
+    check_dt: float = 1e-3
+    """Grid (s) on which thrust and rate bounds are checked."""
+    sample_dt: float = 2e-3
+    """Row spacing (s) of the returned trajectory."""
+
+
+def _deriv_row(r: int, tau: float) -> np.ndarray:
+    """Coefficients of d^r/dtau^r of sum c_k tau^k at tau."""
+    row = np.zeros(NC)
+    for k in range(r, NC):
+        row[k] = math.factorial(k) / math.factorial(k - r) * tau ** (k - r)
+    return row
+
+
+def _waypoints(track: Track) -> np.ndarray:
+    pos = np.asarray(track.pos, float)
+    return pos if track.closed else np.concatenate([np.asarray(track.start_pos, float)[None], pos])
+
+
+def solve_coefficients(points: np.ndarray, durations: np.ndarray, closed: bool) -> np.ndarray:
+    """(M, 8, 3) coefficients in normalized time tau = t / T_i of the minimum-snap spline.
+
+    Args: points (M, 3) knots if closed (segment i goes to point i+1 mod M), else (M+1, 3)
+    with the first one the start at rest; durations (M,) segment times in s.
+    """
+    m = len(durations)
+    a = np.zeros((NC * m, NC * m))
+    b = np.zeros((NC * m, 3))
+    row = 0
+
+    def put(seg: int, r: int, tau: float, scale: float) -> None:
+        a[row, NC * seg:NC * seg + NC] += scale * _deriv_row(r, tau)
+
+    for i in range(m):
+        put(i, 0, 0.0, 1.0); b[row] = points[i]; row += 1
+        put(i, 0, 1.0, 1.0); b[row] = points[(i + 1) % len(points)]; row += 1
+    knots = range(m) if closed else range(m - 1)
+    for i in knots:
+        j = (i + 1) % m
+        for r in range(1, 7):  # C^6, rows scaled by T_i^r for conditioning
+            put(i, r, 1.0, 1.0); put(j, r, 0.0, -(durations[i] / durations[j]) ** r); row += 1
+    if not closed:
+        for r in (1, 2, 3):
+            put(0, r, 0.0, 1.0); row += 1
+        for r in (4, 5, 6):
+            put(m - 1, r, 1.0, 1.0); row += 1
+    return np.linalg.solve(a, b).reshape(m, NC, 3)
+
+
+def _snap_gram() -> np.ndarray:
+    q = np.zeros((NC, NC))
+    for k in range(4, NC):
+        for l in range(4, NC):
+            ck = math.factorial(k) / math.factorial(k - 4)
+            cl = math.factorial(l) / math.factorial(l - 4)
+            q[k, l] = ck * cl / (k + l - 7)
+    return q
+
+
+_GRAM = _snap_gram()
+
+
+def snap_cost(coef: np.ndarray, durations: np.ndarray) -> float:
+    """Integral of |snap|^2 over the whole spline."""
+    per_seg = np.einsum("mka,kl,mla->m", coef, _GRAM, coef)
+    return float(np.sum(per_seg / durations ** 7))
+
+
+def evaluate(coef: np.ndarray, durations: np.ndarray, t: np.ndarray, order: int = 4) -> np.ndarray:
+    """(order+1, T, 3) position and derivatives up to ``order`` at times t (clamped to the spline)."""
+    ends = np.cumsum(durations)
+    seg = np.clip(np.searchsorted(ends, t, side="right"), 0, len(durations) - 1)
+    start = ends[seg] - durations[seg]
+    tau = np.clip((t - start) / durations[seg], 0.0, 1.0)
+    out = np.zeros((order + 1, len(t), 3))
+    powers = tau[:, None] ** np.arange(NC)[None]
+    for r in range(order + 1):
+        fac = np.array([math.factorial(k) / math.factorial(k - r) if k >= r else 0.0 for k in range(NC)])
+        shifted = np.concatenate([powers[:, r:], np.zeros((len(t), r))], axis=1) if r else powers
+        out[r] = np.einsum("tk,tka->ta", shifted * fac, coef[seg]) / durations[seg][:, None] ** r
+    return out
+
+
+def optimize_ratios(points: np.ndarray, durations: np.ndarray, closed: bool, iters: int) -> np.ndarray:
+    """Segment times of the same total minimizing the snap cost (log-ratio gradient descent)."""
+    total = durations.sum()
+    w = np.log(durations / total)
+
+    def cost(w: np.ndarray) -> float:
+        d = total * np.exp(w) / np.exp(w).sum()
+        return math.log(snap_cost(solve_coefficients(points, d, closed), d))
+
+    f, h, step = cost(w), 1e-5, 1.0
+    for _ in range(iters):
+        grad = np.array([(cost(w + h * e) - f) / h for e in np.eye(len(w))])
+        grad -= grad.mean()
+        if np.linalg.norm(grad) < 1e-6:
+            break
+        step *= 2.0
+        while step > 1e-8:
+            trial = w - step * grad
+            ft = cost(trial)
+            if ft <= f - 1e-4 * step * grad @ grad:
+                w, f = trial, ft
+                break
+            step *= 0.5
+        else:
+            break
+    return total * np.exp(w) / np.exp(w).sum()
+
+
+def _flat_sample(params: QuadParams, coef: np.ndarray, durations: np.ndarray, dt: float, yaw: float):
+    t = np.arange(0.0, durations.sum() + 0.5 * dt, dt)
+    der = evaluate(coef, durations, t)
+    z = np.zeros_like(t)
+    return t, der, flat_to_state(params, der[2], der[3], der[4], z + yaw, z, z)
+
+
+def is_feasible(params: QuadParams, coef: np.ndarray, durations: np.ndarray, yaw: float,
+                cfg: MinSnapConfig) -> bool:
+    """Every rotor thrust within bounds (and rates, if bounded) on the check grid."""
+    _, _, fs = _flat_sample(params, coef, durations, cfg.check_dt, yaw)
+    lo, hi = float(params.thrust_min), float(params.thrust_max)
+    ok = np.all(np.isfinite(fs.thrust)) and fs.thrust.min() >= lo - 1e-6 and fs.thrust.max() <= hi + 1e-6
+    if cfg.max_body_rate is not None:
+        ok = ok and np.abs(fs.ang_vel).max() <= cfg.max_body_rate
+    return bool(ok)
+
+
+def time_scale(params: QuadParams, points: np.ndarray, durations: np.ndarray, closed: bool, yaw: float,
+               cfg: MinSnapConfig, rel_tol: float = 1e-4) -> float:
+    """Smallest factor alpha such that durations * alpha satisfies the bounds (bisection)."""
+    def feasible(alpha: float) -> bool:
+        d = durations * alpha
+        return is_feasible(params, solve_coefficients(points, d, closed), d, yaw, cfg)
+
+    lo, hi = 1.0, 1.0
+    while not feasible(hi):
+        hi *= 2.0
+    while feasible(lo) and lo > 1e-3:
+        lo *= 0.5
+    while hi - lo > rel_tol * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if feasible(mid) else (mid, hi)
+    return hi
+
+
+def plan_min_snap(track: Track, params: QuadParams, cfg: MinSnapConfig = MinSnapConfig()) -> Plan:
+    """Minimum-snap lap (closed track, periodic) or run from rest at the start (open track)."""
+    t0 = time.perf_counter()
+    points = _waypoints(track)
+    m = track.num_gates
+    dist = np.linalg.norm(np.diff(np.concatenate([points, points[:1]]) if track.closed else points, axis=0), axis=1)
+    durations = np.maximum(dist, 0.5) / 5.0  # 5 m/s guess; only the ratios matter here
+    durations = optimize_ratios(points, durations, track.closed, cfg.opt_iters)
+    rot0 = np.asarray(track.rot[0], float)
+    yaw = math.atan2(rot0[1, 0], rot0[0, 0])
+    durations = durations * time_scale(params, points, durations, track.closed, yaw, cfg)
+    coef = solve_coefficients(points, durations, track.closed)
+    t, der, fs = _flat_sample(params, coef, durations, cfg.sample_dt, yaw)
+    states = np.concatenate([der[0], fs.quat, der[1], fs.ang_vel], axis=1)
+    # Hold the mean of the flat thrust over each row interval, not its left value.
+    mid = t[:-1] + 0.5 * np.diff(t)
+    d_mid = evaluate(coef, durations, mid)
+    z = np.zeros_like(mid)
+    f_mid = flat_to_state(params, d_mid[2], d_mid[3], d_mid[4], z + yaw, z, z).thrust
+    thrusts = np.concatenate([f_mid, f_mid[-1:]])
+    crossing_t = np.cumsum(durations) if not track.closed else np.concatenate([[0.0], np.cumsum(durations)[:-1]])
+    index = np.clip(np.round(crossing_t / cfg.sample_dt).astype(int), 0, len(t) - 1)
+    plan = Plan(method="min-snap", times=t, states=states, thrusts=thrusts, lap_time=float(durations.sum()),
+                closed=track.closed, gate_times=crossing_t, gate_index=index, gate_error=np.zeros(m),
+                solver_status="ok", iterations=cfg.opt_iters,
+                extras={"coef": coef, "durations": durations, "yaw": yaw, "points": points})
+    plan.gate_error = crossing_error(track, states[:, :3], index)
+    plan.compute_time_s = time.perf_counter() - t0
+    return plan
