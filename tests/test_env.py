@@ -1,0 +1,137 @@
+"""The racing environment's contract: auto-reset, flags, lap timing, reproducibility, batching."""
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from droneracing.dynamics import GRAVITY, SimConfig, paper_quad, to_vector
+from droneracing.env import EnvConfig, action_to_thrust, make_env, make_params, thrust_to_action
+from droneracing.evaluate import evaluate, summarize
+from droneracing.math import quat_from_yaw
+from droneracing.rewards import reward_params
+from droneracing.track import get_track, make_track
+
+QUAD = paper_quad(3.3)
+HOVER = thrust_to_action(QUAD, QUAD.mass * GRAVITY / 4.0)
+SPLIT_S = make_params(QUAD, get_track("split_s")[0])
+
+
+def coast(env, params, state, vel, n, key=jax.random.PRNGKey(0)):
+    """Step n times with hover thrust from a state moving at constant velocity ``vel``."""
+    state = state.replace(quad=state.quad.replace(vel=jnp.asarray(vel, jnp.float32)))
+    out, step = [], jax.jit(env.step)
+    for i in range(n):
+        state, obs, r, term, trunc, info = step(jax.random.fold_in(key, i), params, state, jnp.full(4, HOVER))
+        out.append((state, r, term, trunc, info))
+    return out
+
+
+def test_action_mapping_covers_the_rotor_range():
+    np.testing.assert_allclose(action_to_thrust(QUAD, jnp.array([-1.0, 1.0, 0.0, 5.0])),
+                               [0.0, QUAD.thrust_max, QUAD.thrust_max / 2, QUAD.thrust_max], rtol=1e-6)
+
+
+def test_passing_gates_and_interpolated_lap_time():
+    # A closed two-gate track along x; fly at 10 m/s straight through gate 0 then gate 1 is 20 m away.
+    track = make_track([[0.0, 0.0, 2.0], [20.0, 0.0, 2.0]], yaw=[0.0, 0.0], start_pos=[-1.05, 0.0, 2.0],
+                       start_yaw=0.0)
+    params = make_params(QUAD, track)
+    env = make_env(EnvConfig(init="start", max_steps=10_000))
+    state, _ = env.reset(jax.random.PRNGKey(0), params)
+    out = coast(env, params, state, [10.0, 0.0, 0.0], 8)
+    # Gate 0 (x = 0) is crossed 1.05 / 10 = 0.105 s in: during step 6 (0.10-0.12 s), at frac 0.25.
+    passed = [bool(o[4].gate_passed) for o in out]
+    assert passed == [False] * 5 + [True] + [False] * 2
+    assert float(out[5][4].cross_time) == pytest.approx(0.105, abs=1e-4)
+    assert float(out[5][0].lap_start) == pytest.approx(0.105, abs=1e-4)
+    assert int(out[5][0].next_gate) == 1 and not any(bool(o[2]) for o in out)
+
+
+def test_crash_terminates_and_auto_resets_with_the_crash_reward():
+    env = make_env(EnvConfig(init="start"))
+    state, obs0 = env.reset(jax.random.PRNGKey(0), SPLIT_S)
+    state = state.replace(quad=state.quad.replace(pos=jnp.array([-5.0, -4.5, 0.001])))
+    nxt, obs, r, term, trunc, info = jax.jit(env.step)(jax.random.PRNGKey(1), SPLIT_S, state, jnp.full(4, -1.0))
+    assert bool(term) and not bool(trunc) and bool(info.crashed)
+    assert float(info.final_state.quad.pos[2]) < 0.0
+    # reset: back at the start, counters cleared, obs is the reset obs
+    np.testing.assert_allclose(nxt.quad.pos, SPLIT_S.track.start_pos)
+    assert int(nxt.steps) == 0
+    np.testing.assert_allclose(obs, obs0, atol=1e-6)
+    d_g = np.linalg.norm(np.asarray(info.final_state.quad.pos) - np.asarray(SPLIT_S.track.pos[0]))
+    assert float(info.terms.crash) == pytest.approx(-min((d_g / 1.6) ** 2, 20.0), rel=1e-4)
+
+
+def test_time_limit_truncates_not_terminates():
+    env = make_env(EnvConfig(init="start", max_steps=3))
+    state, _ = env.reset(jax.random.PRNGKey(0), SPLIT_S)
+    flags = [(bool(o[2]), bool(o[3])) for o in coast(env, SPLIT_S, state, [0.0, 0.0, 0.0], 3)]
+    assert flags == [(False, False), (False, False), (False, True)]
+
+
+def test_reward_is_the_weighted_sum_of_named_terms():
+    params = SPLIT_S.replace(reward=reward_params(progress=2.0, safety=0.5, body_rate=0.01, crash=1.0, d_max=5.0))
+    env = make_env(EnvConfig(init="start"))
+    state, _ = env.reset(jax.random.PRNGKey(0), params)
+    _, _, r, _, _, info = jax.jit(env.step)(jax.random.PRNGKey(1), params, state, jnp.array([1.0, -1.0, 0.5, 0.2]))
+    t = info.terms
+    expected = 2.0 * t.progress + 0.5 * t.safety - 0.01 * t.body_rate + t.crash
+    assert float(r) == pytest.approx(float(expected), rel=1e-5)
+    assert float(t.body_rate) > 0.0 and float(t.safety) < 0.0
+
+
+def test_same_key_same_rollout_and_vmap_equals_loop():
+    env = make_env(EnvConfig())
+    keys = jax.random.split(jax.random.PRNGKey(7), 4)
+    actions = jax.random.uniform(jax.random.PRNGKey(8), (4, 4), minval=-1, maxval=1)
+
+    def run(key, action):
+        def body(carry, k):
+            state, _ = carry
+            state, obs, *_ = env.step(k, SPLIT_S, state, action)
+            return (state, obs), None
+
+        (state, obs), _ = jax.lax.scan(body, env.reset(key, SPLIT_S), jax.random.split(key, 5))
+        return to_vector(state.quad), obs
+
+    batched = jax.jit(jax.vmap(run))(keys, actions)
+    for i in range(4):
+        one = jax.jit(run)(keys[i], actions[i])
+        np.testing.assert_allclose(one[0], batched[0][i], atol=1e-5)
+        np.testing.assert_allclose(one[1], batched[1][i], atol=1e-4)
+    again = jax.jit(jax.vmap(run))(keys, actions)
+    np.testing.assert_array_equal(batched[0], again[0])
+
+
+def test_distributed_init_covers_every_segment_at_hover():
+    env = make_env(EnvConfig(init="distributed"))
+    states, _ = jax.vmap(env.reset, (0, None))(jax.random.split(jax.random.PRNGKey(0), 512), SPLIT_S)
+    assert set(np.asarray(states.next_gate).tolist()) == set(range(7))
+    np.testing.assert_allclose(states.quad.vel, 0.0)
+    assert float(jnp.min(states.quad.pos[:, 2])) >= 0.5
+
+
+def test_pool_states_are_used_with_their_probability():
+    env = make_env(EnvConfig(init="distributed"))
+    pool = SPLIT_S.pool
+    special = pool.quad.replace(pos=jnp.array([[1.0, 2.0, 3.0]]), vel=jnp.array([[4.0, 0.0, 0.0]]))
+    params = SPLIT_S.replace(pool=pool.replace(quad=special, next_gate=jnp.array([3]), count=jnp.int32(1),
+                                                prob=jnp.float32(0.5)))
+    states, _ = jax.vmap(env.reset, (0, None))(jax.random.split(jax.random.PRNGKey(0), 1000), params)
+    from_pool = np.asarray(states.quad.vel[:, 0]) == 4.0
+    assert 0.4 < from_pool.mean() < 0.6
+    assert np.all(np.asarray(states.next_gate)[from_pool] == 3)
+
+
+def test_evaluate_a_straight_open_course():
+    # Two gates along x; a policy that tilts nowhere and hovers never reaches them: no crash, 0 gates.
+    track = make_track([[5.0, 0.0, 2.0], [10.0, 0.0, 2.0]], yaw=[0.0, 0.0], closed=False)
+    params = make_params(QUAD, track)
+    roll = evaluate(EnvConfig(), params, lambda s, o, k: jnp.full(4, HOVER), laps=1, max_time=1.0)
+    s = summarize(roll, 1)
+    assert s["gates_passed"] == 0 and not s["crashed"] and s["duration_s"] == pytest.approx(1.0)
+    assert roll.states.shape == (51, 13) and roll.thrusts.shape == (51, 4)
