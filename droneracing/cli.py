@@ -1,0 +1,75 @@
+"""The ``droneracing`` command line: tracks, training, evaluation, planning and comparison."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from droneracing.track import TrackError
+
+
+def _tracks(args: argparse.Namespace) -> None:
+    from droneracing.track import builtin_tracks, get_track, track_length
+    print(f"{'name':<12} {'gates':>5} {'length (m)':>11} {'TWR':>5}  title")
+    for name in builtin_tracks():
+        track, meta = get_track(name)
+        print(f"{name:<12} {track.num_gates:>5} {track_length(track):>11.1f} "
+              f"{meta.get('thrust_to_weight', float('nan')):>5.1f}  {meta.get('title', '')}")
+
+
+def _show_track(args: argparse.Namespace) -> None:
+    from droneracing.plotting import plot_track
+    from droneracing.track import get_track, track_length
+    track, meta = get_track(args.track, args.traversal_axis)
+    title = f"{meta.get('title', args.track)}: {track.num_gates} gates, {track_length(track):.1f} m"
+    plot_track(track, args.out, title)
+    print(f"wrote {args.out}")
+
+
+def _add_track_parsers(sub) -> None:
+    p = sub.add_parser("tracks", help="list the built-in tracks")
+    p.set_defaults(func=_tracks)
+    p = sub.add_parser("show-track", help="draw a track (3D and top view)")
+    p.add_argument("track", help="built-in track name or path of a track .yaml")
+    p.add_argument("--out", default="track.png", help="image file to write (default track.png)")
+    p.add_argument("--traversal-axis", default="-x", choices=["x", "-x", "y", "-y"],
+                   help="for Flightmare-format files: the gate-frame axis the drone flies along")
+    p.set_defaults(func=_show_track)
+
+
+# Command groups live beside the code they drive; each module offers add_*_parser(subparsers).
+_GROUPS = [
+    ("droneracing.ppo.commands", ("add_train_parser", "add_evaluate_parser", "add_demo_parser")),
+    ("droneracing.planning.commands", ("add_plan_parser", "add_compare_parser")),
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full argument parser."""
+    parser = argparse.ArgumentParser(prog="droneracing", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_track_parsers(sub)
+    for module, names in _GROUPS:
+        mod = importlib.import_module(module)
+        for name in names:
+            getattr(mod, name)(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``droneracing`` command."""
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (TrackError, ValueError, FileNotFoundError) as err:
+        print(f"droneracing {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"droneracing {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
