@@ -68,9 +68,18 @@ def plot_trajectory(track: Track, pos: np.ndarray, vel: np.ndarray, out: str | P
     _save(fig, out)
 
 
+def _equal_3d(fig) -> None:
+    """Equal scale on all 3D axes, so climbs look as steep as they are."""
+    for ax in fig.axes:
+        if hasattr(ax, "get_zlim"):
+            lims = np.array([ax.get_xlim(), ax.get_ylim(), ax.get_zlim()])
+            ax.set_box_aspect(tuple(np.maximum(lims[:, 1] - lims[:, 0], 1e-3)))
+
+
 def _save(fig, out: str | Path) -> None:
     from droneracing.io import atomic_write_bytes
     import io
+    _equal_3d(fig)
     buf = io.BytesIO()
     fig.tight_layout()
     fig.savefig(buf, format=Path(out).suffix.lstrip(".") or "png", dpi=110)
