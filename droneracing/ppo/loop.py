@@ -1,0 +1,129 @@
+"""The host-side training loop: jitted chunks of updates, with evaluation, logging and checkpoints between."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from droneracing.io import write_json
+from droneracing.ppo import checkpoint as ckpt
+from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.report import is_nominal, make_evaluator
+from droneracing.ppo.train import TrainState, make_chunk, make_train
+
+EVAL_FIELDS = ["wall_s", "steps", "lap_time_s", "crashed", "gates_passed", "laps_completed", "best_lap_time_s"]
+
+
+class CsvLog:
+    """Append-only CSV with a header fixed by the first row written."""
+
+    def __init__(self, path: Path, fields: list[str] | None = None):
+        self.path, self.fields = path, fields
+        if path.exists() and path.stat().st_size:
+            with open(path, newline="") as f:
+                self.fields = next(csv.reader(f))
+
+    def write(self, row: dict) -> None:
+        new = self.fields is None or not self.path.exists()
+        self.fields = self.fields or list(row)
+        with open(self.path, "a", newline="") as f:
+            w = csv.DictWriter(f, self.fields, extrasaction="ignore")
+            if new:
+                w.writeheader()
+            w.writerow({k: "" if row.get(k) is None else row[k] for k in self.fields})
+
+
+def _chunk_means(metrics: dict) -> dict[str, float]:
+    """Means over the updates of a chunk (NaN-aware, for lap times of rollouts without a lap)."""
+    out = {}
+    for k, v in jax.device_get(metrics).items():
+        v = np.asarray(v, float)
+        out[k] = float(np.nanmean(v)) if np.isfinite(v).any() else float("nan")
+    return out
+
+
+def _progress(total: float, unit: str, quiet: bool):
+    from tqdm import tqdm
+    return tqdm(total=total, unit=unit, disable=quiet, dynamic_ncols=True,
+                bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} {unit} [{elapsed}<{remaining}{postfix}]")
+
+
+def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float | None = None,
+                 steps: int | None = None, resume: bool = False, quiet: bool = False) -> dict:
+    """Train until the wall-clock or step budget is spent (or Ctrl-C); returns the best evaluation."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    trainer = make_train(cfg)
+    meta_path = out / "checkpoint.json"
+    ts: TrainState = jax.jit(trainer.init)(jax.random.PRNGKey(seed))
+    meta = {"wall_s": 0.0, "best_lap_time_s": None, "best_steps": None, "seed": seed}
+    if resume and (out / ckpt.CHECKPOINT).exists():
+        ts = ckpt.load_state(out, ts)
+        meta = json.loads(meta_path.read_text())
+    ckpt.save_config(out, cfg, {"seed": meta["seed"], "observation_normalization": "running"})
+    chunk = jax.jit(make_chunk(trainer, cfg.eval_every))
+    evaluate_policy = make_evaluator(trainer, cfg.eval_laps)
+    metrics_log, evals_log = CsvLog(out / "metrics.csv"), CsvLog(out / "evals.csv", EVAL_FIELDS)
+    from tensorboardX import SummaryWriter
+    tb = SummaryWriter(str(out / "tb"))
+    start_steps, wall0 = int(ts.steps), meta["wall_s"]
+    budget_steps = start_steps + steps if steps else None
+    budget_s = wall0 + minutes * 60 if minutes else None
+    bar = _progress(budget_s - wall0 if budget_s else (steps or cfg.total_steps), "s" if budget_s else "steps", quiet)
+    t0 = time.time()
+    try:
+        while True:
+            wall = wall0 + time.time() - t0
+            done_steps = int(ts.steps)
+            if (budget_s and wall >= budget_s) or (budget_steps and done_steps >= budget_steps) or \
+                    (not budget_s and not budget_steps and done_steps >= cfg.total_steps):
+                break
+            t_chunk = time.time()
+            ts, metrics = chunk(ts)
+            row = _chunk_means(metrics)
+            n_steps = int(ts.steps)
+            wall = wall0 + time.time() - t0
+            ro, summary = evaluate_policy(ts.net_params, ts.stats)
+            best = meta["best_lap_time_s"]
+            if is_nominal(summary, trainer.env_params.track.closed) and (best is None or summary["lap_time_s"] < best):
+                meta.update(best_lap_time_s=summary["lap_time_s"], best_steps=n_steps, best_wall_s=wall)
+                ckpt.save_policy(out / ckpt.BEST, ts.net_params, ts.stats)
+            ckpt.save_policy(out / "last.msgpack", ts.net_params, ts.stats)
+            row.update(wall_s=wall, steps=n_steps, steps_per_s=cfg.eval_every * cfg.batch_size / (time.time() - t_chunk))
+            metrics_log.write({"wall_s": wall, "steps": n_steps, **row})
+            for k, v in row.items():
+                if math.isfinite(v):
+                    tb.add_scalar(k, v, n_steps)
+            ev = {"wall_s": wall, "steps": n_steps, "lap_time_s": summary["lap_time_s"],
+                  "crashed": int(summary["crashed"]), "gates_passed": summary["gates_passed"],
+                  "laps_completed": summary["laps_completed"], "best_lap_time_s": meta["best_lap_time_s"]}
+            evals_log.write(ev)
+            for k in ("lap_time_s", "crashed", "gates_passed"):
+                if ev[k] is not None:
+                    tb.add_scalar(f"eval/{k}", ev[k], n_steps)
+            meta["wall_s"] = wall
+            _save(out, ts, meta)
+            bar.update((wall - bar.n - wall0) if budget_s else (n_steps - start_steps - bar.n))
+            lap = row["episode/lap_time"]
+            bar.set_postfix_str(f"{row['steps_per_s']:.0f} steps/s, lap {lap:.2f} s, crash {row['episode/crash_ratio']:.2f}, "
+                                f"eval {summary['lap_time_s'] or float('nan'):.2f} s{'(x)' if summary['crashed'] else ''}, "
+                                f"best {meta['best_lap_time_s'] or float('nan'):.2f} s")
+    except KeyboardInterrupt:
+        meta["wall_s"] = wall0 + time.time() - t0
+        _save(out, ts, meta)
+        print(f"\ninterrupted: saved checkpoint at {int(ts.steps)} steps in {out}")
+    finally:
+        bar.close()
+        tb.close()
+    return meta
+
+
+def _save(out: Path, ts: TrainState, meta: dict) -> None:
+    ckpt.save_state(out, ts)
+    write_json(out / "checkpoint.json", {**meta, "steps": int(ts.steps), "updates": int(ts.update)})

@@ -1,0 +1,98 @@
+"""Deterministic evaluation through droneracing.evaluate, result files and the learning-curve plot."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+from pathlib import Path
+from typing import Callable
+
+import jax
+import numpy as np
+
+from droneracing.evaluate import Rollout, evaluate, make_rollout, summarize
+from droneracing.io import versions, write_json, write_trajectory_csv
+from droneracing.plotting import plot_trajectory
+from droneracing.ppo.networks import make_policy
+from droneracing.ppo.train import Trainer
+
+
+def make_evaluator(trainer: Trainer, laps: int) -> Callable:
+    """``evaluate_policy(net_params, stats) -> (Rollout, summary)``; the rollout is compiled once."""
+    cfg, env_cfg = trainer.cfg, trainer.env.cfg
+    max_time = cfg.eval_max_lap_s * (laps + 1)
+    num_steps = int(math.ceil(max_time / env_cfg.sim.ctrl_dt))
+
+    @jax.jit
+    def run(net_params, stats, env_params, key):
+        policy = make_policy(trainer.model, net_params, stats, deterministic=True)
+        return make_rollout(env_cfg, policy, num_steps)(env_params, key)
+
+    def evaluate_policy(net_params, stats) -> tuple[Rollout, dict]:
+        params = trainer.env_params
+        ro = evaluate(env_cfg, params, None, laps=laps, max_time=max_time,
+                      rollout_fn=lambda p, k: run(net_params, stats, p, k))
+        return ro, summarize(ro, laps)
+
+    return evaluate_policy
+
+
+def is_nominal(summary: dict, closed: bool) -> bool:
+    """A crash-free evaluation that completed every requested lap (or the open course)."""
+    laps_ok = summary["laps_completed"] >= summary["laps_requested"] if closed else summary["laps_completed"] >= 1
+    return (not summary["crashed"]) and summary["lap_time_s"] is not None and laps_ok
+
+
+def write_results(out: str | Path, trainer: Trainer, rollout: Rollout, summary: dict, seed: int,
+                  extra: dict | None = None) -> dict:
+    """trajectory.csv, summary.json and trajectory.png in ``out``; returns the summary written."""
+    out = Path(out)
+    write_trajectory_csv(out / "trajectory.csv", rollout.t, rollout.states, rollout.thrusts)
+    full = {"track": trainer.cfg.track, "method": "ppo", **summary, "seed": seed,
+            "config": dataclasses.asdict(trainer.cfg), "observation_normalization": "running mean/var (training)",
+            "versions": versions(), **(extra or {})}
+    write_json(out / "summary.json", full)
+    lap = f"{summary['lap_time_s']:.2f} s" if summary["lap_time_s"] else "no lap"
+    plot_trajectory(trainer.env_params.track, rollout.states[:, :3], rollout.states[:, 7:10], out / "trajectory.png",
+                    title=f"PPO on {trainer.cfg.track}: {lap}{' (crashed)' if summary['crashed'] else ''}")
+    return full
+
+
+def read_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """Columns of a metrics/evals CSV as float arrays (empty cells become NaN)."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return {}
+    return {k: np.array([float(r[k]) if r[k] not in ("", "None") else np.nan for r in rows]) for k in rows[0]}
+
+
+def plot_learning_curve(run_dir: str | Path, out: str | Path) -> None:
+    """Evaluation lap time and training crash ratio vs wall-clock time and environment steps."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from droneracing.plotting import _save
+
+    run_dir = Path(run_dir)
+    metrics = read_csv(run_dir / "metrics.csv") if (run_dir / "metrics.csv").exists() else {}
+    evals = read_csv(run_dir / "evals.csv") if (run_dir / "evals.csv").exists() else {}
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharey="row")
+    for col, (x, label, scale) in enumerate([("wall_s", "wall-clock time (min)", 1 / 60), ("steps", "env steps (M)", 1e-6)]):
+        ax = axes[0, col]
+        if evals:
+            ok = evals["crashed"] < 0.5
+            ax.plot(evals[x][ok] * scale, evals["lap_time_s"][ok], "o-", ms=3, label="eval lap (no crash)")
+            ax.plot(evals[x][~ok] * scale, np.nan_to_num(evals["lap_time_s"][~ok], nan=0.0), "rx", ms=4,
+                    label="eval crashed")
+        if metrics:
+            ax.plot(metrics[x] * scale, metrics["episode/lap_time"], lw=0.8, alpha=0.6, label="training laps")
+        ax.set_ylabel("lap time (s)"), ax.legend(fontsize=8), ax.grid(alpha=0.3)
+        ax2 = axes[1, col]
+        if metrics:
+            ax2.plot(metrics[x] * scale, metrics["episode/crash_ratio"], lw=0.8)
+        ax2.set_ylabel("training crash ratio"), ax2.set_xlabel(label), ax2.grid(alpha=0.3)
+    fig.suptitle(f"PPO learning curve: {run_dir.name}")
+    _save(fig, out)

@@ -1,0 +1,172 @@
+"""make_train(cfg) -> Trainer whose ``train(key)`` is pure (jit it, or vmap it over seeds).
+
+One update = rollout of all envs for num_steps (vmap at the edge) + GAE + num_epochs of minibatch
+SGD, all in one jitted function. The paper's training ingredients live inside the update too, as
+arrays in the carried EnvParams: the body-rate penalty weight drops to zero after the initial
+stage, and once episodes crash rarely enough the state pool is refilled from each rollout and
+drawn from with probability ``pool_prob`` (distributed initialization, stage two).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+from jax import Array
+
+from droneracing.dynamics import QuadParams, paper_quad
+from droneracing.env import Env, EnvConfig, EnvParams, EnvState, make_env, make_params, thrust_to_action
+from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.networks import ActorCritic, RunningStats, gaussian_log_prob, init_stats, normalize, update_stats
+from droneracing.ppo.ppo import Batch, Transition, gae, update_epochs
+from droneracing.rewards import reward_params
+from droneracing.track import Track, get_track
+
+
+@struct.dataclass
+class TrainState:
+    """Everything carried from one update to the next."""
+
+    net_params: dict
+    opt_state: optax.OptState
+    stats: RunningStats
+    env_params: EnvParams  # shared by all envs; its reward weights and pool change during training
+    env_state: EnvState  # batched (num_envs, ...)
+    obs: Array  # (num_envs, obs) raw observations
+    key: Array
+    update: Array  # () int, updates done
+    steps: Array  # () int, environment steps done
+    crash_ema: Array  # () running fraction of finished episodes that ended in a crash
+
+
+class Trainer(NamedTuple):
+    """The trainer's pure functions and the objects they were built from."""
+
+    cfg: PPOConfig
+    env: Env
+    model: ActorCritic
+    env_params: EnvParams
+    init: Callable[[Array], TrainState]
+    update: Callable[[TrainState], tuple[TrainState, dict]]
+    train: Callable[[Array], tuple[TrainState, dict]]
+
+
+def env_config(cfg: PPOConfig) -> EnvConfig:
+    """The training environment's static config."""
+    return EnvConfig(max_steps=cfg.max_episode_steps, init=cfg.init)
+
+
+def build_env_params(cfg: PPOConfig, track: Track, quad: QuadParams) -> EnvParams:
+    """EnvParams with the config's reward weights and a pool with room for one state per env."""
+    reward = reward_params(progress=1.0, safety=cfg.safety, body_rate=cfg.body_rate, crash=cfg.crash, d_max=cfg.d_max)
+    return make_params(quad, track, reward, pool_size=cfg.num_envs)
+
+
+def rollout(key: Array, env: Env, model: ActorCritic, ts: TrainState, cfg: PPOConfig):
+    """Step all envs num_steps times; returns (env_state, obs, Transition, per-step info, pooled states)."""
+    step = jax.vmap(env.step, in_axes=(0, None, 0, 0))
+
+    def body(carry, k):
+        env_state, obs = carry
+        k_act, k_env = jax.random.split(k)
+        norm_obs = normalize(ts.stats, obs)
+        mean, log_std, value = model.apply(ts.net_params, norm_obs)
+        action = mean + jnp.exp(log_std) * jax.random.normal(k_act, mean.shape)
+        keys = jax.random.split(k_env, cfg.num_envs)
+        nxt, obs2, reward, term, trunc, info = step(keys, ts.env_params, env_state, jnp.clip(action, -1.0, 1.0))
+        final_value = model.apply(ts.net_params, normalize(ts.stats, info.final_obs))[2]
+        tr = Transition(obs=norm_obs, action=action, log_prob=gaussian_log_prob(mean, log_std, action), value=value,
+                        reward=reward * cfg.reward_scale, terminated=term, truncated=trunc, final_value=final_value)
+        logged = (info.terms, info.crashed, term | trunc, info.lap_completed, info.lap_time, info.gate_passed)
+        return (nxt, obs2), (tr, obs, logged, (env_state.quad, env_state.next_gate))
+
+    (env_state, obs), (tr, raw_obs, logged, pooled) = jax.lax.scan(
+        body, (ts.env_state, ts.obs), jax.random.split(key, cfg.num_steps))
+    return env_state, obs, tr, raw_obs, logged, pooled
+
+
+def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, cfg: PPOConfig) -> EnvParams:
+    """Fill the state pool with states drawn from this rollout; enable it once crashes are rare."""
+    quads, gates = pooled
+    flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), (quads, gates))
+    idx = jax.random.randint(key, (cfg.num_envs,), 0, flat[1].shape[0])
+    quad, next_gate = jax.tree.map(lambda x: x[idx], flat)
+    enabled = crash_ema < cfg.pool_crash_threshold
+    pool = env_params.pool.replace(quad=quad, next_gate=next_gate, count=jnp.int32(cfg.num_envs),
+                                   prob=jnp.where(enabled, cfg.pool_prob, 0.0).astype(jnp.float32))
+    return env_params.replace(pool=pool)
+
+
+def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
+    """Per-update means: weighted reward terms, crash ratio, lap time of laps completed, gate rate."""
+    terms, crashed, done, lap_done, lap_time, gate_passed = logged
+    w = env_params.reward
+    m = {"reward/progress": w.progress * terms.progress.mean(), "reward/safety": w.safety * terms.safety.mean(),
+         "reward/body_rate": -w.body_rate * terms.body_rate.mean(), "reward/crash": w.crash * terms.crash.mean()}
+    m["reward/total"] = sum(m.values())
+    episodes = done.sum()
+    m["episode/count"] = episodes.astype(jnp.float32)
+    m["episode/crash_ratio"] = crashed.sum() / jnp.maximum(episodes, 1)
+    m["episode/lap_time"] = jnp.where(lap_done.any(), (lap_time * lap_done).sum() / jnp.maximum(lap_done.sum(), 1),
+                                      jnp.nan)
+    m["episode/gates_per_s"] = gate_passed.mean() / 0.02
+    m["weights/body_rate"] = w.body_rate
+    m["pool/prob"] = env_params.pool.prob
+    return m
+
+
+def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | None = None) -> Trainer:
+    """Build the trainer for a config (the track by name from cfg unless given)."""
+    if track is None:
+        track, meta = get_track(cfg.track)
+        quad = quad or paper_quad(meta.get("thrust_to_weight", 3.3))
+    quad = quad or paper_quad()
+    env = make_env(env_config(cfg))
+    hover = thrust_to_action(quad, quad.mass * quad.gravity / 4.0)
+    model = ActorCritic(hidden=tuple(cfg.hidden), init_log_std=cfg.init_log_std, action_bias=float(hover))
+    env_params0 = build_env_params(cfg, track, quad)
+    steps_per_update = cfg.num_epochs * cfg.num_minibatches
+    lr = (optax.linear_schedule(cfg.lr, 0.1 * cfg.lr, cfg.num_updates * steps_per_update) if cfg.anneal_lr
+          else cfg.lr)
+    tx = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(lr, eps=1e-5))
+
+    def init(key: Array) -> TrainState:
+        k_net, k_env, key = jax.random.split(key, 3)
+        env_state, obs = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(k_env, cfg.num_envs), env_params0)
+        net_params = model.init(k_net, obs[0])
+        return TrainState(net_params=net_params, opt_state=tx.init(net_params), stats=init_stats(obs.shape[-1]),
+            env_params=env_params0, env_state=env_state, obs=obs, key=key,
+            update=jnp.int32(0), steps=jnp.int32(0), crash_ema=jnp.float32(1.0))
+
+    def update(ts: TrainState) -> tuple[TrainState, dict]:
+        key, k_roll, k_sgd, k_pool = jax.random.split(ts.key, 4)
+        body_rate = jnp.where(ts.steps < cfg.body_rate_steps, cfg.body_rate, 0.0).astype(jnp.float32)
+        ts = ts.replace(env_params=ts.env_params.replace(reward=ts.env_params.reward.replace(body_rate=body_rate)))
+        env_state, obs, tr, raw_obs, logged, pooled = rollout(k_roll, env, model, ts, cfg)
+        last_value = model.apply(ts.net_params, normalize(ts.stats, obs))[2]
+        advantage, target = gae(tr, last_value, cfg.gamma, cfg.gae_lambda)
+        batch = Batch(obs=tr.obs, action=tr.action, log_prob=tr.log_prob, value=tr.value, advantage=advantage,
+                      target=target)
+        net_params, opt_state, loss_stats = update_epochs(k_sgd, ts.net_params, ts.opt_state, batch, model.apply, tx, cfg)
+        metrics = {**rollout_metrics(ts.env_params, logged, cfg), **loss_stats}
+        episodes = logged[2].sum()
+        crash_ema = jnp.where(episodes > 0, 0.9 * ts.crash_ema + 0.1 * metrics["episode/crash_ratio"], ts.crash_ema)
+        env_params = refresh_pool(k_pool, ts.env_params, pooled, crash_ema, cfg)
+        new = TrainState(net_params=net_params, opt_state=opt_state, stats=update_stats(ts.stats, raw_obs),
+                         env_params=env_params, env_state=env_state, obs=obs, key=key, update=ts.update + 1,
+                         steps=ts.steps + cfg.batch_size, crash_ema=crash_ema)
+        return new, metrics
+
+    def train(key: Array) -> tuple[TrainState, dict]:
+        return jax.lax.scan(lambda ts, _: update(ts), init(key), None, length=cfg.num_updates)
+
+    return Trainer(cfg=cfg, env=env, model=model, env_params=env_params0, init=init, update=update, train=train)
+
+
+def make_chunk(trainer: Trainer, num_updates: int) -> Callable[[TrainState], tuple[TrainState, dict]]:
+    """``chunk(ts)``: num_updates updates in one scan; the caller jits it (metrics stacked per update)."""
+    return lambda ts: jax.lax.scan(lambda s, _: trainer.update(s), ts, None, length=num_updates)
