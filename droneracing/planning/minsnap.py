@@ -45,6 +45,10 @@ class MinSnapConfig:
     """Grid (s) on which thrust and rate bounds are checked."""
     sample_dt: float = 2e-3
     """Row spacing (s) of the returned trajectory."""
+    refine_iters: int = 15
+    """Descent steps on the time-scaled lap time itself after the snap-optimal ratios (0: none)."""
+    refine_budget_s: float = 20.0
+    """Wall-clock cap (s) of that refinement."""
 
 
 def _deriv_row(r: int, tau: float) -> np.ndarray:
@@ -152,6 +156,40 @@ def optimize_ratios(points: np.ndarray, durations: np.ndarray, closed: bool, ite
     return total * np.exp(w) / np.exp(w).sum()
 
 
+def refine_lap_time(params: QuadParams, points: np.ndarray, durations: np.ndarray, closed: bool,
+                    yaw: float, cfg: MinSnapConfig) -> np.ndarray:
+    """Segment times (feasibly scaled) after descent on the lap time over log-ratios.
+
+    The snap-optimal ratios ignore where the thrust limit binds; this normalized
+    finite-difference descent (non-smooth objective, so a fixed-length step with backtracking)
+    shortens the lap the bisection then allows.
+    """
+    coarse = dataclasses.replace(cfg, check_dt=1e-2)
+    alpha = time_scale(params, points, durations, closed, yaw, coarse, 1e-3)
+    w, t_end = np.log(durations * alpha), time.perf_counter() + cfg.refine_budget_s
+
+    def lap(w: np.ndarray) -> float:
+        d = np.exp(w)
+        return time_scale(params, points, d, closed, yaw, coarse, 1e-3) * d.sum()
+
+    f, step, h = lap(w), 0.3, 0.02
+    for _ in range(cfg.refine_iters):
+        if time.perf_counter() >= t_end:
+            break
+        grad = np.array([(lap(w + h * e) - f) / h for e in np.eye(len(w))])
+        grad -= grad.mean()
+        while step > 1e-3 and time.perf_counter() < t_end:
+            trial = w - step * grad / (np.linalg.norm(grad) + 1e-12)
+            ft = lap(trial)
+            if ft < f:
+                w, f, step = trial, ft, 1.5 * step
+                break
+            step *= 0.5
+        if step <= 1e-3 or time.perf_counter() >= t_end:
+            break
+    return np.exp(w)
+
+
 def _flat_sample(params: QuadParams, coef: np.ndarray, durations: np.ndarray, dt: float, yaw: float):
     t = np.arange(0.0, durations.sum() + 0.5 * dt, dt)
     der = evaluate(coef, durations, t)
@@ -171,17 +209,19 @@ def is_feasible(params: QuadParams, coef: np.ndarray, durations: np.ndarray, yaw
 
 
 def time_scale(params: QuadParams, points: np.ndarray, durations: np.ndarray, closed: bool, yaw: float,
-               cfg: MinSnapConfig, rel_tol: float = 1e-4) -> float:
+               cfg: MinSnapConfig, rel_tol: float = 1e-4, guess: float = 1.0) -> float:
     """Smallest factor alpha such that durations * alpha satisfies the bounds (bisection)."""
     def feasible(alpha: float) -> bool:
         d = durations * alpha
         return is_feasible(params, solve_coefficients(points, d, closed), d, yaw, cfg)
 
-    lo, hi = 1.0, 1.0
+    lo, hi = 0.9 * guess, 1.1 * guess
     while not feasible(hi):
         hi *= 2.0
+        if hi > 1e3:
+            raise ValueError("min-snap: no time scale satisfies the bounds (hover infeasible or singular heading)")
     while feasible(lo) and lo > 1e-3:
-        lo *= 0.5
+        lo, hi = 0.5 * lo, lo
     while hi - lo > rel_tol * hi:
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if feasible(mid) else (mid, hi)
@@ -198,6 +238,8 @@ def plan_min_snap(track: Track, params: QuadParams, cfg: MinSnapConfig = MinSnap
     durations = optimize_ratios(points, durations, track.closed, cfg.opt_iters)
     rot0 = np.asarray(track.rot[0], float)
     yaw = math.atan2(rot0[1, 0], rot0[0, 0])
+    if cfg.refine_iters:
+        durations = refine_lap_time(params, points, durations, track.closed, yaw, cfg)
     durations = durations * time_scale(params, points, durations, track.closed, yaw, cfg)
     coef = solve_coefficients(points, durations, track.closed)
     t, der, fs = _flat_sample(params, coef, durations, cfg.sample_dt, yaw)

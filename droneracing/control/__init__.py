@@ -1,0 +1,1 @@
+"""Tracking controllers that fly planned references in the simulator."""

@@ -1,0 +1,1 @@
+"""Baselines of the paper: time-optimal (CPC-like) and minimum-snap planners."""
