@@ -11,13 +11,13 @@ class PPOConfig:
 
     track: str = "split_s"
     """Built-in track name or path to a track YAML file."""
-    num_envs: int = 256
+    num_envs: int = 1024
     """Parallel environments (vmapped); measured fastest per update on a 2-core CPU."""
-    num_steps: int = 64
+    num_steps: int = 32
     """Control steps per environment in one rollout (batch = num_envs * num_steps)."""
     num_epochs: int = 2
     """Passes over each batch."""
-    num_minibatches: int = 4
+    num_minibatches: int = 16
     """Minibatches per epoch."""
     gamma: float = 0.99
     """Discount factor (horizon ~100 control steps = 2 s)."""
@@ -37,7 +37,7 @@ class PPOConfig:
     """Global gradient-norm clip."""
     hidden: tuple[int, ...] = (64, 64)
     """Hidden layer widths of both actor and critic MLPs."""
-    init_log_std: float = -1.0
+    init_log_std: float = -1.6
     """Initial log standard deviation of the Gaussian policy (actions in [-1, 1])."""
     reward_scale: float = 1.0
     """Multiplier on the reward before GAE."""
@@ -47,6 +47,9 @@ class PPOConfig:
     """Episode length in control steps before truncation (500 = 10 s at 50 Hz)."""
     init: str = "distributed"
     """Initial states: 'distributed' (segment centres, then the state pool) or 'start'."""
+    bounds_margin: float = 2.0
+    """Margin (m) around the track's bounding box beyond which the drone has crashed; small, so that
+    flying past a missed gate (which still earns path progress) ends soon."""
     body_rate: float = 0.001
     """Weight b of the body-rate penalty |omega|^2 in the initial stage."""
     body_rate_steps: int = 10_000_000
@@ -55,7 +58,7 @@ class PPOConfig:
     """Weight a of the safety reward."""
     d_max: float = 2.5
     """Safety-reward threshold d_max (m)."""
-    crash: float = 1.0
+    crash: float = 0.5
     """Weight of the terminal crash reward."""
     pool_prob: float = 0.5
     """Probability that a reset draws from the pool of states of earlier rollouts, once enabled."""

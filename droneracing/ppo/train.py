@@ -57,7 +57,7 @@ class Trainer(NamedTuple):
 
 def env_config(cfg: PPOConfig) -> EnvConfig:
     """The training environment's static config."""
-    return EnvConfig(max_steps=cfg.max_episode_steps, init=cfg.init)
+    return EnvConfig(max_steps=cfg.max_episode_steps, init=cfg.init, bounds_margin=cfg.bounds_margin)
 
 
 def build_env_params(cfg: PPOConfig, track: Track, quad: QuadParams) -> EnvParams:

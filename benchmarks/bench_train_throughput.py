@@ -1,0 +1,60 @@
+"""End-to-end PPO training throughput: environment steps per second including the updates."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+
+import jax
+
+from droneracing.io import versions, write_json
+from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.train import make_chunk, make_train
+
+
+def measure(cfg: PPOConfig, updates: int, repeats: int) -> dict:
+    """Best-of-``repeats`` steps/s over chunks of ``updates`` jitted updates (compile excluded)."""
+    trainer = make_train(cfg)
+    ts = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+    chunk = jax.jit(make_chunk(trainer, updates))
+    t = time.perf_counter()
+    ts = jax.block_until_ready(chunk(ts)[0])
+    compile_s = time.perf_counter() - t
+    rates = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        ts = jax.block_until_ready(chunk(ts)[0])
+        rates.append(updates * cfg.batch_size / (time.perf_counter() - t))
+    return {"num_envs": cfg.num_envs, "num_steps": cfg.num_steps, "num_epochs": cfg.num_epochs,
+            "num_minibatches": cfg.num_minibatches, "hidden": list(cfg.hidden), "steps_per_s": max(rates),
+            "steps_per_s_median": sorted(rates)[len(rates) // 2], "compile_and_first_chunk_s": compile_s}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--updates", type=int, default=10, help="updates per timed chunk")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--sweep", action="store_true", help="also time other num_envs / network sizes")
+    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "train_throughput.json"))
+    args = parser.parse_args()
+    base = PPOConfig()
+    configs = [base]
+    if args.sweep:
+        configs += [dataclasses.replace(base, num_envs=n) for n in (256, 512, 2048)]
+        configs += [dataclasses.replace(base, hidden=h) for h in ((32, 32), (128, 128))]
+        configs += [dataclasses.replace(base, num_epochs=4)]
+    rows = []
+    for cfg in configs:
+        row = measure(cfg, args.updates, args.repeats)
+        rows.append(row)
+        print(f"num_envs={row['num_envs']:5d} hidden={row['hidden']} epochs={row['num_epochs']}: "
+              f"{row['steps_per_s']:,.0f} env steps/s (incl. PPO updates)")
+    write_json(args.out, {"default": rows[0], "runs": rows, "target_steps_per_s": 100_000,
+                          "cpu_count": __import__("os").cpu_count(), "versions": versions()})
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,171 @@
+"""argparse sub-commands: ``train``, ``evaluate`` and ``demo`` (options generated from PPOConfig)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+from droneracing.ppo.config import PPOConfig
+
+_SKIP = {"track"}
+
+
+def _parse_bool(text: str) -> bool:
+    if text.lower() in ("1", "true", "yes", "on"):
+        return True
+    if text.lower() in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true/false, got {text!r}")
+
+
+def _add_config_options(parser: argparse.ArgumentParser) -> None:
+    """One --option per PPOConfig field, its help taken from the field's docstring."""
+    docs = _field_docs()
+    group = parser.add_argument_group("PPO config (defaults in brackets)")
+    for f in dataclasses.fields(PPOConfig):
+        if f.name in _SKIP:
+            continue
+        default = f.default
+        kind = {bool: _parse_bool, tuple: lambda s: tuple(int(x) for x in s.split(","))}.get(type(default), type(default))
+        shown = ",".join(map(str, default)) if isinstance(default, tuple) else default
+        group.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, type=kind, default=None,
+                           metavar=type(default).__name__.upper(), help=f"{docs.get(f.name, '')} [{shown}]")
+
+
+def _field_docs() -> dict[str, str]:
+    """Field docstrings of PPOConfig, read from its source."""
+    import ast
+    import inspect
+
+    from droneracing.ppo import config
+    tree = ast.parse(inspect.getsource(config))
+    cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "PPOConfig")
+    docs, last = {}, None
+    for node in cls.body:
+        if isinstance(node, ast.AnnAssign):
+            last = node.target.id
+        elif isinstance(node, ast.Expr) and isinstance(getattr(node, "value", None), ast.Constant) and last:
+            docs[last], last = str(node.value.value).replace("%", "%%"), None
+    return docs
+
+
+def _config(args: argparse.Namespace, base: PPOConfig | None = None) -> PPOConfig:
+    overrides = {f.name: getattr(args, f.name) for f in dataclasses.fields(PPOConfig)
+                 if getattr(args, f.name, None) is not None}
+    return dataclasses.replace(base or PPOConfig(), **overrides)
+
+
+def _check_track(name: str) -> None:
+    from droneracing.track import get_track
+    get_track(name)  # raises a ValueError (TrackError) with a clear message
+
+
+def _fail(err: Exception) -> int:
+    """One line on stderr and exit status 2, whichever dispatcher called us."""
+    print(f"droneracing: error: {err}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """Train (or resume) a run and evaluate its best policy."""
+    from droneracing.ppo import checkpoint as ckpt
+    from droneracing.ppo.loop import run_training
+    try:
+        base = ckpt.load_config(args.out)[0] if args.resume and (Path(args.out) / ckpt.CONFIG).exists() else None
+        cfg = _config(args, base)
+        if args.track:
+            cfg = dataclasses.replace(cfg, track=args.track)
+        _check_track(cfg.track)
+        if args.steps and args.total_steps is None and base is None:
+            cfg = dataclasses.replace(cfg, total_steps=args.steps)
+        meta = run_training(cfg, args.out, seed=args.seed, minutes=args.minutes, steps=args.steps,
+                            resume=args.resume, quiet=args.quiet)
+        best = meta.get("best_lap_time_s")
+        print(f"trained {args.out}: best nominal lap {best:.3f} s" if best else f"trained {args.out}: no crash-free "
+              f"{cfg.eval_laps}-lap evaluation yet")
+        if not args.no_evaluate:
+            return _evaluate(Path(args.out), cfg.eval_laps)
+        return 0
+    except ValueError as err:
+        return _fail(err)
+
+
+def _evaluate(run_dir: Path, laps: int) -> int:
+    from droneracing.ppo.evaluation import evaluate_run
+    summary = evaluate_run(run_dir, laps)
+    lap = f"{summary['lap_time_s']:.3f} s" if summary["lap_time_s"] else "no complete lap"
+    print(f"{summary['track']}: lap time {lap}, laps {summary['lap_times_s']}, crashed {summary['crashed']}, "
+          f"gates passed {summary['gates_passed']}")
+    print(f"wrote {run_dir / 'summary.json'}, {run_dir / 'trajectory.csv'}, {run_dir / 'trajectory.png'}, "
+          f"{run_dir / 'learning_curve.png'}")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    """Evaluate a run's best policy for K laps and write its result files and plots."""
+    try:
+        return _evaluate(Path(args.run_dir), args.laps)
+    except ValueError as err:
+        return _fail(err)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Train on Split-S with the built-in defaults for a few minutes, then evaluate."""
+    args.track, args.steps, args.resume, args.no_evaluate = "split_s", None, False, False
+    for f in dataclasses.fields(PPOConfig):
+        setattr(args, f.name, None)
+    return cmd_train(args)
+
+
+def add_train_parser(subparsers) -> argparse.ArgumentParser:
+    """``train --track NAME --out DIR [--minutes M | --steps N] [--seed S] [--resume] [config options]``."""
+    p = subparsers.add_parser("train", help="train a PPO racing policy",
+                              formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--track", default=None, help="built-in track (split_s, alphapilot, airsim) or YAML path "
+                                                 "[split_s, or the run's own on --resume]")
+    p.add_argument("--out", required=True, help="run directory for checkpoints, logs and results")
+    p.add_argument("--minutes", type=float, default=None, help="wall-clock training budget")
+    p.add_argument("--steps", type=int, default=None, help="environment-step budget")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--resume", action="store_true", help="continue from the run directory's checkpoint")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--no-evaluate", action="store_true", help="skip the final evaluation")
+    _add_config_options(p)
+    p.set_defaults(func=cmd_train)
+    return p
+
+
+def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
+    """``evaluate RUN_DIR [--laps K]``."""
+    p = subparsers.add_parser("evaluate", help="evaluate a trained PPO run")
+    p.add_argument("run_dir", help="a directory written by `train`")
+    p.add_argument("--laps", type=int, default=4, help="laps flown from the start at rest")
+    p.set_defaults(func=cmd_evaluate)
+    return p
+
+
+def add_demo_parser(subparsers) -> argparse.ArgumentParser:
+    """``demo [--minutes M] [--out DIR]``."""
+    p = subparsers.add_parser("demo", help="train on Split-S for a few minutes and evaluate")
+    p.add_argument("--minutes", type=float, default=3.0)
+    p.add_argument("--out", default="runs/demo")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry point (``python -m droneracing.ppo.commands``) with just these commands."""
+    parser = argparse.ArgumentParser(prog="droneracing")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in (add_train_parser, add_evaluate_parser, add_demo_parser):
+        add(sub)
+    args = parser.parse_args(argv)
+    return args.func(args) or 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,50 @@
+"""The train / evaluate commands in a subprocess with a tiny budget, and their errors on bad input."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+TINY = ["--num-envs", "16", "--num-steps", "8", "--num-minibatches", "2", "--num-epochs", "1", "--hidden", "16,16",
+        "--eval-every", "2", "--eval-laps", "1", "--eval-max-lap-s", "2"]
+
+
+def _cli(*args, timeout=240):
+    return subprocess.run([sys.executable, "-m", "droneracing.ppo.commands", *args], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_train_and_evaluate_write_every_file(tmp_path):
+    run = tmp_path / "run"
+    r = _cli("train", "--track", "split_s", "--out", str(run), "--steps", "512", "--quiet", *TINY)
+    assert r.returncode == 0, r.stderr
+    for name in ("config.json", "checkpoint.msgpack", "checkpoint.json", "last.msgpack", "metrics.csv", "evals.csv",
+                 "trajectory.csv", "summary.json", "trajectory.png", "learning_curve.png"):
+        assert (run / name).is_file(), name
+    assert list((run / "tb").iterdir()), "no TensorBoard events"
+    header = (run / "metrics.csv").read_text().splitlines()[0].split(",")
+    for term in ("progress", "safety", "body_rate", "crash"):
+        assert f"reward/{term}" in header
+    s = json.loads((run / "summary.json").read_text())
+    for key in ("track", "method", "lap_time_s", "lap_times_s", "crashed", "gates_passed", "safety_margin_m",
+                "config", "versions", "seed"):
+        assert key in s, key
+    assert s["method"] == "ppo" and s["track"] == "split_s"
+    steps = json.loads((run / "checkpoint.json").read_text())["steps"]
+    r = _cli("train", "--out", str(run), "--resume", "--steps", "256", "--quiet", "--no-evaluate")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((run / "checkpoint.json").read_text())["steps"] >= steps + 256
+    r = _cli("evaluate", str(run), "--laps", "1")
+    assert r.returncode == 0 and "lap time" in r.stdout, r.stderr
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["train", "--track", "no_such_track", "--out", "{tmp}/x", "--steps", "1"], "no_such_track"),
+    (["evaluate", "{tmp}/missing"], "missing"),
+])
+def test_bad_input_gives_one_line_error(tmp_path, args, needle):
+    r = _cli(*[a.format(tmp=tmp_path) for a in args], timeout=120)
+    assert r.returncode != 0
+    assert "Traceback" not in r.stderr and needle in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr

@@ -1,0 +1,73 @@
+"""GAE, the PPO loss and the running statistics, on hand-computed cases."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.networks import gaussian_log_prob, init_stats, normalize, update_stats
+from droneracing.ppo.ppo import Batch, Transition, gae, ppo_loss
+
+
+def _tr(reward, value, terminated, truncated, final_value):
+    a = lambda v, dt=jnp.float32: jnp.asarray(v, dt)[:, None]  # (T, 1 env)
+    z = jnp.zeros((len(reward), 1))
+    return Transition(obs=z, action=z, log_prob=z[:, 0:1], value=a(value), reward=a(reward),
+                      terminated=a(terminated, bool), truncated=a(truncated, bool), final_value=a(final_value))
+
+
+def test_gae_terminal_and_truncated_steps():
+    # gamma = 0.5, lambda = 0.5 (gamma * lambda = 0.25); values V = [1, 2, 3, 4], last V(s_4) = 10.
+    # step 0: normal, next V = 2          delta0 = 1 + 0.5*2 - 1 = 1
+    # step 1: terminated, no bootstrap    delta1 = 1 + 0 - 2 = -1
+    # step 2: truncated, V(final_obs) = 6 delta2 = 1 + 0.5*6 - 3 = 1
+    # step 3: normal, next V = last = 10  delta3 = 1 + 0.5*10 - 4 = 2
+    # A3 = 2; A2 = 1 (episode ends, no carry); A1 = -1 (ends); A0 = 1 + 0.25 * A1 = 0.75
+    tr = _tr([1, 1, 1, 1], [1, 2, 3, 4], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 6, 0])
+    adv, target = gae(tr, jnp.array([10.0]), gamma=0.5, lam=0.5)
+    np.testing.assert_allclose(adv[:, 0], [0.75, -1.0, 1.0, 2.0], rtol=1e-6)
+    np.testing.assert_allclose(target[:, 0], [1.75, 1.0, 4.0, 6.0], rtol=1e-6)
+
+
+def test_gae_lambda_one_is_discounted_return_minus_value():
+    # lambda = 1, no episode end: A_t = sum_k gamma^k r_{t+k} + gamma^(T-t) V_last - V_t.
+    tr = _tr([1, 2, 3], [0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0])
+    adv, _ = gae(tr, jnp.array([4.0]), gamma=0.9, lam=1.0)
+    # A_2 = 3 + 0.9*4 = 6.6; A_1 = 2 + 0.9*6.6 = 7.94; A_0 = 1 + 0.9*7.94 = 8.146
+    np.testing.assert_allclose(adv[:, 0], [8.146, 7.94, 6.6], rtol=1e-5)
+
+
+def _apply(value):
+    """A fake network: mean 0, log std 0, a fixed value."""
+    return lambda params, obs: (jnp.zeros((obs.shape[0], 1)), jnp.zeros((obs.shape[0], 1)), jnp.full(obs.shape[0], value))
+
+
+def test_ppo_loss_clips_ratio_and_values():
+    cfg = PPOConfig(clip_eps=0.2, vf_coef=0.5, ent_coef=0.0)
+    action = jnp.array([[0.0], [0.0]])
+    new_lp = gaussian_log_prob(jnp.zeros((2, 1)), jnp.zeros((2, 1)), action)  # log N(0; 0, 1)
+    # Old log-probs chosen so that ratio = exp(new - old) = [2, 0.5].
+    old_lp = new_lp - jnp.log(jnp.array([2.0, 0.5]))
+    # Advantages [1, -1] normalize to [1, -1] (mean 0, std 1).
+    batch = Batch(obs=jnp.zeros((2, 3)), action=action, log_prob=old_lp, value=jnp.zeros(2),
+                  advantage=jnp.array([1.0, -1.0]), target=jnp.array([1.0, 3.0]))
+    total, stats = ppo_loss({}, _apply(2.0), batch, cfg)
+    # sample 0: min(2 * 1, clip(2) = 1.2 * 1) = 1.2; sample 1: min(0.5 * -1, 0.8 * -1) = -0.8
+    # policy loss = -(1.2 - 0.8) / 2 = -0.2
+    np.testing.assert_allclose(stats["loss/policy"], -0.2, rtol=1e-5)
+    # value 2 vs targets [1, 3]: 0.5 * mean([1, 1]) = 0.5
+    np.testing.assert_allclose(stats["loss/value"], 0.5, rtol=1e-5)
+    np.testing.assert_allclose(total, -0.2 + 0.5 * 0.5, rtol=1e-5)
+    np.testing.assert_allclose(stats["loss/clip_frac"], 1.0)
+
+
+def test_running_stats_match_numpy():
+    x = np.random.default_rng(0).normal(3.0, 2.0, size=(3, 500, 4)).astype(np.float32)
+    s = init_stats(4)
+    for chunk in x:
+        s = update_stats(s, jnp.asarray(chunk))
+    flat = x.reshape(-1, 4)
+    np.testing.assert_allclose(s.mean, flat.mean(0), rtol=1e-4)
+    np.testing.assert_allclose(s.var, flat.var(0), rtol=1e-3)
+    z = normalize(s, jnp.asarray(flat))
+    assert float(jnp.abs(z.mean())) < 1e-3 and abs(float(z.std()) - 1.0) < 1e-2

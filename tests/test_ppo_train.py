@@ -1,0 +1,86 @@
+"""The trainer: determinism, vmap over seeds, checkpoint round trip, and a small learning run."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from droneracing.ppo import checkpoint as ckpt
+from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.networks import make_policy
+from droneracing.ppo.train import make_chunk, make_train
+from droneracing.track import make_track
+
+TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=1, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 2)
+
+
+@pytest.fixture(scope="module")
+def trained():
+    trainer = make_train(TINY)
+    ts, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(0))
+    return trainer, ts, metrics
+
+
+def test_same_seed_same_metrics(trained):
+    trainer, _, metrics = trained
+    _, again = jax.jit(trainer.train)(jax.random.PRNGKey(0))
+    for k in metrics:
+        np.testing.assert_array_equal(metrics[k], again[k], err_msg=k)
+    _, other = jax.jit(trainer.train)(jax.random.PRNGKey(1))
+    assert not np.array_equal(metrics["loss/value"], other["loss/value"])
+
+
+def test_train_is_vmappable_over_seeds(trained):
+    trainer, ts, metrics = trained
+    keys = jnp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(1)])
+    ts2, m2 = jax.jit(jax.vmap(trainer.train))(keys)
+    assert m2["loss/value"].shape == (2, TINY.num_updates)
+    np.testing.assert_allclose(m2["loss/value"][0], metrics["loss/value"], rtol=1e-4)
+    assert int(ts2.steps[0]) == TINY.num_updates * TINY.batch_size
+
+
+def test_metrics_finite_and_steps_counted(trained):
+    _, ts, metrics = trained
+    assert int(ts.steps) == TINY.num_updates * TINY.batch_size
+    for k in ("loss/policy", "loss/value", "reward/progress", "reward/crash", "reward/body_rate", "episode/crash_ratio"):
+        assert np.all(np.isfinite(metrics[k])), k
+    assert float(ts.stats.count) == pytest.approx(TINY.num_updates * TINY.batch_size, rel=1e-3)
+
+
+def test_body_rate_penalty_only_in_initial_stage():
+    cfg = dataclasses.replace(TINY, body_rate=0.5, body_rate_steps=TINY.batch_size, total_steps=TINY.batch_size * 3)
+    _, metrics = jax.jit(make_train(cfg).train)(jax.random.PRNGKey(0))
+    np.testing.assert_allclose(metrics["weights/body_rate"], [0.5, 0.0, 0.0])
+
+
+def test_checkpoint_round_trip_gives_identical_actions(trained, tmp_path):
+    trainer, ts, _ = trained
+    ckpt.save_state(tmp_path, ts)
+    ckpt.save_policy(tmp_path / ckpt.BEST, ts.net_params, ts.stats)
+    fresh = trainer.init(jax.random.PRNGKey(5))
+    restored = ckpt.load_state(tmp_path, fresh)
+    params, stats = ckpt.load_policy(tmp_path / ckpt.BEST, fresh.net_params, fresh.stats)
+    obs = ts.obs
+    a0 = make_policy(trainer.model, ts.net_params, ts.stats)(None, obs, None)
+    for p, s in ((restored.net_params, restored.stats), (params, stats)):
+        np.testing.assert_array_equal(make_policy(trainer.model, p, s)(None, obs, None), a0)
+    # The restored TrainState continues exactly like the original.
+    chunk = jax.jit(make_chunk(trainer, 1))
+    np.testing.assert_array_equal(chunk(ts)[1]["loss/value"], chunk(restored)[1]["loss/value"])
+
+
+@pytest.mark.slow
+def test_learns_to_fly_through_two_gates():
+    """On an open 2-gate course, PPO must learn to pass both gates from the start (< 1 min)."""
+    from droneracing.dynamics import paper_quad
+    from droneracing.evaluate import evaluate, summarize
+    track = make_track([[0.0, 0.0, 2.0], [5.0, 0.0, 2.0]], [0.0, 0.0], closed=False, start_pos=[-3.0, 0.0, 2.0])
+    cfg = PPOConfig(num_envs=256, num_steps=32, num_minibatches=8, init="distributed", max_episode_steps=200,
+                    crash=0.1, total_steps=256 * 32 * 120, body_rate_steps=0)
+    trainer = make_train(cfg, track=track, quad=paper_quad(3.3))
+    ts, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(0))
+    policy = make_policy(trainer.model, ts.net_params, ts.stats)
+    summary = summarize(evaluate(trainer.env.cfg, trainer.env_params, policy, laps=1, max_time=10.0), 1)
+    assert summary["gates_passed"] == 2 and not summary["crashed"], summary
