@@ -1,0 +1,172 @@
+"""Time-optimal planner (the paper's CPC baseline, Foehn et al. 2021) with CasADi + IPOPT.
+
+Faster transcription than CPC with the same optimum as nodes grow (see shared notes): each
+segment between consecutive gates has a fixed number of RK4 shooting nodes (proportional to its
+length) and one free time step; a gate is met at the segment's last node, either within ``tol``
+of its centre (CPC's setting) or on its plane inside the opening with a margin. The model is
+:mod:`droneracing.planning.casadi_model`, the twin of the JAX simulator, with the quaternion
+renormalized after every RK4 step (otherwise IPOPT inflates |q| to get thrust for free).
+The shooting step is one SX function mapped over all nodes in an MX graph and not expanded:
+its derivatives are generated once on the SX step, so building takes ~0.5 s instead of ~13 s
+(expanded) on AlphaPilot at a similar solve time.
+Closed tracks: the periodic flying lap from gate 1 back to gate 1. Open tracks: from rest.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import casadi as ca
+import numpy as np
+
+from droneracing.dynamics import QuadParams
+from droneracing.planning.casadi_model import rk4_step_sx
+from droneracing.planning.trajectory import Plan, crossing_error
+from droneracing.track import Track
+
+
+@dataclasses.dataclass(frozen=True)
+class TimeOptConfig:
+    """Settings of the time-optimal planner."""
+
+    gate_mode: str = "tolerance"
+    """'tolerance': |p - g| <= tol at crossing; 'opening': on the gate plane, inside with a margin."""
+    tol: float = 0.3
+    """Gate tolerance (m) in 'tolerance' mode (CPC's 0.3 m)."""
+    margin: float = 0.3
+    """Distance (m) kept from the border of the opening in 'opening' mode."""
+    nodes_per_m: float = 1 / 0.3
+    """Shooting nodes per metre of straight-line segment length."""
+    min_nodes: int = 5
+    """Fewest nodes in one segment."""
+    dt_min: float = 1e-3
+    """Lower bound (s) of the per-segment time step."""
+    dt_max: float = 0.5
+    """Upper bound (s) of the per-segment time step."""
+    z_min: float = 0.5
+    """Ground clearance (m): z >= z_min at every node."""
+    max_body_rate: float | None = None
+    """Bound (rad/s) on each body rate; None: unbounded."""
+    init_speed: float = 5.0
+    """Speed (m/s) of the straight-line initial guess."""
+    max_iter: int = 3000
+    """IPOPT iteration limit."""
+    ipopt_tol: float = 1e-6
+    """IPOPT convergence tolerance."""
+    verbose: bool = False
+    """Print IPOPT's iteration log."""
+
+
+def _segments(track: Track, cfg: TimeOptConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Waypoints (S+1, 3) that segments join and node counts (S,)."""
+    gates = np.asarray(track.pos, float)
+    pts = np.concatenate([gates, gates[:1]]) if track.closed else np.concatenate(
+        [np.asarray(track.start_pos, float)[None], gates])
+    dist = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    nodes = np.maximum(cfg.min_nodes, np.ceil(dist * cfg.nodes_per_m)).astype(int)
+    return pts, nodes
+
+
+def _yaw_quat(d: np.ndarray) -> np.ndarray:
+    yaw = math.atan2(d[1], d[0])
+    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+
+
+def initial_guess(params: QuadParams, pts: np.ndarray, nodes: np.ndarray, speed: float):
+    """Straight line through the waypoints at constant speed, level, hover thrust."""
+    xs, dts = [], []
+    for a, b, n in zip(pts[:-1], pts[1:], nodes):
+        d = b - a
+        length = max(float(np.linalg.norm(d)), 1e-6)
+        s = np.linspace(0.0, 1.0, n, endpoint=False)[:, None]
+        x = np.zeros((n, 13))
+        x[:, 0:3], x[:, 3:7], x[:, 7:10] = a + s * d, _yaw_quat(d), speed * d / length
+        xs.append(x)
+        dts.append(length / speed / n)
+    last = xs[-1][-1].copy()
+    last[0:3] = pts[-1]
+    x = np.concatenate(xs + [last[None]])
+    u = np.full((int(nodes.sum()), 4), float(params.mass * params.gravity) / 4.0)
+    return x, u, np.asarray(dts)
+
+
+def build_nlp(params: QuadParams, track: Track, cfg: TimeOptConfig, nodes: np.ndarray):
+    """The NLP dict, bounds and the slices that unpack the decision vector."""
+    n, s, g_num = int(nodes.sum()), len(nodes), track.num_gates
+    X, U, DT = ca.MX.sym("X", 13, n + 1), ca.MX.sym("U", 4, n), ca.MX.sym("DT", s)
+    node_dt = ca.vertcat(*[ca.repmat(DT[i], int(nodes[i]), 1) for i in range(s)])
+    step = rk4_step_sx(params).map(n)
+    cons, lbg, ubg = [ca.vec(step(X[:, :n], U, node_dt.T) - X[:, 1:])], [np.zeros(13 * n)], [np.zeros(13 * n)]
+    ends = np.cumsum(nodes)
+    cross = np.concatenate([[0], ends[:-1]]) if track.closed else ends
+    centres, rots, sizes = np.asarray(track.pos, float), np.asarray(track.rot, float), np.asarray(track.size, float)
+    for i in range(g_num):
+        p = X[0:3, int(cross[i])]
+        if cfg.gate_mode == "tolerance":
+            cons.append(ca.sumsqr(p - centres[i])); lbg.append([0.0]); ubg.append([cfg.tol ** 2])
+        elif cfg.gate_mode == "opening":
+            half = sizes[i] / 2 - cfg.margin
+            if half <= 0:
+                raise ValueError(f"margin {cfg.margin} m leaves no opening in gate {i + 1} of size {sizes[i]} m")
+            local = ca.mtimes(rots[i].T, p - centres[i])
+            cons.append(local); lbg.append([0.0, -half, -half]); ubg.append([0.0, half, half])
+        else:
+            raise ValueError(f"unknown gate_mode {cfg.gate_mode!r}: use 'tolerance' or 'opening'")
+    if track.closed:
+        cons.append(X[:, n] - X[:, 0]); lbg.append(np.zeros(13)); ubg.append(np.zeros(13))
+    w = ca.vertcat(ca.vec(X), ca.vec(U), DT)
+    nlp = {"x": w, "f": ca.dot(DT, ca.DM(nodes.astype(float))), "g": ca.vertcat(*cons)}
+    return nlp, np.concatenate(lbg), np.concatenate(ubg), cross
+
+
+def _bounds(params: QuadParams, track: Track, cfg: TimeOptConfig, n: int, s: int):
+    rate = cfg.max_body_rate if cfg.max_body_rate is not None else np.inf
+    xl = np.tile(np.r_[-np.inf, -np.inf, cfg.z_min, -1.1 * np.ones(4), -np.inf * np.ones(3), -rate * np.ones(3)], (n + 1, 1))
+    xu = np.tile(np.r_[np.inf * np.ones(3), 1.1 * np.ones(4), np.inf * np.ones(3), rate * np.ones(3)], (n + 1, 1))
+    if not track.closed:
+        x0 = np.r_[np.asarray(track.start_pos, float), _yaw_quat([math.cos(float(track.start_yaw)),
+                                                                    math.sin(float(track.start_yaw))]), np.zeros(6)]
+        xl[0], xu[0] = x0, x0
+    ul, uu = np.full((n, 4), float(params.thrust_min)), np.full((n, 4), float(params.thrust_max))
+    lbw = np.concatenate([xl.ravel(), ul.ravel(), np.full(s, cfg.dt_min)])
+    ubw = np.concatenate([xu.ravel(), uu.ravel(), np.full(s, cfg.dt_max)])
+    return lbw, ubw
+
+
+def plan_time_optimal(track: Track, params: QuadParams, cfg: TimeOptConfig = TimeOptConfig()) -> Plan:
+    """Minimum-time lap (closed) or run from rest (open) through every gate, per-rotor thrust bounds."""
+    t0 = time.perf_counter()
+    pts, nodes = _segments(track, cfg)
+    n, s = int(nodes.sum()), len(nodes)
+    nlp, lbg, ubg, cross = build_nlp(params, track, cfg, nodes)
+    lbw, ubw = _bounds(params, track, cfg, n, s)
+    x_init, u_init, dt_init = initial_guess(params, pts, nodes, cfg.init_speed)
+    if not track.closed:
+        x_init[0] = lbw[:13]
+    w0 = np.concatenate([x_init.ravel(), u_init.ravel(), np.clip(dt_init, cfg.dt_min, cfg.dt_max)])
+    opts = {"ipopt.linear_solver": "mumps", "ipopt.max_iter": cfg.max_iter, "ipopt.tol": cfg.ipopt_tol,
+            "ipopt.print_level": 5 if cfg.verbose else 0, "print_time": cfg.verbose, "ipopt.sb": "yes", "expand": False}
+    solver = ca.nlpsol("timeopt", "ipopt", nlp, opts)
+    t_build = time.perf_counter() - t0
+    sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
+    stats = solver.stats()
+    w = np.asarray(sol["x"], float).ravel()
+    x = w[:13 * (n + 1)].reshape(n + 1, 13)
+    u = w[13 * (n + 1):13 * (n + 1) + 4 * n].reshape(n, 4)
+    dt = w[-s:]
+    times = np.concatenate([[0.0], np.cumsum(np.repeat(dt, nodes))])
+    gate_index = np.asarray(cross, int)
+    plan = Plan(method="time-optimal", times=times, states=x, thrusts=np.concatenate([u, u[-1:]]),
+                lap_time=float(times[-1]), closed=track.closed, gate_times=times[gate_index],
+                gate_index=gate_index, gate_error=np.linalg.norm(x[gate_index, :3] - np.asarray(track.pos), axis=1),
+                compute_time_s=time.perf_counter() - t0, solver_status=str(stats["return_status"]),
+                iterations=int(stats["iter_count"]),
+                extras={"nodes": nodes, "dt": dt, "build_time_s": t_build, "success": bool(stats["success"])})
+    return plan
+
+
+def crossing_plane_error(track: Track, plan: Plan) -> np.ndarray:
+    """(G,) distance from each gate centre where the planned path crosses the gate plane."""
+    return crossing_error(track, plan.states[:, :3], plan.gate_index)
