@@ -23,6 +23,8 @@ import math
 import time
 
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from droneracing.dynamics import QuadParams
 from droneracing.planning.flatness import flat_to_state
@@ -59,6 +61,9 @@ def _deriv_row(r: int, tau: float) -> np.ndarray:
     return row
 
 
+_DERIV = np.array([[_deriv_row(r, tau) for tau in (0.0, 1.0)] for r in range(NC)])
+
+
 def _waypoints(track: Track) -> np.ndarray:
     pos = np.asarray(track.pos, float)
     return pos if track.closed else np.concatenate([np.asarray(track.start_pos, float)[None], pos])
@@ -71,12 +76,13 @@ def solve_coefficients(points: np.ndarray, durations: np.ndarray, closed: bool) 
     with the first one the start at rest; durations (M,) segment times in s.
     """
     m = len(durations)
-    a = np.zeros((NC * m, NC * m))
+    rows, cols, vals = [], [], []
     b = np.zeros((NC * m, 3))
     row = 0
 
     def put(seg: int, r: int, tau: float, scale: float) -> None:
-        a[row, NC * seg:NC * seg + NC] += scale * _deriv_row(r, tau)
+        rows.extend([row] * NC); cols.extend(range(NC * seg, NC * seg + NC))
+        vals.extend(scale * _DERIV[r, int(tau)])
 
     for i in range(m):
         put(i, 0, 0.0, 1.0); b[row] = points[i]; row += 1
@@ -91,7 +97,9 @@ def solve_coefficients(points: np.ndarray, durations: np.ndarray, closed: bool) 
             put(0, r, 0.0, 1.0); row += 1
         for r in (4, 5, 6):
             put(m - 1, r, 1.0, 1.0); row += 1
-    return np.linalg.solve(a, b).reshape(m, NC, 3)
+    # Sparse LU: the system is banded, and dense LAPACK threads crawl on a loaded machine.
+    a = sp.csc_matrix((vals, (rows, cols)), shape=(NC * m, NC * m))
+    return spla.splu(a).solve(b).reshape(m, NC, 3)
 
 
 def _snap_gram() -> np.ndarray:
@@ -123,7 +131,7 @@ def evaluate(coef: np.ndarray, durations: np.ndarray, t: np.ndarray, order: int 
     powers = tau[:, None] ** np.arange(NC)[None]
     for r in range(order + 1):
         fac = np.array([math.factorial(k) / math.factorial(k - r) if k >= r else 0.0 for k in range(NC)])
-        shifted = np.concatenate([powers[:, r:], np.zeros((len(t), r))], axis=1) if r else powers
+        shifted = np.concatenate([np.zeros((len(t), r)), powers[:, :NC - r]], axis=1)
         out[r] = np.einsum("tk,tka->ta", shifted * fac, coef[seg]) / durations[seg][:, None] ** r
     return out
 
