@@ -160,13 +160,10 @@ def plan_time_optimal(track: Track, params: QuadParams, cfg: TimeOptConfig = Tim
     gate_index = np.asarray(cross, int)
     plan = Plan(method="time-optimal", times=times, states=x, thrusts=np.concatenate([u, u[-1:]]),
                 lap_time=float(times[-1]), closed=track.closed, gate_times=times[gate_index],
-                gate_index=gate_index, gate_error=np.linalg.norm(x[gate_index, :3] - np.asarray(track.pos), axis=1),
+                gate_index=gate_index, gate_error=crossing_error(track, x[:, :3], gate_index),
                 compute_time_s=time.perf_counter() - t0, solver_status=str(stats["return_status"]),
                 iterations=int(stats["iter_count"]),
-                extras={"nodes": nodes, "dt": dt, "build_time_s": t_build, "success": bool(stats["success"])})
+                extras={"nodes": nodes, "dt": dt, "build_time_s": t_build, "success": bool(stats["success"]),
+                        "node_gate_error": np.linalg.norm(x[gate_index, :3] - np.asarray(track.pos), axis=1)})
     return plan
 
-
-def crossing_plane_error(track: Track, plan: Plan) -> np.ndarray:
-    """(G,) distance from each gate centre where the planned path crosses the gate plane."""
-    return crossing_error(track, plan.states[:, :3], plan.gate_index)
