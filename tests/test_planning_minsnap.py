@@ -1,0 +1,85 @@
+"""Min-snap spline and differential flatness."""
+
+import numpy as np
+
+from droneracing.dynamics import allocation_matrix, paper_quad
+from droneracing.planning import minsnap as ms
+from droneracing.planning.flatness import flat_to_state, rot_to_quat
+from droneracing.track import make_track
+
+POINTS = np.array([[0.0, 0, 2], [6, 2, 3], [8, 9, 2], [1, 10, 4], [-4, 5, 2.5]])
+DUR = np.array([1.2, 1.5, 1.0, 1.4, 1.3])
+
+
+def test_closed_spline_interpolates_and_is_c4_periodic():
+    coef = ms.solve_coefficients(POINTS, DUR, closed=True)
+    ends = np.cumsum(DUR)
+    starts = ends - DUR
+    left = ms.evaluate(coef, DUR, ends - 1e-12)  # end of segment i
+    right = ms.evaluate(coef, DUR, np.r_[starts[1:], 0.0])  # start of segment i + 1 (periodic)
+    np.testing.assert_allclose(ms.evaluate(coef, DUR, starts, order=0)[0], POINTS, atol=1e-9)
+    for r in range(5):  # position .. snap continuous, including across the lap seam
+        np.testing.assert_allclose(left[r], right[r], atol=1e-6 * 10 ** r, err_msg=f"derivative {r}")
+
+
+def test_open_spline_starts_at_rest():
+    coef = ms.solve_coefficients(POINTS, DUR[:-1], closed=False)
+    d = ms.evaluate(coef, DUR[:-1], np.array([0.0]))
+    np.testing.assert_allclose(d[1:4, 0], 0.0, atol=1e-9)
+
+
+def test_ratio_optimization_lowers_snap_cost():
+    before = ms.snap_cost(ms.solve_coefficients(POINTS, DUR, True), DUR)
+    d = ms.optimize_ratios(POINTS, DUR, True, 30)
+    assert abs(d.sum() - DUR.sum()) < 1e-9
+    assert ms.snap_cost(ms.solve_coefficients(POINTS, d, True), d) < before
+
+
+def test_time_scaled_plan_respects_rotor_bounds():
+    params = paper_quad(3.3)
+    track = make_track(POINTS, yaw=0.0, size=1.6)
+    plan = ms.plan_min_snap(track, params, ms.MinSnapConfig(opt_iters=10, refine_iters=0))
+    assert np.max(plan.gate_error) < 2e-2  # exact at the knots; linear interpolation of 2 ms rows
+    assert plan.thrusts.max() <= float(params.thrust_max) + 1e-6 and plan.thrusts.min() >= -1e-6
+    # The bisection makes the bounds tight: 2% faster must violate them.
+    d = plan.extras["durations"] * 0.98
+    assert not ms.is_feasible(params, ms.solve_coefficients(POINTS, d, True), d, plan.extras["yaw"], ms.MinSnapConfig())
+
+
+def test_flatness_matches_finite_differences():
+    params = paper_quad(4.0)
+    coef = ms.solve_coefficients(POINTS, DUR, True)
+    h = 1e-4
+    t = np.linspace(0.2, 5.5, 40)
+    ts = np.concatenate([t - h, t, t + h])
+    der = ms.evaluate(coef, DUR, ts)
+    yaw, yaw_rate, yaw_acc = 0.3 * np.sin(ts), 0.3 * np.cos(ts), -0.3 * np.sin(ts)
+    fs = flat_to_state(params, der[2], der[3], der[4], yaw, yaw_rate, yaw_acc)
+    q = fs.quat.reshape(3, len(t), 4)
+    q = q * np.sign(np.sum(q * q[1], axis=-1, keepdims=True))
+    q_dot = (q[2] - q[0]) / (2 * h)
+    w = q[1]  # omega_B = 2 * conj(q) * q_dot, vector part
+    omega = 2 * np.stack([w[:, 0] * q_dot[:, 1] - w[:, 1] * q_dot[:, 0] - w[:, 2] * q_dot[:, 3] + w[:, 3] * q_dot[:, 2],
+                          w[:, 0] * q_dot[:, 2] + w[:, 1] * q_dot[:, 3] - w[:, 2] * q_dot[:, 0] - w[:, 3] * q_dot[:, 1],
+                          w[:, 0] * q_dot[:, 3] - w[:, 1] * q_dot[:, 2] + w[:, 2] * q_dot[:, 1] - w[:, 3] * q_dot[:, 0]], -1)
+    ang_vel = fs.ang_vel.reshape(3, len(t), 3)
+    np.testing.assert_allclose(ang_vel[1], omega, atol=1e-5)
+    np.testing.assert_allclose(fs.ang_acc.reshape(3, len(t), 3)[1], (ang_vel[2] - ang_vel[0]) / (2 * h), atol=1e-4)
+    # Thrust direction and magnitude reproduce the acceleration: R e_z c - g = p''.
+    rot_z = 2 * np.stack([w[:, 1] * w[:, 3] + w[:, 0] * w[:, 2], w[:, 2] * w[:, 3] - w[:, 0] * w[:, 1],
+                          0.5 - w[:, 1] ** 2 - w[:, 2] ** 2], -1)
+    c = fs.thrust.reshape(3, len(t), 4)[1].sum(1) / float(params.mass)
+    np.testing.assert_allclose(rot_z * c[:, None] - [0, 0, 9.81], der[2][len(t):2 * len(t)], atol=1e-6)
+
+
+def test_rot_to_quat_roundtrip():
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(50, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q *= np.sign(q[:, :1])
+    w, x, y, z = q.T
+    rot = np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+                    np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+                    np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], 1)
+    np.testing.assert_allclose(rot_to_quat(rot), q, atol=1e-12)
+    assert np.asarray(allocation_matrix(paper_quad())).shape == (4, 4)
