@@ -79,7 +79,7 @@ def update_minibatch(carry, batch: Batch, apply_fn: Callable, tx: optax.Gradient
     net_params, opt_state = carry
     grads, stats = jax.grad(ppo_loss, has_aux=True)(net_params, apply_fn, batch, cfg)
     updates, opt_state = tx.update(grads, opt_state, net_params)
-    stats["loss/grad_norm"] = optax.global_norm(grads)
+    stats["loss/grad_norm"] = optax.tree.norm(grads)
     return (optax.apply_updates(net_params, updates), opt_state), stats
 
 
