@@ -61,14 +61,14 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``droneracing`` command."""
     args = build_parser().parse_args(argv)
     try:
-        args.func(args)
+        code = args.func(args)
     except (TrackError, ValueError, FileNotFoundError) as err:
         print(f"droneracing {args.command}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"droneracing {args.command}: interrupted", file=sys.stderr)
         return 130
-    return 0
+    return int(code or 0)
 
 
 if __name__ == "__main__":

@@ -41,10 +41,15 @@ class EnvConfig:
     """Half-width (m) of the box around a segment centre where distributed starts are drawn."""
     init_yaw_noise: float = 0.5
     """Half-width (rad) of the heading noise around the direction to the next gate."""
+    init_behind: float = 1.0
+    """Distributed starts closer than this (m) to the next gate's plane, or past it, are moved
+    back along its normal, so that no start sits on a gate plane (e.g. between stacked gates)."""
     frame_width: float = 0.3
     """Width (m) of the gate frame around the opening; crossing a gate plane there is a crash."""
     bounds_margin: float = 5.0
     """Margin (m) around the track's bounding box; leaving it is a crash, and so is z < 0."""
+    miss_is_crash: bool = True
+    """Crossing the next gate's plane outside its opening (flying past it) is a crash."""
 
     @property
     def obs_size(self) -> int:
@@ -160,6 +165,8 @@ def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams) -> tuple[Qu
     gate = jax.random.randint(k_gate, (), 0, t.num_gates)
     centre = 0.5 * (previous_centre(t, gate) + t.pos[gate])
     pos = centre + jax.random.uniform(k_pos, (3,), minval=-cfg.init_pos_noise, maxval=cfg.init_pos_noise)
+    ahead = jnp.dot(pos - t.pos[gate], t.normal[gate]) + cfg.init_behind
+    pos = pos - jnp.maximum(ahead, 0.0) * t.normal[gate]
     pos = pos.at[2].set(jnp.maximum(pos[2], 0.5))
     d = t.pos[gate] - pos
     yaw = jnp.arctan2(d[1], d[0]) + jax.random.uniform(k_yaw, (), minval=-cfg.init_yaw_noise, maxval=cfg.init_yaw_noise)
@@ -202,7 +209,7 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
         track, gate = params.track, state.next_gate
         quad = sim_step(params.quad, state.quad, action_to_thrust(params.quad, action))
         p0, p1 = state.quad.pos, quad.pos
-        event = gate_events(track, gate, p0, p1, cfg.frame_width)
+        event = gate_events(track, gate, p0, p1, cfg.frame_width, cfg.miss_is_crash)
         crashed = event.crashed | _out_of_bounds(track, p1, cfg.bounds_margin)
         passed = event.passed & ~crashed
         centre, normal, size = track.pos[gate], track.normal[gate], track.size[gate]

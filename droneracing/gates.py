@@ -30,13 +30,16 @@ def _plane_crossings(track: Track, p0: Array, p1: Array):
     return x0, x1, frac, local[:, 1:]
 
 
-def gate_events(track: Track, target: Array, p0: Array, p1: Array, frame_width: float) -> GateEvent:
+def gate_events(track: Track, target: Array, p0: Array, p1: Array, frame_width: float,
+                miss_is_crash: bool = True) -> GateEvent:
     """Check the segment p0 -> p1 against all gates; ``target`` is the index of the next gate.
 
     Passing requires crossing the target's plane forwards (from x < 0 to x >= 0 in its frame)
     inside the square opening. Crossing any gate's plane, either way, inside the band of width
     ``frame_width`` around its opening is a collision with the frame; so is crossing the target's
-    opening backwards. Openings of other gates may be flown through freely.
+    opening backwards. Openings of other gates may be flown through freely. With
+    ``miss_is_crash``, crossing the target's plane forwards anywhere outside its opening (flying
+    past the gate) ends the run too, so progress cannot be earned beyond a missed gate.
     """
     x0, x1, frac, yz = _plane_crossings(track, p0, p1)
     forward = (x0 < 0.0) & (x1 >= 0.0)
@@ -48,4 +51,6 @@ def gate_events(track: Track, target: Array, p0: Array, p1: Array, frame_width: 
     is_target = jnp.arange(track.num_gates) == target
     passed = jnp.any(is_target & forward & in_opening)
     crashed = jnp.any((forward | backward) & in_frame) | jnp.any(is_target & backward & in_opening)
+    if miss_is_crash:
+        crashed = crashed | jnp.any(is_target & forward & ~in_opening)
     return GateEvent(passed=passed, crashed=crashed, frac=frac[target], offset=yz[target])

@@ -113,6 +113,10 @@ def test_distributed_init_covers_every_segment_at_hover():
     assert set(np.asarray(states.next_gate).tolist()) == set(range(7))
     np.testing.assert_allclose(states.quad.vel, 0.0)
     assert float(jnp.min(states.quad.pos[:, 2])) >= 0.5
+    # every start is at least init_behind (1 m) behind the plane of the gate it must pass next
+    t = SPLIT_S.track
+    behind = jnp.einsum("ni,ni->n", states.quad.pos - t.pos[states.next_gate], t.normal[states.next_gate])
+    assert float(behind.max()) <= -1.0 + 1e-5
 
 
 def test_pool_states_are_used_with_their_probability():

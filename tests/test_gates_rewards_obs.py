@@ -18,8 +18,8 @@ TRACK = make_track([[0.0, 0.0, 2.0], [10.0, 0.0, 2.0]], yaw=[0.0, math.pi / 2], 
 FRAME = 0.3
 
 
-def events(p0, p1, target=0):
-    return gate_events(TRACK, jnp.int32(target), jnp.array(p0), jnp.array(p1), FRAME)
+def events(p0, p1, target=0, miss_is_crash=False):
+    return gate_events(TRACK, jnp.int32(target), jnp.array(p0), jnp.array(p1), FRAME, miss_is_crash)
 
 
 def test_through_the_opening_passes():
@@ -39,6 +39,15 @@ def test_interpolated_crossing_point():
 def test_beside_the_gate_is_neither_pass_nor_crash():
     e = events([-0.5, 3.0, 2.0], [0.5, 3.0, 2.0])  # 3 m left: outside opening + frame (0.8 + 0.3)
     assert not bool(e.passed) and not bool(e.crashed)
+
+
+def test_flying_past_the_target_is_a_crash_when_asked():
+    e = events([-0.5, 3.0, 2.0], [0.5, 3.0, 2.0], miss_is_crash=True)
+    assert not bool(e.passed) and bool(e.crashed)
+    e = events([-0.5, 0.3, 2.0], [0.5, 0.3, 2.0], miss_is_crash=True)  # through the opening: fine
+    assert bool(e.passed) and not bool(e.crashed)
+    e = events([10.0, -0.5, 5.0], [10.0, 0.5, 5.0], target=0, miss_is_crash=True)  # past a non-target gate
+    assert not bool(e.crashed)
 
 
 def test_grazing_the_frame_crashes():

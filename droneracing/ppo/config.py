@@ -11,13 +11,14 @@ class PPOConfig:
 
     track: str = "split_s"
     """Built-in track name or path to a track YAML file."""
-    num_envs: int = 1024
-    """Parallel environments (vmapped); measured fastest per update on a 2-core CPU."""
-    num_steps: int = 32
+    num_envs: int = 512
+    """Parallel environments (vmapped). 512 envs x 64 steps with 5 epochs of 8 minibatches learned
+    fastest per wall-clock second of the settings tried on a 2-core CPU."""
+    num_steps: int = 64
     """Control steps per environment in one rollout (batch = num_envs * num_steps)."""
-    num_epochs: int = 2
+    num_epochs: int = 5
     """Passes over each batch."""
-    num_minibatches: int = 16
+    num_minibatches: int = 8
     """Minibatches per epoch."""
     gamma: float = 0.99
     """Discount factor (horizon ~100 control steps = 2 s)."""
@@ -29,15 +30,15 @@ class PPOConfig:
     """Weight of the value loss."""
     ent_coef: float = 0.0
     """Weight of the entropy bonus."""
-    lr: float = 5e-4
+    lr: float = 3e-4
     """Adam learning rate (linearly annealed to 10% over total_steps when anneal_lr)."""
     anneal_lr: bool = True
     """Linearly anneal the learning rate over total_steps."""
     max_grad_norm: float = 0.5
     """Global gradient-norm clip."""
-    hidden: tuple[int, ...] = (64, 64)
+    hidden: tuple[int, ...] = (128, 128)
     """Hidden layer widths of both actor and critic MLPs."""
-    init_log_std: float = -1.6
+    init_log_std: float = -1.0
     """Initial log standard deviation of the Gaussian policy (actions in [-1, 1])."""
     reward_scale: float = 1.0
     """Multiplier on the reward before GAE."""
@@ -58,7 +59,7 @@ class PPOConfig:
     """Weight a of the safety reward."""
     d_max: float = 2.5
     """Safety-reward threshold d_max (m)."""
-    crash: float = 0.5
+    crash: float = 1.0
     """Weight of the terminal crash reward."""
     pool_prob: float = 0.5
     """Probability that a reset draws from the pool of states of earlier rollouts, once enabled."""
