@@ -1,5 +1,8 @@
 """Planner computation time vs number of gates on seeded random closed tracks (paper's Fig.).
 
+Tracks: ``droneracing.generate.random_circuit(PRNGKey(seed + gates), gates)``, the generator the
+RL side uses, so both methods can be timed on the same courses.
+
 Usage: .venv/bin/python benchmarks/bench_planner_scaling.py [--gates 5 7 11 ...] [--seed 0]
 Writes benchmarks/results/planner_scaling.json and .png.
 """
@@ -7,17 +10,18 @@ Writes benchmarks/results/planner_scaling.json and .png.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
 
 from droneracing.dynamics import paper_quad
-from droneracing.planning.io import atomic_write_bytes, save_figure, versions
+from droneracing.generate import random_circuit
+from droneracing.io import versions, write_json
 from droneracing.planning.minsnap import plan_min_snap
-from droneracing.planning.random_track import random_track
+from droneracing.plotting import save_figure
 from droneracing.planning.timeopt import plan_time_optimal
 from droneracing.track import track_length
 
@@ -31,7 +35,7 @@ def run(gates: list[int], seed: int, twr: float) -> list[dict]:
     params = paper_quad(twr)
     rows = []
     for g in gates:
-        track = random_track(g, seed=seed + g)
+        track = random_circuit(jax.random.PRNGKey(seed + g), g)
         load = os.getloadavg()[0]
         to = plan_time_optimal(track, params)
         ms = plan_min_snap(track, params)
@@ -62,7 +66,6 @@ def plot(rows: list[dict], path: Path) -> None:
     ax.axhline(2.4, color="gray", ls=":", label="RL training (paper, up to 2.4 h)")
     ax.set_xlabel("number of gates"); ax.set_ylabel("computation time (h)"); ax.legend(); ax.grid(alpha=0.3)
     save_figure(fig, path)
-    plt.close(fig)
 
 
 def main() -> None:
@@ -76,7 +79,7 @@ def main() -> None:
     rows = run(args.gates, args.seed, args.twr)
     out = {"rows": rows, "seed": args.seed, "twr": args.twr, "cpus": os.cpu_count(), "versions": versions(),
            "wall_s": time.perf_counter() - t0}
-    atomic_write_bytes(RESULTS / "planner_scaling.json", (json.dumps(out, indent=2) + "\n").encode())
+    write_json(RESULTS / "planner_scaling.json", out)
     plot(rows, RESULTS / "planner_scaling.png")
 
 

@@ -1,53 +1,91 @@
-"""Both planners on the three built-in tracks, with the time-optimal node-doubling check.
+"""Both planners on the three built-in tracks: planned laps, node doubling, and closed-loop tracking.
 
-Usage: .venv/bin/python benchmarks/bench_planners_builtin.py
+Each plan is flown with the SE(3) tracker through ``droneracing.evaluate`` (from the start at
+rest, 4 timed laps), once as planned (at the rotor limits) and once re-planned with 15% of the
+rotor thrust kept for feedback (``droneracing plan``'s default ``--track-margin 0.15``).
+
+Usage: .venv/bin/python benchmarks/bench_planners_builtin.py [--tracks ...] [--margin 0.15]
 Writes benchmarks/results/planners_builtin.json.
 """
 
 from __future__ import annotations
 
-import json
+import argparse
 import os
 from pathlib import Path
 
 from droneracing.dynamics import paper_quad
+from droneracing.env import EnvConfig
+from droneracing.evaluate import summarize
+from droneracing.io import versions, write_json
 from droneracing.planning.commands import PAPER_TABLE
-from droneracing.planning.io import atomic_write_bytes, versions
 from droneracing.planning.minsnap import plan_min_snap
 from droneracing.planning.timeopt import TimeOptConfig, plan_time_optimal
+from droneracing.planning.tracking import fly, reduce_thrust
 from droneracing.planning.trajectory import attach_resim
 from droneracing.track import get_track
 
 RESULTS = Path(__file__).parent / "results"
+LAPS = 4
+ENV = EnvConfig(bounds_margin=10.0)  # as `droneracing plan`: planned paths swing wider than PPO's 2 m
+
+
+def tracked(plan, track, params, ref_params, prefix: str) -> dict:
+    """Closed-loop figures of flying ``plan`` (made for ``ref_params``) on ``params``."""
+    try:
+        s = summarize(fly(plan, track, params, LAPS, ENV, reference_params=ref_params), LAPS)
+    except ValueError as err:  # no lead-in found
+        return {f"{prefix}_error": str(err)}
+    return {f"{prefix}_lap_s": s["lap_time_s"], f"{prefix}_laps_s": s["lap_times_s"], f"{prefix}_crashed": s["crashed"],
+            f"{prefix}_gates_passed": s["gates_passed"], f"{prefix}_max_gate_error_m": s["max_gate_error_m"],
+            f"{prefix}_safety_margin_min_m": (s["safety_margin_m"] or {}).get("min")}
+
+
+def bench_track(name: str, margin: float) -> dict:
+    """One row: both planners, the doubled time-optimal plan, tracking at 0 and ``margin``."""
+    track, meta = get_track(name)
+    params = paper_quad(float(meta["thrust_to_weight"]))
+    weak = reduce_thrust(params, margin)
+    row = {"track": name, "thrust_to_weight": meta["thrust_to_weight"], "load_1min": os.getloadavg()[0],
+           "track_margin": margin}
+    to = plan_time_optimal(track, params)
+    attach_resim(params, track, to)
+    fine = plan_time_optimal(track, params, TimeOptConfig(nodes_per_m=2 / 0.3))
+    to_weak = plan_time_optimal(track, weak)
+    row.update({"timeopt_lap_s": to.lap_time, "timeopt_compute_s": to.compute_time_s, "timeopt_status": to.solver_status,
+                "timeopt_iters": to.iterations, "timeopt_nodes": int(to.extras["nodes"].sum()),
+                "timeopt_resim_max_gate_error_m": to.max_gate_error,
+                "timeopt_planned_max_gate_error_m": float(to.gate_error.max()),
+                "doubled_lap_s": fine.lap_time, "doubled_compute_s": fine.compute_time_s,
+                "doubling_change_pct": 100 * (to.lap_time - fine.lap_time) / fine.lap_time,
+                "timeopt_margin_lap_s": to_weak.lap_time, "timeopt_margin_compute_s": to_weak.compute_time_s})
+    row.update(tracked(to, track, params, params, "timeopt_tracked_nomargin"))
+    row.update(tracked(to_weak, track, params, weak, "timeopt_tracked"))
+    ms = plan_min_snap(track, params)
+    attach_resim(params, track, ms)
+    ms_weak = plan_min_snap(track, weak, warm=ms)
+    row.update({"minsnap_lap_s": ms.lap_time, "minsnap_compute_s": ms.compute_time_s,
+                "minsnap_resim_max_gate_error_m": ms.max_gate_error, "ratio_minsnap": ms.lap_time / to.lap_time,
+                "minsnap_margin_lap_s": ms_weak.lap_time})
+    row.update(tracked(ms, track, params, params, "minsnap_tracked_nomargin"))
+    row.update(tracked(ms_weak, track, params, weak, "minsnap_tracked"))
+    row.update({"paper_timeopt_s": PAPER_TABLE["time-optimal"][name], "paper_minsnap_s": PAPER_TABLE["min-snap"][name],
+                "paper_ratio_minsnap": PAPER_TABLE["min-snap"][name] / PAPER_TABLE["time-optimal"][name]})
+    return row
 
 
 def main() -> None:
-    """Plan every built-in track with both methods and write the table."""
+    """Plan and fly every built-in track with both methods and write the table."""
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--tracks", nargs="+", default=["alphapilot", "split_s", "airsim"])
+    ap.add_argument("--margin", type=float, default=0.15)
+    args = ap.parse_args()
     rows = []
-    for name in ("alphapilot", "split_s", "airsim"):
-        track, meta = get_track(name)
-        params = paper_quad(float(meta["thrust_to_weight"]))
-        load = os.getloadavg()[0]
-        to = plan_time_optimal(track, params)
-        attach_resim(params, track, to)
-        fine = plan_time_optimal(track, params, TimeOptConfig(nodes_per_m=2 / 0.3))
-        ms = plan_min_snap(track, params)
-        attach_resim(params, track, ms)
-        row = {"track": name, "thrust_to_weight": meta["thrust_to_weight"], "load_1min": load,
-               "timeopt_lap_s": to.lap_time, "timeopt_compute_s": to.compute_time_s, "timeopt_status": to.solver_status,
-               "timeopt_iters": to.iterations, "timeopt_nodes": int(to.extras["nodes"].sum()),
-               "timeopt_resim_max_gate_error_m": to.max_gate_error,
-               "timeopt_planned_max_gate_error_m": float(to.gate_error.max()),
-               "doubled_lap_s": fine.lap_time, "doubled_compute_s": fine.compute_time_s,
-               "doubling_change_pct": 100 * (to.lap_time - fine.lap_time) / fine.lap_time,
-               "minsnap_lap_s": ms.lap_time, "minsnap_compute_s": ms.compute_time_s,
-               "minsnap_resim_max_gate_error_m": ms.max_gate_error, "ratio_minsnap": ms.lap_time / to.lap_time,
-               "paper_timeopt_s": PAPER_TABLE["time-optimal"][name], "paper_minsnap_s": PAPER_TABLE["min-snap"][name],
-               "paper_ratio_minsnap": PAPER_TABLE["min-snap"][name] / PAPER_TABLE["time-optimal"][name]}
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-    out = {"rows": rows, "cpus": os.cpu_count(), "versions": versions()}
-    atomic_write_bytes(RESULTS / "planners_builtin.json", (json.dumps(out, indent=2) + "\n").encode())
+    for name in args.tracks:
+        rows.append(bench_track(name, args.margin))
+        print({k: v for k, v in rows[-1].items() if not k.endswith("laps_s")}, flush=True)
+    write_json(RESULTS / "planners_builtin.json", {"rows": rows, "laps": LAPS, "env": {"bounds_margin": ENV.bounds_margin},
+                                                   "cpus": os.cpu_count(), "versions": versions()})
 
 
 if __name__ == "__main__":

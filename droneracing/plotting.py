@@ -53,7 +53,7 @@ def plot_track(track: Track, out: str | Path, title: str = "") -> None:
     ax3d.plot(p[:, 0], p[:, 1], p[:, 2], "--", color="tab:blue", lw=0.8)
     ax2d.plot(p[:, 0], p[:, 1], "--", color="tab:blue", lw=0.8, label="gate to gate")
     ax2d.legend(loc="best", fontsize=8)
-    _save(fig, out)
+    save_figure(fig, out)
 
 
 def plot_trajectory(track: Track, pos: np.ndarray, vel: np.ndarray, out: str | Path, title: str = "") -> None:
@@ -65,7 +65,7 @@ def plot_trajectory(track: Track, pos: np.ndarray, vel: np.ndarray, out: str | P
     ax3d.scatter(pos[:, 0], pos[:, 1], pos[:, 2], c=speed, cmap="viridis", norm=norm, s=2)
     sc = ax2d.scatter(pos[:, 0], pos[:, 1], c=speed, cmap="viridis", norm=norm, s=3)
     fig.colorbar(sc, ax=ax2d, label="speed (m/s)")
-    _save(fig, out)
+    save_figure(fig, out)
 
 
 def _equal_3d(fig) -> None:
@@ -76,7 +76,8 @@ def _equal_3d(fig) -> None:
             ax.set_box_aspect(tuple(np.maximum(lims[:, 1] - lims[:, 0], 1e-3)))
 
 
-def _save(fig, out: str | Path) -> None:
+def save_figure(fig, out: str | Path) -> None:
+    """Write a figure atomically (format from the suffix of ``out``) and close it."""
     from droneracing.io import atomic_write_bytes
     import io
     _equal_3d(fig)
@@ -85,3 +86,6 @@ def _save(fig, out: str | Path) -> None:
     fig.savefig(buf, format=Path(out).suffix.lstrip(".") or "png", dpi=110)
     plt.close(fig)
     atomic_write_bytes(out, buf.getvalue())
+
+
+_save = save_figure  # older name, still imported by droneracing.ppo.report

@@ -1,12 +1,13 @@
-"""plan / compare subcommands end to end on a tiny track file."""
+"""plan / compare subcommands end to end on a tiny track file, and compare on an RL run."""
 
 import argparse
 import json
 
+import numpy as np
 import pytest
 
+from droneracing.io import TRAJECTORY_COLUMNS, read_trajectory_csv, write_json, write_trajectory_csv
 from droneracing.planning.commands import add_compare_parser, add_plan_parser
-from droneracing.planning.io import CSV_COLUMNS, read_trajectory_csv
 from droneracing.track import make_track, track_to_yaml
 
 
@@ -18,30 +19,62 @@ def _parser():
     return ap
 
 
-def test_plan_and_compare(tmp_path):
-    track = make_track([[0.0, 0, 2], [6, 2, 3], [8, 9, 2], [1, 10, 4]], yaw=[0.3, 1.2, 2.5, -2.6])
+def _run(*argv):
+    args = _parser().parse_args(list(argv))
+    return args.func(args)
+
+
+def _fake_ppo_run(path, lap, crashed):
+    """A run directory as droneracing.ppo writes it (summary fields of droneracing.evaluate.summarize)."""
+    write_json(path / "summary.json", {"track": "tiny.yaml", "method": "ppo", "lap_time_s": lap,
+                                       "lap_times_s": [] if lap is None else [lap], "laps_requested": 4,
+                                       "laps_completed": 0 if lap is None else 4, "crashed": crashed,
+                                       "gates_passed": 3, "safety_margin_m": None, "seed": 0})
+    write_trajectory_csv(path / "trajectory.csv", np.arange(3) * 0.02, np.tile(np.r_[np.zeros(3), 1, np.zeros(9)], (3, 1)),
+                         np.zeros((3, 4)))
+
+
+def test_plan_flies_closed_loop_and_compare_reads_plans_and_ppo(tmp_path):
+    track = make_track([[0.0, 0, 2], [6, 2, 3], [8, 9, 2], [1, 10, 4]], yaw=[0.3, 1.2, 2.5, -2.6],
+                       start_pos=[-3.0, -1.0, 2.0])
     path = tmp_path / "tiny.yaml"
     path.write_text(track_to_yaml(track, "tiny", thrust_to_weight=3.3))
     for method in ("time-optimal", "min-snap"):
-        args = _parser().parse_args(["plan", "--method", method, "--track", str(path), "--out", str(tmp_path / method)])
-        args.func(args)
+        _run("plan", "--method", method, "--track", str(path), "--out", str(tmp_path / method), "--laps", "2")
     s = json.loads((tmp_path / "time-optimal" / "summary.json").read_text())
-    for key in ("track", "method", "lap_time_s", "lap_times_s", "crashed", "gates_passed", "safety_margin_m",
-                "compute_time_s", "solver_status", "iterations", "max_gate_error_m", "config", "versions", "seed"):
-        assert key in s
-    assert list(read_trajectory_csv(tmp_path / "min-snap" / "trajectory.csv")) == CSV_COLUMNS
-    args = _parser().parse_args(["compare", str(tmp_path / "time-optimal"), str(tmp_path / "min-snap"),
-                                 "--out", str(tmp_path / "cmp")])
-    table = args.func(args)
-    assert table["tiny"]["time-optimal"]["ratio"] == 1.0
-    assert table["tiny"]["min-snap"]["ratio"] > 1.0
+    for key in ("track", "method", "lap_time_s", "planned_lap_time_s", "tracked_lap_time_s", "tracked_lap_times_s",
+                "tracked_crashed", "tracked_gates_passed", "tracked_safety_margin_m", "max_gate_error_m",
+                "compute_time_s", "solver_status", "config", "versions", "seed"):
+        assert key in s, key
+    assert s["lap_time_s"] == s["planned_lap_time_s"]
+    # 15% thrust kept for feedback: a slower reference, flown without a crash, laps as planned.
+    assert s["tracked_reference_lap_time_s"] > s["planned_lap_time_s"]
+    assert not s["tracked_crashed"] and len(s["tracked_lap_times_s"]) == 2
+    assert s["tracked_gates_passed"] == 2 * 4 + 1  # lead-in to gate 1, then two laps
+    np.testing.assert_allclose(s["tracked_lap_times_s"], s["tracked_reference_lap_time_s"], rtol=0.02)
+    assert s["max_gate_error_m"] <= 0.3 + 0.02  # 'disc' gates: crossing on the plane within tol (plus drift)
+    tracked = read_trajectory_csv(tmp_path / "time-optimal" / "tracked_trajectory.csv")
+    assert list(tracked) == TRAJECTORY_COLUMNS
+    np.testing.assert_allclose([tracked["px"][0], tracked["py"][0], tracked["vx"][0]], [-3.0, -1.0, 0.0], atol=1e-5)
+
+    (tmp_path / "ppo_a").mkdir(), (tmp_path / "ppo_b").mkdir()
+    _fake_ppo_run(tmp_path / "ppo_a", None, True)
+    _fake_ppo_run(tmp_path / "ppo_b", 1.25 * s["lap_time_s"], False)
+    table = _run("compare", *(str(tmp_path / d) for d in ("time-optimal", "min-snap", "ppo_a", "ppo_b")),
+                 "--out", str(tmp_path / "cmp"))
+    cells = table["tiny"]  # the RL run's "tiny.yaml" and the plans' "tiny" are one track
+    assert cells["time-optimal"]["ratio"] == 1.0 and cells["min-snap"]["ratio"] > 1.0
+    assert cells["time-optimal (tracked)"]["lap_time_s"] == pytest.approx(s["tracked_lap_time_s"])
+    assert cells["ppo"]["ratio"] == pytest.approx(1.25)  # the crashed run does not hide the good one
+    md = (tmp_path / "cmp" / "comparison.md").read_text()
+    assert "(1.250)" in md and "time-optimal (tracked)" in md
     assert (tmp_path / "cmp" / "comparison.png").exists()
+    only_crash = _run("compare", str(tmp_path / "ppo_a"))
+    assert only_crash["tiny"]["ppo"] == {**only_crash["tiny"]["ppo"], "lap_time_s": None, "crashed": True}
 
 
 def test_bad_inputs_exit_with_message(tmp_path):
     with pytest.raises(SystemExit, match="unknown track"):
-        args = _parser().parse_args(["plan", "--method", "min-snap", "--track", "nowhere", "--out", str(tmp_path)])
-        args.func(args)
-    with pytest.raises(SystemExit, match="does not exist"):
-        args = _parser().parse_args(["compare", str(tmp_path / "missing")])
-        args.func(args)
+        _run("plan", "--method", "min-snap", "--track", "nowhere", "--out", str(tmp_path))
+    with pytest.raises(ValueError, match="no summary.json"):
+        _run("compare", str(tmp_path / "missing"))

@@ -83,3 +83,14 @@ def test_rot_to_quat_roundtrip():
                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], 1)
     np.testing.assert_allclose(rot_to_quat(rot), q, atol=1e-12)
     assert np.asarray(allocation_matrix(paper_quad())).shape == (4, 4)
+
+
+def test_lift_dips_keeps_the_spline_above_ground():
+    # Low gates (0.8 m) between high ones: the closed spline undershoots to z = -1.07 m.
+    pts = np.array([[0.0, 0, 0.8], [6, 0, 5], [12, 0, 0.8], [12, 8, 5], [0, 8, 0.8]])
+    d, grid = np.ones(5), np.linspace(0, 5, 2000)
+    assert ms.evaluate(ms.solve_coefficients(pts, d, True), d, grid, 0)[0][:, 2].min() < 0.0
+    p2, is_gate, d2 = ms.lift_dips(pts, np.ones(5, bool), d, True, z_min=0.5)
+    assert len(p2) == 6 and is_gate.sum() == 5 and not is_gate[-1] and abs(d2.sum() - 5.0) < 1e-12
+    np.testing.assert_allclose(p2[is_gate], pts)  # the gates stay knots, in order
+    assert ms.evaluate(ms.solve_coefficients(p2, d2, True), d2, grid, 0)[0][:, 2].min() >= 0.5

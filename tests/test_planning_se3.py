@@ -9,7 +9,6 @@ import numpy as np
 from droneracing.control.se3 import make_tracking_policy, reference_from_plan, sample
 from droneracing.dynamics import QuadState, SimConfig, make_step, paper_quad
 from droneracing.planning.minsnap import MinSnapConfig, plan_min_snap
-from droneracing.track import make_track
 
 
 class FakeEnvState(NamedTuple):
@@ -17,10 +16,9 @@ class FakeEnvState(NamedTuple):
     time: jax.Array
 
 
-def test_se3_tracks_min_snap_lap():
+def test_se3_tracks_min_snap_lap(five_gates):
     params = paper_quad(3.3)
-    track = make_track([[0.0, 0, 2], [6, 2, 3], [8, 9, 2], [1, 10, 4], [-4, 5, 2.5]],
-                       yaw=[0.3, 1.2, 2.5, -2.6, -1.2], size=1.6)
+    track = five_gates
     plan = plan_min_snap(track, params, MinSnapConfig(opt_iters=10, refine_iters=0))
     ref = reference_from_plan(plan, params)
     policy = jax.jit(make_tracking_policy(ref, params))
@@ -40,3 +38,38 @@ def test_se3_tracks_min_snap_lap():
     ref_pos = jax.vmap(lambda tt: sample(ref, tt).pos)(t)
     err = np.linalg.norm(np.asarray(pos - ref_pos), axis=1)
     assert err[-n // 2:].max() < 0.1, err.max()  # initial 14 cm offset decays, then stays small
+
+
+def test_allocation_gives_up_yaw_before_thrust():
+    from droneracing.control.se3 import allocate
+    from droneracing.dynamics import allocation_matrix
+    params = paper_quad(3.3)
+    a = np.asarray(allocation_matrix(params))
+    hover = float(params.mass) * 9.81
+    small = np.asarray(allocate(params, jnp.float32(hover), jnp.array([0.01, -0.02, 0.005])))
+    np.testing.assert_allclose(a @ small, [hover, 0.01, -0.02, 0.005], rtol=1e-4, atol=1e-6)  # exact when it fits
+    # A yaw torque of 1 N m needs 25 N per rotor pair (kappa = 0.01 m): far beyond f_max = 5.9 N.
+    big = np.asarray(allocate(params, jnp.float32(hover), jnp.array([0.01, -0.02, 1.0])))
+    assert big.min() >= -1e-5 and big.max() <= float(params.thrust_max) + 1e-5
+    np.testing.assert_allclose((a @ big)[:3], [hover, 0.01, -0.02], rtol=1e-4, atol=1e-6)  # thrust, roll, pitch kept
+    assert 0.0 < (a @ big)[3] < 1.0
+
+
+def test_lead_in_starts_at_rest_and_reference_repeats_the_lap(five_gates):
+    from droneracing.planning.tracking import lead_in
+    params = paper_quad(3.3)
+    track = five_gates
+    plan = plan_min_snap(track, params, MinSnapConfig(opt_iters=10, refine_iters=0))
+    flight = lead_in(plan, track, params)
+    k = len(flight.times) - len(plan.times)
+    np.testing.assert_allclose(flight.states[0, :3], [-3.0, -2.0, 2.0], atol=1e-6)
+    np.testing.assert_allclose(flight.states[0, 7:], 0.0, atol=1e-6)  # at rest
+    np.testing.assert_allclose(flight.states[k], plan.states[0], atol=1e-6)  # joins the lap at gate 1
+    assert flight.times[k] == flight.loop_start > 0 and np.all(np.diff(flight.times) > 0)
+    assert flight.thrusts.max() <= float(params.thrust_max) + 1e-6
+    ref = reference_from_plan(flight, params)
+    t = jnp.array([0.3, 1.1]) * plan.lap_time
+    after = jax.vmap(lambda tt: sample(ref, flight.loop_start + tt).pos)(t)
+    later = jax.vmap(lambda tt: sample(ref, flight.loop_start + 2 * plan.lap_time + tt).pos)(t)
+    np.testing.assert_allclose(np.asarray(after), np.asarray(later), atol=1e-3)
+    np.testing.assert_allclose(np.asarray(sample(ref, jnp.float32(0.0)).pos), [-3.0, -2.0, 2.0], atol=1e-5)

@@ -49,10 +49,9 @@ def test_straight_line_time_near_bang_bang_bound():
     assert np.max(plan.extras["node_gate_error"]) <= 0.3 + 1e-4
 
 
-def test_small_closed_lap_faster_than_min_snap_and_resim_close():
+def test_small_closed_lap_faster_than_min_snap_and_resim_close(five_gates):
     params = paper_quad(3.3)
-    track = make_track([[0.0, 0, 2], [6, 2, 3], [8, 9, 2], [1, 10, 4], [-4, 5, 2.5]],
-                       yaw=[0.3, 1.2, 2.5, -2.6, -1.2], size=1.6)
+    track = five_gates
     to = plan_time_optimal(track, params)
     ms = plan_min_snap(track, params, MinSnapConfig(opt_iters=10, refine_iters=0))
     assert to.extras["success"]
@@ -64,20 +63,32 @@ def test_small_closed_lap_faster_than_min_snap_and_resim_close():
     assert np.max(to.resim_gate_error) < 0.3 + 0.15  # tolerance plus open-loop drift
 
 
-def test_node_doubling_changes_lap_little():
+def test_node_doubling_changes_lap_little(five_gates):
     params = paper_quad(3.3)
-    track = make_track([[0.0, 0, 2], [6, 2, 3], [8, 9, 2], [1, 10, 4], [-4, 5, 2.5]],
-                       yaw=[0.3, 1.2, 2.5, -2.6, -1.2], size=1.6)
+    track = five_gates
     a = plan_time_optimal(track, params).lap_time
     b = plan_time_optimal(track, params, TimeOptConfig(nodes_per_m=2 / 0.3)).lap_time
     assert abs(a - b) / b < 0.01
 
 
-def test_opening_mode_crosses_inside_with_margin():
+def test_opening_mode_crosses_inside_with_margin(five_gates):
     params = paper_quad(3.3)
-    track = make_track([[0.0, 0, 2], [6, 2, 3], [8, 9, 2], [1, 10, 4], [-4, 5, 2.5]],
-                       yaw=[0.3, 1.2, 2.5, -2.6, -1.2], size=1.6)
+    track = five_gates
     plan = plan_time_optimal(track, params, TimeOptConfig(gate_mode="opening", margin=0.4))
     local = np.einsum("gji,gj->gi", np.asarray(track.rot), plan.states[plan.gate_index, :3] - np.asarray(track.pos))
     np.testing.assert_allclose(local[:, 0], 0.0, atol=1e-5)
     assert np.all(np.abs(local[:, 1:]) <= 0.4 + 1e-5)
+
+
+def test_disc_mode_crosses_the_gate_plane_within_tol(five_gates):
+    params = paper_quad(3.3)
+    track = five_gates
+    sphere = plan_time_optimal(track, params, TimeOptConfig(gate_mode="tolerance"))
+    disc = plan_time_optimal(track, params, TimeOptConfig(gate_mode="disc"))
+    local = np.einsum("gji,gj->gi", np.asarray(track.rot), disc.states[disc.gate_index, :3] - np.asarray(track.pos))
+    np.testing.assert_allclose(local[:, 0], 0.0, atol=1e-5)  # the node is on the plane ...
+    assert np.max(disc.gate_error) <= 0.3 + 1e-4  # ... so the crossing is within tol
+    assert disc.lap_time >= sphere.lap_time - 1e-6  # a tighter constraint never helps
+    normal_speed = np.einsum("gi,gi->g", np.asarray(track.normal), disc.states[disc.gate_index, 7:10])
+    speed = np.linalg.norm(disc.states[disc.gate_index, 7:10], axis=1)
+    assert np.all(normal_speed >= 0.5 * speed - 1e-4)  # through the gate within 60 deg of its normal, not along it

@@ -2,7 +2,7 @@
 
 Feedback on position, velocity, attitude and body rates, with the reference's acceleration,
 body rates and angular acceleration fed forward; the wrench is mapped to rotor thrusts by the
-inverse allocation matrix and then to actions a = 2 (f - f_min) / (f_max - f_min) - 1.
+inverse allocation matrix and then to the environment's actions in [-1, 1].
 """
 
 from __future__ import annotations
@@ -10,19 +10,26 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Callable, NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
 from droneracing.dynamics import QuadParams, allocation_matrix
+from droneracing.env import thrust_to_action
 from droneracing.math import normalize, quat_to_rot
 
 
 class Reference(NamedTuple):
-    """A reference sampled on a uniform time grid (leading axis T); wraps in time if periodic."""
+    """A reference sampled on a uniform time grid (leading axis T).
+
+    If ``period`` > 0 the part from ``loop_start`` to the end repeats (a closed lap after a lead-in
+    from rest); otherwise the reference is clamped at its ends.
+    """
 
     dt: Array  # () s, grid spacing
-    period: Array  # () s, lap time if periodic, else 0 (then clamped at the ends)
+    period: Array  # () s, lap time if periodic, else 0
+    loop_start: Array  # () s, where the periodic part begins (0 without a lead-in)
     pos: Array  # (T, 3) world, m
     vel: Array  # (T, 3) world, m/s
     acc: Array  # (T, 3) world, m/s^2
@@ -49,38 +56,41 @@ class SE3Gains:
 
 
 def reference_from_plan(plan: Any, params: QuadParams, dt: float = 0.002) -> Reference:
-    """Resample a :class:`droneracing.planning.trajectory.Plan` onto a uniform grid."""
+    """Resample a :class:`droneracing.planning.trajectory.Plan` onto a uniform grid.
+
+    A closed plan repeats from ``plan.loop_start`` (its lead-in, if any, ends there).
+    """
     t = np.asarray(plan.times, float)
-    grid = np.arange(0.0, t[-1] + 0.5 * dt, dt)
-    grid[-1] = min(grid[-1], t[-1])
+    grid = np.linspace(0.0, t[-1], max(2, int(round(t[-1] / dt)) + 1))
     quat = np.asarray(plan.states[:, 3:7], float).copy()
     for k in range(1, len(quat)):  # one sign along the trajectory so interpolation is smooth
         if quat[k] @ quat[k - 1] < 0:
             quat[k] = -quat[k]
     col = lambda v: np.stack([np.interp(grid, t, v[:, i]) for i in range(v.shape[1])], axis=1)
-    thrust = np.stack([np.asarray(plan.thrusts)[np.clip(np.searchsorted(t, grid, "right") - 1, 0, len(t) - 1), i]
-                       for i in range(4)], axis=1)
+    thrust = np.asarray(plan.thrusts)[np.clip(np.searchsorted(t, grid, "right") - 1, 0, len(t) - 1)]
     q = col(quat)
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     ang_vel = col(np.asarray(plan.states[:, 10:13]))
-    z_b = np.stack([2 * (q[:, 1] * q[:, 3] + q[:, 0] * q[:, 2]), 2 * (q[:, 2] * q[:, 3] - q[:, 0] * q[:, 1]),
-                    1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2)], axis=1)
+    z_b = np.asarray(jax.vmap(quat_to_rot)(jnp.asarray(q)))[:, :, 2]
     acc = z_b * thrust.sum(1, keepdims=True) / float(params.mass) - np.array([0.0, 0.0, float(params.gravity)])
+    loop_start = float(plan.loop_start)
     f32 = lambda v: jnp.asarray(v, jnp.float32)
-    return Reference(dt=f32(dt), period=f32(grid[-1] if plan.closed else 0.0), pos=f32(col(plan.states[:, 0:3])),
-                     vel=f32(col(plan.states[:, 7:10])), acc=f32(acc), quat=f32(q), ang_vel=f32(ang_vel),
+    return Reference(dt=f32(grid[1] - grid[0]), period=f32(t[-1] - loop_start if plan.closed else 0.0),
+                     loop_start=f32(loop_start), pos=f32(col(plan.states[:, 0:3])), vel=f32(col(plan.states[:, 7:10])),
+                     acc=f32(acc), quat=f32(q), ang_vel=f32(ang_vel),
                      ang_acc=f32(np.gradient(ang_vel, grid, axis=0)), thrust=f32(thrust))
 
 
 def sample(ref: Reference, t: Array) -> Reference:
-    """The reference at time t (linear interpolation; wrapped if periodic, else clamped)."""
+    """The reference at time t (linear interpolation; the loop repeats if periodic, else clamped)."""
     last = ref.pos.shape[0] - 1
-    t = jnp.where(ref.period > 0, jnp.mod(t, jnp.maximum(ref.period, 1e-9)), t)
+    wrapped = ref.loop_start + jnp.mod(t - ref.loop_start, jnp.maximum(ref.period, 1e-9))
+    t = jnp.where((ref.period > 0) & (t > ref.loop_start), wrapped, t)
     s = jnp.clip(t / ref.dt, 0.0, last)
     i = jnp.minimum(jnp.floor(s).astype(jnp.int32), last - 1)
     w = s - i
     lerp = lambda v: (1 - w) * v[i] + w * v[i + 1]
-    return Reference(ref.dt, ref.period, *(lerp(v) for v in ref[2:]))
+    return Reference(ref.dt, ref.period, ref.loop_start, *(lerp(v) for v in ref[3:]))
 
 
 def _vee(m: Array) -> Array:
@@ -104,13 +114,23 @@ def se3_thrust(ref: Reference, params: QuadParams, gains: SE3Gains, pos: Array, 
     e_w = ang_vel - rel @ ff.ang_vel
     alpha = -kr * e_r - kw * e_w + rel @ ff.ang_acc
     torque = params.inertia * alpha + jnp.cross(ang_vel, params.inertia * ang_vel)
-    return jnp.linalg.solve(allocation_matrix(params), jnp.concatenate([collective[None], torque]))
+    return allocate(params, collective, torque)
 
 
-def thrust_to_action(params: QuadParams, thrust: Array) -> Array:
-    """Actions in [-1, 1] from rotor thrusts (clipped to the rotor's range)."""
-    a = 2.0 * (thrust - params.thrust_min) / (params.thrust_max - params.thrust_min) - 1.0
-    return jnp.clip(a, -1.0, 1.0)
+def allocate(params: QuadParams, collective: Array, torque: Array) -> Array:
+    """Rotor thrusts (4,) for collective thrust (N) and body torque (3,), yaw torque last in priority.
+
+    Roll and pitch share the rotors with the collective; the yaw torque (kappa = 0.01 m makes it
+    expensive) is scaled down to what still fits in [thrust_min, thrust_max], so a yaw error can
+    never take the thrust that holds the path (without this, the tracker fell out of the sky
+    turning the heading on the lead-in to Split-S).
+    """
+    inv = jnp.linalg.inv(allocation_matrix(params))
+    base = inv @ jnp.concatenate([collective[None], torque[:2], jnp.zeros(1)])
+    yaw = inv[:, 3] * torque[2]
+    room = jnp.where(yaw > 0, params.thrust_max - base, params.thrust_min - base)
+    scale = jnp.where(jnp.abs(yaw) > 1e-9, room / jnp.where(jnp.abs(yaw) > 1e-9, yaw, 1.0), jnp.inf)
+    return base + jnp.clip(jnp.min(scale), 0.0, 1.0) * yaw
 
 
 def make_tracking_policy(reference: Reference, params: QuadParams,
@@ -121,6 +141,6 @@ def make_tracking_policy(reference: Reference, params: QuadParams,
         del obs, key
         q = state.quad
         f = se3_thrust(reference, params, gains, q.pos, q.quat, q.vel, q.ang_vel, state.time)
-        return thrust_to_action(params, f)
+        return jnp.clip(thrust_to_action(params, f), -1.0, 1.0)
 
     return policy

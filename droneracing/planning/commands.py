@@ -4,45 +4,73 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from droneracing.dynamics import paper_quad
-from droneracing.planning.io import (atomic_write_bytes, plot_trajectory, read_trajectory_csv, save_figure,
-                                     summarize, write_summary, write_trajectory_csv)
+from droneracing.io import read_summary, read_trajectory_csv, write_json, write_trajectory_csv, atomic_write_text
+from droneracing.plotting import plot_trajectory, save_figure
 from droneracing.track import TrackError, get_track
 
 # Table I of the paper, lap time (s).
 PAPER_TABLE = {"min-snap": {"alphapilot": 12.23, "split_s": 15.13, "airsim": 23.82},
                "time-optimal": {"alphapilot": 8.06, "split_s": 6.18, "airsim": 11.40},
                "ppo": {"alphapilot": 8.14, "split_s": 6.50, "airsim": 11.82}}
-METHOD_ORDER = ["min-snap", "time-optimal", "ppo"]
+METHOD_ORDER = ["min-snap", "min-snap (tracked)", "time-optimal", "time-optimal (tracked)", "ppo"]
 
 
 def add_plan_parser(subparsers: Any) -> argparse.ArgumentParser:
     """``droneracing plan --method time-optimal|min-snap --track NAME --out DIR``."""
-    p = subparsers.add_parser("plan", help="plan a baseline trajectory (time-optimal or min-snap)")
+    p = subparsers.add_parser("plan", help="plan a baseline trajectory (time-optimal or min-snap) and fly it")
     p.add_argument("--method", choices=["time-optimal", "min-snap"], required=True)
     p.add_argument("--track", required=True, help="built-in track name or path of a .yaml track")
     p.add_argument("--out", required=True, type=Path, help="output directory")
     p.add_argument("--twr", type=float, default=None, help="thrust-to-weight ratio (default: the track's)")
     p.add_argument("--tol", type=float, default=0.3, help="time-optimal: gate tolerance (m)")
-    p.add_argument("--gate-mode", choices=["tolerance", "opening"], default="tolerance")
+    p.add_argument("--gate-mode", choices=["disc", "tolerance", "opening"], default="disc",
+                   help="time-optimal: 'disc' on the gate plane within --tol (default), 'tolerance' CPC's "
+                        "sphere at the node, 'opening' inside the square with --margin")
     p.add_argument("--margin", type=float, default=0.3, help="time-optimal 'opening' mode: margin (m)")
     p.add_argument("--nodes-per-m", type=float, default=1 / 0.3, help="time-optimal: nodes per metre")
     p.add_argument("--max-body-rate", type=float, default=None, help="rad/s bound on each body rate")
-    p.add_argument("--seed", type=int, default=0, help="recorded only: both planners are deterministic")
+    p.add_argument("--track-margin", type=float, default=0.15,
+                   help="fraction of rotor thrust kept for feedback: the tracked reference is planned with "
+                        "thrust_max x (1 - margin) and flown on the full quadrotor (0: fly the plan itself)")
+    p.add_argument("--laps", type=int, default=4, help="laps flown closed loop from the start at rest")
+    p.add_argument("--bounds-margin", type=float, default=10.0,
+                   help="environment: crash beyond this margin (m) around the gates' box; planned paths swing "
+                        "wider than PPO's 2 m (time-optimal AlphaPilot: > 5 m)")
+    p.add_argument("--seed", type=int, default=0, help="recorded only: planners and evaluation are deterministic")
     p.set_defaults(func=run_plan)
     return p
 
 
+def _plan(method: str, track: Any, params: Any, cfg: Any, like: Any = None) -> Any:
+    """Plan with ``cfg``; ``like``: a plan of the same method to re-time (min-snap) for new bounds."""
+    from droneracing.planning.minsnap import plan_min_snap
+    from droneracing.planning.timeopt import plan_time_optimal
+    try:
+        if method == "time-optimal":
+            return plan_time_optimal(track, params, cfg)
+        return plan_min_snap(track, params, cfg, warm=like)
+    except ValueError as err:
+        raise SystemExit(f"droneracing plan: {err}") from None
+
+
 def run_plan(args: argparse.Namespace) -> dict[str, Any]:
-    """Plan, re-simulate open loop, write trajectory.csv, summary.json, trajectory.png."""
-    from droneracing.planning.minsnap import MinSnapConfig, plan_min_snap
-    from droneracing.planning.timeopt import TimeOptConfig, plan_time_optimal
+    """Plan, re-simulate open loop, fly closed loop in the environment, write the result files.
+
+    trajectory.csv / .png: the plan; tracked_trajectory.csv / .png: the closed-loop flight;
+    summary.json: planned figures (``lap_time_s`` is the planned lap) and ``tracked_*`` ones.
+    """
+    from droneracing.env import EnvConfig
+    from droneracing.evaluate import summarize
+    from droneracing.planning.io import plan_summary, tracked_fields
+    from droneracing.planning.minsnap import MinSnapConfig
+    from droneracing.planning.timeopt import TimeOptConfig
+    from droneracing.planning.tracking import fly, reduce_thrust
     from droneracing.planning.trajectory import attach_resim
 
     try:
@@ -52,34 +80,52 @@ def run_plan(args: argparse.Namespace) -> dict[str, Any]:
     twr = args.twr if args.twr is not None else float(meta.get("thrust_to_weight", 3.3))
     if not twr > 1.0:
         raise SystemExit(f"droneracing plan: --twr must exceed 1 (hover), got {twr}")
-    if args.tol <= 0 or args.nodes_per_m <= 0:
-        raise SystemExit("droneracing plan: --tol and --nodes-per-m must be positive")
+    if args.tol <= 0 or args.nodes_per_m <= 0 or args.laps < 1:
+        raise SystemExit("droneracing plan: --tol, --nodes-per-m and --laps must be positive")
+    if not 0.0 <= args.track_margin < 1.0 - 1.0 / twr:
+        raise SystemExit(f"droneracing plan: --track-margin must be in [0, {1 - 1 / twr:.2f}) (hover), "
+                         f"got {args.track_margin}")
     params = paper_quad(twr)
     if args.method == "time-optimal":
         cfg: Any = TimeOptConfig(gate_mode=args.gate_mode, tol=args.tol, margin=args.margin,
                                  nodes_per_m=args.nodes_per_m, max_body_rate=args.max_body_rate)
-        try:
-            plan = plan_time_optimal(track, params, cfg)
-        except ValueError as err:
-            raise SystemExit(f"droneracing plan: {err}") from None
     else:
         cfg = MinSnapConfig(max_body_rate=args.max_body_rate)
-        try:
-            plan = plan_min_snap(track, params, cfg)
-        except ValueError as err:
-            raise SystemExit(f"droneracing plan: {err}") from None
+    plan = _plan(args.method, track, params, cfg)
     attach_resim(params, track, plan)
+    ref_params = reduce_thrust(params, args.track_margin)
+    ref_plan = plan if args.track_margin == 0 else _plan(args.method, track, ref_params, cfg, like=plan)
+    env_cfg = EnvConfig(bounds_margin=args.bounds_margin)
+    try:
+        rollout = fly(ref_plan, track, params, args.laps, env_cfg, reference_params=ref_params)
+    except ValueError as err:
+        raise SystemExit(f"droneracing plan: {err}") from None
     name = str(meta.get("name", Path(args.track).stem))
     config = {"planner": dataclasses.asdict(cfg), "thrust_to_weight": twr, "mass_kg": float(params.mass),
-              "track_arg": args.track}
-    summary = summarize(plan, track, name, config, args.seed)
+              "track_arg": args.track, "track_margin": args.track_margin, "laps": args.laps,
+              "env": dataclasses.asdict(env_cfg), "controller": "SE(3) (droneracing.control.se3), default gains"}
+    summary = {**plan_summary(plan, track, name, config, args.seed), **tracked_fields(summarize(rollout, args.laps)),
+               "tracked_reference_lap_time_s": ref_plan.lap_time,
+               "tracked_reference_compute_time_s": 0.0 if ref_plan is plan else ref_plan.compute_time_s}
     out = Path(args.out)
-    write_trajectory_csv(out / "trajectory.csv", plan)
-    write_summary(out / "summary.json", summary)
-    plot_trajectory(out / "trajectory.png", plan, track, f"{name} {plan.method}: lap {plan.lap_time:.2f} s")
-    print(f"{name} {plan.method}: lap {plan.lap_time:.3f} s, {plan.solver_status}, {plan.iterations} it, "
-          f"{plan.compute_time_s:.1f} s, max gate error {plan.max_gate_error:.3f} m -> {out}")
+    write_trajectory_csv(out / "trajectory.csv", plan.times, plan.states, plan.thrusts)
+    write_trajectory_csv(out / "tracked_trajectory.csv", rollout.t, rollout.states, rollout.thrusts)
+    write_json(out / "summary.json", summary)
+    plot_trajectory(track, plan.states[:, :3], plan.states[:, 7:10], out / "trajectory.png",
+                    f"{name} {plan.method}: planned lap {plan.lap_time:.2f} s")
+    plot_trajectory(track, rollout.states[:, :3], rollout.states[:, 7:10], out / "tracked_trajectory.png",
+                    f"{name} {plan.method}, SE(3) tracking: {_lap_text(summary, 'tracked_')}")
+    print(f"{name} {plan.method}: planned lap {plan.lap_time:.3f} s, {plan.solver_status}, {plan.iterations} it, "
+          f"{plan.compute_time_s:.1f} s, max gate error {plan.max_gate_error:.3f} m; tracked (margin "
+          f"{args.track_margin:g}, reference lap {ref_plan.lap_time:.3f} s): {_lap_text(summary, 'tracked_')} -> {out}")
     return summary
+
+
+def _lap_text(summary: dict[str, Any], prefix: str = "") -> str:
+    if summary[prefix + "crashed"]:
+        return f"crashed after {summary[prefix + 'gates_passed']} gates"
+    lap = summary[prefix + "lap_time_s"]
+    return "no complete lap" if lap is None else f"lap {lap:.3f} s"
 
 
 def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -92,39 +138,48 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def load_summaries(dirs: list[Path]) -> list[dict[str, Any]]:
-    """summary.json of each directory, with its 'dir'."""
+    """summary.json of each directory (plans and RL runs alike), with its 'dir'."""
     out = []
     for d in dirs:
-        path = Path(d) / "summary.json"
-        try:
-            s = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise SystemExit(f"droneracing compare: {path} does not exist") from None
-        except json.JSONDecodeError as err:
-            raise SystemExit(f"droneracing compare: {path} is not valid JSON: {err}") from None
+        s = read_summary(Path(d) / "summary.json")
         missing = [k for k in ("track", "method", "lap_time_s") if k not in s]
         if missing:
-            raise SystemExit(f"droneracing compare: {path} lacks field(s) {', '.join(missing)}")
-        out.append({**s, "dir": str(d)})
+            raise ValueError(f"{Path(d) / 'summary.json'}: lacks field(s) {', '.join(missing)}")
+        out.append({**s, "track": _track_name(str(s["track"])), "dir": str(d)})
     return out
 
 
+def _track_name(track: str) -> str:
+    """A track given as a file path (RL runs record the argument) is named by its file's stem."""
+    return Path(track).stem if track.endswith((".yaml", ".yml")) else track
+
+
+def _entries(s: dict[str, Any]) -> list[tuple[str, float | None, bool]]:
+    """(row, lap, crashed) of one summary: a plan gives its planned and, if flown, its tracked lap."""
+    rows = [(s["method"], s["lap_time_s"], bool(s.get("crashed")))]
+    if "tracked_lap_time_s" in s:
+        rows.append((f"{s['method']} (tracked)", s["tracked_lap_time_s"], bool(s["tracked_crashed"])))
+    return rows
+
+
 def comparison_table(summaries: list[dict[str, Any]]) -> dict[str, Any]:
-    """{track: {method: {lap_time_s, ratio, paper_s, paper_ratio, crashed}}}; best lap per cell."""
+    """{track: {row: {lap_time_s, ratio, paper_s, paper_ratio, crashed, dir}}}; best lap per cell.
+
+    A crashed run or one without a lap has ``lap_time_s`` None; ratios are to the planned
+    time-optimal lap on the same track.
+    """
     table: dict[str, dict[str, Any]] = {}
     for s in summaries:
-        if s.get("crashed"):
-            lap = None
-        else:
-            lap = float(s["lap_time_s"])
-        cell = table.setdefault(s["track"], {}).get(s["method"])
-        if cell is None or (lap is not None and (cell["lap_time_s"] is None or lap < cell["lap_time_s"])):
-            table[s["track"]][s["method"]] = {"lap_time_s": lap, "dir": s["dir"], "crashed": bool(s.get("crashed"))}
+        for row, lap, crashed in _entries(s):
+            lap = None if crashed or lap is None else float(lap)
+            cell = table.setdefault(s["track"], {}).get(row)
+            if cell is None or (lap is not None and (cell["lap_time_s"] is None or lap < cell["lap_time_s"])):
+                table[s["track"]][row] = {"lap_time_s": lap, "dir": s["dir"], "crashed": crashed}
     for track, cells in table.items():
         ref = cells.get("time-optimal", {}).get("lap_time_s")
         paper_ref = PAPER_TABLE["time-optimal"].get(track)
-        for method, cell in cells.items():
-            paper = PAPER_TABLE.get(method, {}).get(track)
+        for row, cell in cells.items():
+            paper = PAPER_TABLE.get(row, {}).get(track)
             cell["ratio"] = cell["lap_time_s"] / ref if ref and cell["lap_time_s"] else None
             cell["paper_s"] = paper
             cell["paper_ratio"] = paper / paper_ref if paper and paper_ref else None
@@ -143,7 +198,8 @@ def to_markdown(table: dict[str, Any]) -> str:
         cells = []
         for t in tracks:
             c = table[t].get(m)
-            cells.append("crashed" if c and c["crashed"] else fmt(c and c["lap_time_s"], c and c["ratio"]))
+            cells.append("-" if c is None else "crashed" if c["crashed"] else "no lap" if c["lap_time_s"] is None
+                         else fmt(c["lap_time_s"], c["ratio"]))
             paper = PAPER_TABLE.get(m, {}).get(t)
             pr = paper / PAPER_TABLE["time-optimal"][t] if paper and t in PAPER_TABLE["time-optimal"] else None
             cells.append(fmt(paper, pr))
@@ -165,7 +221,7 @@ def plot_overlay(path: Path, summaries: list[dict[str, Any]]) -> None:
             if s["track"] != track or not csv.exists():
                 continue
             d = read_trajectory_csv(csv)
-            ax.plot(d["px"], d["py"], lw=1.2, label=f"{s['method']} {float(s['lap_time_s']):.2f} s")
+            ax.plot(d["px"], d["py"], lw=1.2, label=f"{s['method']}: {_lap_text(s)}")
         try:
             gates = np.asarray(get_track(track)[0].pos)
             ax.plot(gates[:, 0], gates[:, 1], "rs", ms=6, label="gates")
@@ -173,7 +229,6 @@ def plot_overlay(path: Path, summaries: list[dict[str, Any]]) -> None:
             pass
         ax.set_title(track); ax.set_aspect("equal"); ax.legend(fontsize=8)
     save_figure(fig, path)
-    plt.close(fig)
 
 
 def run_compare(args: argparse.Namespace) -> dict[str, Any]:
@@ -184,7 +239,7 @@ def run_compare(args: argparse.Namespace) -> dict[str, Any]:
     print(md)
     if args.out is not None:
         out = Path(args.out)
-        atomic_write_bytes(out / "comparison.md", md.encode())
-        atomic_write_bytes(out / "comparison.json", (json.dumps(table, indent=2) + "\n").encode())
+        atomic_write_text(out / "comparison.md", md)
+        write_json(out / "comparison.json", table)
         plot_overlay(out / "comparison.png", summaries)
     return table

@@ -51,6 +51,10 @@ class MinSnapConfig:
     """Descent steps on the time-scaled lap time itself after the snap-optimal ratios (0: none)."""
     refine_budget_s: float = 20.0
     """Wall-clock cap (s) of that refinement."""
+    z_min: float = 0.5
+    """Ground clearance (m), as the time-optimal planner's: knots are added where the path dips lower."""
+    lift_rounds: int = 4
+    """Rounds of knot insertion for the ground clearance (0: none)."""
 
 
 def _deriv_row(r: int, tau: float) -> np.ndarray:
@@ -122,12 +126,12 @@ def snap_cost(coef: np.ndarray, durations: np.ndarray) -> float:
 
 
 def evaluate(coef: np.ndarray, durations: np.ndarray, t: np.ndarray, order: int = 4) -> np.ndarray:
-    """(order+1, T, 3) position and derivatives up to ``order`` at times t (clamped to the spline)."""
+    """(order+1, T, D) value and derivatives up to ``order`` at times t (clamped to the spline); coef (M, 8, D)."""
     ends = np.cumsum(durations)
     seg = np.clip(np.searchsorted(ends, t, side="right"), 0, len(durations) - 1)
     start = ends[seg] - durations[seg]
     tau = np.clip((t - start) / durations[seg], 0.0, 1.0)
-    out = np.zeros((order + 1, len(t), 3))
+    out = np.zeros((order + 1, len(t), coef.shape[-1]))
     powers = tau[:, None] ** np.arange(NC)[None]
     for r in range(order + 1):
         fac = np.array([math.factorial(k) / math.factorial(k - r) if k >= r else 0.0 for k in range(NC)])
@@ -199,7 +203,8 @@ def refine_lap_time(params: QuadParams, points: np.ndarray, durations: np.ndarra
 
 
 def _flat_sample(params: QuadParams, coef: np.ndarray, durations: np.ndarray, dt: float, yaw: float):
-    t = np.arange(0.0, durations.sum() + 0.5 * dt, dt)
+    total = durations.sum()
+    t = np.linspace(0.0, total, int(math.ceil(total / dt - 1e-9)) + 1)  # ends at the lap's end exactly
     der = evaluate(coef, durations, t)
     z = np.zeros_like(t)
     return t, der, flat_to_state(params, der[2], der[3], der[4], z + yaw, z, z)
@@ -236,18 +241,59 @@ def time_scale(params: QuadParams, points: np.ndarray, durations: np.ndarray, cl
     return hi
 
 
-def plan_min_snap(track: Track, params: QuadParams, cfg: MinSnapConfig = MinSnapConfig()) -> Plan:
-    """Minimum-snap lap (closed track, periodic) or run from rest at the start (open track)."""
+def lift_dips(points: np.ndarray, is_gate: np.ndarray, durations: np.ndarray, closed: bool, z_min: float,
+              dt: float = 1e-2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Knots with one extra knot in every segment that dips below ``z_min``: at the lowest point, raised.
+
+    Time scaling does not change the path's shape, so a spline through low gates can stay below
+    ground whatever its speed (Split-S: z = -0.25 m); an extra knot lifts it (Richter et al. add
+    knots the same way where a segment collides). The new knot splits its segment's time.
+    """
+    coef = solve_coefficients(points, durations, closed)
+    ends = np.concatenate([[0.0], np.cumsum(durations)])
+    new_p, new_g, new_d = [], [], []
+    for i, d in enumerate(durations):
+        t = np.linspace(ends[i], ends[i + 1], max(3, int(d / dt)))[1:-1]
+        z = evaluate(coef, durations, t, order=0)[0]
+        new_p.append(points[i]), new_g.append(is_gate[i])
+        k = int(np.argmin(z[:, 2]))
+        if z[k, 2] < z_min:
+            new_p.append(np.r_[z[k, :2], z_min + 0.3]), new_g.append(False)
+            w = (t[k] - ends[i]) / d
+            new_d.extend([w * d, (1 - w) * d])
+        else:
+            new_d.append(d)
+    new_p.extend(points[len(durations):])  # open tracks: the last knot ends the last segment
+    new_g.extend(is_gate[len(durations):])
+    return np.asarray(new_p), np.asarray(new_g, bool), np.asarray(new_d)
+
+
+def plan_min_snap(track: Track, params: QuadParams, cfg: MinSnapConfig = MinSnapConfig(),
+                  warm: Plan | None = None) -> Plan:
+    """Minimum-snap lap (closed track, periodic) or run from rest at the start (open track).
+
+    With ``warm`` (a min-snap plan of the same track) its knots and time ratios are kept and only
+    the time scale is searched, e.g. to re-time it for other thrust bounds.
+    """
     t0 = time.perf_counter()
-    points = _waypoints(track)
     m = track.num_gates
-    dist = np.linalg.norm(np.diff(np.concatenate([points, points[:1]]) if track.closed else points, axis=0), axis=1)
-    durations = np.maximum(dist, 0.5) / 5.0  # 5 m/s guess; only the ratios matter here
-    durations = optimize_ratios(points, durations, track.closed, cfg.opt_iters)
     rot0 = np.asarray(track.rot[0], float)
     yaw = math.atan2(rot0[1, 0], rot0[0, 0])
-    if cfg.refine_iters:
-        durations = refine_lap_time(params, points, durations, track.closed, yaw, cfg)
+    if warm is not None:
+        points, is_gate, durations = (warm.extras[k] for k in ("points", "is_gate", "durations"))
+    else:
+        points = _waypoints(track)
+        is_gate = np.arange(len(points)) >= len(points) - m  # open tracks start at a knot that is no gate
+        dist = np.linalg.norm(np.diff(np.concatenate([points, points[:1]]) if track.closed else points, axis=0), axis=1)
+        durations = np.maximum(dist, 0.5) / 5.0  # 5 m/s guess; only the ratios matter here
+        durations = optimize_ratios(points, durations, track.closed, cfg.opt_iters)
+        if cfg.refine_iters:
+            durations = refine_lap_time(params, points, durations, track.closed, yaw, cfg)
+        for _ in range(cfg.lift_rounds):
+            lifted = lift_dips(points, is_gate, durations, track.closed, cfg.z_min)
+            if len(lifted[0]) == len(points):
+                break
+            points, is_gate, durations = lifted
     durations = durations * time_scale(params, points, durations, track.closed, yaw, cfg)
     coef = solve_coefficients(points, durations, track.closed)
     t, der, fs = _flat_sample(params, coef, durations, cfg.sample_dt, yaw)
@@ -258,12 +304,13 @@ def plan_min_snap(track: Track, params: QuadParams, cfg: MinSnapConfig = MinSnap
     z = np.zeros_like(mid)
     f_mid = flat_to_state(params, d_mid[2], d_mid[3], d_mid[4], z + yaw, z, z).thrust
     thrusts = np.concatenate([f_mid, f_mid[-1:]])
-    crossing_t = np.cumsum(durations) if not track.closed else np.concatenate([[0.0], np.cumsum(durations)[:-1]])
-    index = np.clip(np.round(crossing_t / cfg.sample_dt).astype(int), 0, len(t) - 1)
+    crossing_t = np.concatenate([[0.0], np.cumsum(durations)])[:len(points)][is_gate]
+    index = np.clip(np.searchsorted(t, crossing_t - 0.5 * (t[1] - t[0])), 0, len(t) - 1)
     plan = Plan(method="min-snap", times=t, states=states, thrusts=thrusts, lap_time=float(durations.sum()),
                 closed=track.closed, gate_times=crossing_t, gate_index=index, gate_error=np.zeros(m),
                 solver_status="ok", iterations=cfg.opt_iters,
-                extras={"coef": coef, "durations": durations, "yaw": yaw, "points": points})
+                extras={"coef": coef, "durations": durations, "yaw": yaw, "points": points, "is_gate": is_gate,
+                        "min_z": float(der[0][:, 2].min())})
     plan.gate_error = crossing_error(track, states[:, :3], index)
     plan.compute_time_s = time.perf_counter() - t0
     return plan

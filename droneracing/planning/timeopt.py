@@ -22,6 +22,7 @@ import casadi as ca
 import numpy as np
 
 from droneracing.dynamics import QuadParams
+from droneracing.math import quat_from_yaw
 from droneracing.planning.casadi_model import rk4_step_sx
 from droneracing.planning.trajectory import Plan, crossing_error
 from droneracing.track import Track
@@ -31,10 +32,17 @@ from droneracing.track import Track
 class TimeOptConfig:
     """Settings of the time-optimal planner."""
 
-    gate_mode: str = "tolerance"
-    """'tolerance': |p - g| <= tol at crossing; 'opening': on the gate plane, inside with a margin."""
+    gate_mode: str = "disc"
+    """'disc': the node is on the gate plane within ``tol`` of the centre, so the path crosses the
+    plane there; 'tolerance': CPC's |p - g| <= tol at the node only (the plane crossing between
+    nodes may lie farther out: 0.36-0.45 m on the built-in tracks); 'opening': on the plane,
+    inside the square with ``margin``."""
     tol: float = 0.3
-    """Gate tolerance (m) in 'tolerance' mode (CPC's 0.3 m)."""
+    """Gate tolerance (m) in 'disc' and 'tolerance' modes (CPC's 0.3 m)."""
+    max_incidence_deg: float = 60.0
+    """'disc' and 'opening': largest angle (deg) between the velocity and the gate normal at the
+    crossing. Without it the plan skims along the plane of AlphaPilot's G11 (12.9 m/s along it,
+    0.1 m/s through it) and the environment never counts the gate."""
     margin: float = 0.3
     """Distance (m) kept from the border of the opening in 'opening' mode."""
     nodes_per_m: float = 1 / 0.3
@@ -70,8 +78,8 @@ def _segments(track: Track, cfg: TimeOptConfig) -> tuple[np.ndarray, np.ndarray]
 
 
 def _yaw_quat(d: np.ndarray) -> np.ndarray:
-    yaw = math.atan2(d[1], d[0])
-    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+    """Level attitude heading along the horizontal part of ``d``."""
+    return np.asarray(quat_from_yaw(math.atan2(d[1], d[0])), float)
 
 
 def initial_guess(params: QuadParams, pts: np.ndarray, nodes: np.ndarray, speed: float):
@@ -104,16 +112,23 @@ def build_nlp(params: QuadParams, track: Track, cfg: TimeOptConfig, nodes: np.nd
     centres, rots, sizes = np.asarray(track.pos, float), np.asarray(track.rot, float), np.asarray(track.size, float)
     for i in range(g_num):
         p = X[0:3, int(cross[i])]
-        if cfg.gate_mode == "tolerance":
+        if cfg.gate_mode in ("disc", "tolerance"):
             cons.append(ca.sumsqr(p - centres[i])); lbg.append([0.0]); ubg.append([cfg.tol ** 2])
+        if cfg.gate_mode in ("disc", "opening"):  # through the plane, forwards (not skimming along it)
+            v = X[7:10, int(cross[i])]
+            cos_max = math.cos(math.radians(cfg.max_incidence_deg))
+            cons.append(ca.dot(ca.DM(rots[i][:, 0]), v) - cos_max * ca.sqrt(ca.sumsqr(v) + 1e-6))
+            lbg.append([0.0]); ubg.append([np.inf])
+        if cfg.gate_mode == "disc":  # on the plane, so the crossing itself is within tol
+            cons.append(ca.dot(ca.DM(rots[i][:, 0]), p - centres[i])); lbg.append([0.0]); ubg.append([0.0])
         elif cfg.gate_mode == "opening":
             half = sizes[i] / 2 - cfg.margin
             if half <= 0:
                 raise ValueError(f"margin {cfg.margin} m leaves no opening in gate {i + 1} of size {sizes[i]} m")
             local = ca.mtimes(rots[i].T, p - centres[i])
             cons.append(local); lbg.append([0.0, -half, -half]); ubg.append([0.0, half, half])
-        else:
-            raise ValueError(f"unknown gate_mode {cfg.gate_mode!r}: use 'tolerance' or 'opening'")
+        elif cfg.gate_mode != "tolerance":
+            raise ValueError(f"unknown gate_mode {cfg.gate_mode!r}: use 'disc', 'tolerance' or 'opening'")
     if track.closed:
         cons.append(X[:, n] - X[:, 0]); lbg.append(np.zeros(13)); ubg.append(np.zeros(13))
     w = ca.vertcat(ca.vec(X), ca.vec(U), DT)
@@ -126,8 +141,7 @@ def _bounds(params: QuadParams, track: Track, cfg: TimeOptConfig, n: int, s: int
     xl = np.tile(np.r_[-np.inf, -np.inf, cfg.z_min, -1.1 * np.ones(4), -np.inf * np.ones(3), -rate * np.ones(3)], (n + 1, 1))
     xu = np.tile(np.r_[np.inf * np.ones(3), 1.1 * np.ones(4), np.inf * np.ones(3), rate * np.ones(3)], (n + 1, 1))
     if not track.closed:
-        x0 = np.r_[np.asarray(track.start_pos, float), _yaw_quat([math.cos(float(track.start_yaw)),
-                                                                    math.sin(float(track.start_yaw))]), np.zeros(6)]
+        x0 = np.r_[np.asarray(track.start_pos, float), np.asarray(quat_from_yaw(track.start_yaw), float), np.zeros(6)]
         xl[0], xu[0] = x0, x0
     ul, uu = np.full((n, 4), float(params.thrust_min)), np.full((n, 4), float(params.thrust_max))
     lbw = np.concatenate([xl.ravel(), ul.ravel(), np.full(s, cfg.dt_min)])
@@ -167,3 +181,47 @@ def plan_time_optimal(track: Track, params: QuadParams, cfg: TimeOptConfig = Tim
                         "node_gate_error": np.linalg.norm(x[gate_index, :3] - np.asarray(track.pos), axis=1)})
     return plan
 
+
+
+def plan_transfer(params: QuadParams, x_start: np.ndarray, x_end: np.ndarray, cfg: TimeOptConfig = TimeOptConfig(),
+                  init_speed: float = 3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Minimum-time flight from state ``x_start`` (13,) to state ``x_end`` (13,), same model and bounds.
+
+    Returns times (N+1,), states (N+1, 13) and thrusts (N+1, 4) (the last row repeats). Raises
+    ValueError if IPOPT does not converge.
+    """
+    x_start, x_end = np.asarray(x_start, float), np.asarray(x_end, float).copy()
+    if x_end[3:7] @ x_start[3:7] < 0:  # q and -q are one attitude: take the short way round
+        x_end[3:7] = -x_end[3:7]
+    dist = float(np.linalg.norm(x_end[:3] - x_start[:3]))
+    n = max(2 * cfg.min_nodes, int(math.ceil(dist * cfg.nodes_per_m)))
+    X, U, DT = ca.MX.sym("X", 13, n + 1), ca.MX.sym("U", 4, n), ca.MX.sym("DT")
+    step = rk4_step_sx(params).map(n)
+    # The steps keep |q| = 1, so four end equations on q would be redundant (a singular Jacobian):
+    # fix the three smaller components and only the sign of the largest.
+    big = 3 + int(np.argmax(np.abs(x_end[3:7])))
+    rows = [i for i in range(13) if i != big]
+    g = ca.vertcat(ca.vec(step(X[:, :n], U, ca.repmat(DT, 1, n)) - X[:, 1:]), X[:, 0] - x_start,
+                   X[rows, n] - x_end[rows], X[big, n] * np.sign(x_end[big]))
+    nlp = {"x": ca.vertcat(ca.vec(X), ca.vec(U), DT), "f": n * DT, "g": g}
+    rate = cfg.max_body_rate if cfg.max_body_rate is not None else np.inf
+    xl = np.tile(np.r_[-np.inf, -np.inf, cfg.z_min, -1.1 * np.ones(4), -np.inf * np.ones(3), -rate * np.ones(3)], (n + 1, 1))
+    xu = np.tile(np.r_[np.inf * np.ones(3), 1.1 * np.ones(4), np.inf * np.ones(3), rate * np.ones(3)], (n + 1, 1))
+    lbw = np.concatenate([xl.ravel(), np.full(4 * n, float(params.thrust_min)), [cfg.dt_min]])
+    ubw = np.concatenate([xu.ravel(), np.full(4 * n, float(params.thrust_max)), [cfg.dt_max]])
+    s = np.linspace(0.0, 1.0, n + 1)[:, None]
+    x0 = (1 - s) * x_start + s * x_end  # straight line, attitude and rates blended
+    x0[:, 3:7] /= np.linalg.norm(x0[:, 3:7], axis=1, keepdims=True)
+    duration = max(dist, 1.0) / init_speed
+    w0 = np.concatenate([x0.ravel(), np.full(4 * n, float(params.mass * params.gravity) / 4.0), [duration / n]])
+    opts = {"ipopt.linear_solver": "mumps", "ipopt.max_iter": cfg.max_iter, "ipopt.tol": cfg.ipopt_tol,
+            "ipopt.print_level": 5 if cfg.verbose else 0, "print_time": cfg.verbose, "ipopt.sb": "yes"}
+    solver = ca.nlpsol("transfer", "ipopt", nlp, opts)
+    lbg, ubg = np.zeros(g.shape[0]), np.zeros(g.shape[0])
+    ubg[-1] = np.inf
+    sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
+    if not solver.stats()["success"]:
+        raise ValueError(f"time-optimal transfer: IPOPT {solver.stats()['return_status']}")
+    w = np.asarray(sol["x"], float).ravel()
+    x, u = w[:13 * (n + 1)].reshape(n + 1, 13), w[13 * (n + 1):-1].reshape(n, 4)
+    return np.arange(n + 1) * w[-1], x, np.concatenate([u, u[-1:]])

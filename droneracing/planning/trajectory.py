@@ -30,6 +30,7 @@ class Plan:
     solver_status: str = "n/a"
     iterations: int = 0
     resim_gate_error: np.ndarray | None = None  # (G,) m, same in the open-loop re-simulation
+    loop_start: float = 0.0  # s, closed plans repeat from here (after a lead-in from rest, if any)
     extras: dict[str, Any] = dataclasses.field(default_factory=dict)  # method-specific data
 
     @property
