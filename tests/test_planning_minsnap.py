@@ -43,7 +43,8 @@ def test_time_scaled_plan_respects_rotor_bounds():
     assert plan.thrusts.max() <= float(params.thrust_max) + 1e-6 and plan.thrusts.min() >= -1e-6
     # The bisection makes the bounds tight: 2% faster must violate them.
     d = plan.extras["durations"] * 0.98
-    assert not ms.is_feasible(params, ms.solve_coefficients(POINTS, d, True), d, plan.extras["yaw"], ms.MinSnapConfig())
+    knots = plan.extras["points"]  # the gates, plus knots that align crossings with the gate normals
+    assert not ms.is_feasible(params, ms.solve_coefficients(knots, d, True), d, plan.extras["yaw"], ms.MinSnapConfig())
 
 
 def test_flatness_matches_finite_differences():
@@ -94,3 +95,16 @@ def test_lift_dips_keeps_the_spline_above_ground():
     assert len(p2) == 6 and is_gate.sum() == 5 and not is_gate[-1] and abs(d2.sum() - 5.0) < 1e-12
     np.testing.assert_allclose(p2[is_gate], pts)  # the gates stay knots, in order
     assert ms.evaluate(ms.solve_coefficients(p2, d2, True), d2, grid, 0)[0][:, 2].min() >= 0.5
+
+
+def test_gates_are_crossed_along_their_normal():
+    # Gate 3 turned round: through the centres alone the spline would fly it backwards.
+    track = make_track(POINTS, yaw=[0.3, 1.2, 2.5 - np.pi, -2.6, -1.2], size=1.6)
+    d = ms.optimize_ratios(POINTS, DUR, True, 10)
+    v = ms.evaluate(ms.solve_coefficients(POINTS, d, True), d, np.r_[0.0, np.cumsum(d)[:-1]], order=1)[1]
+    assert v[2] @ np.asarray(track.normal[2]) < 0
+    plan = ms.plan_min_snap(track, paper_quad(3.3), ms.MinSnapConfig(opt_iters=10, refine_iters=0))
+    assert len(plan.extras["points"]) == 7  # a knot 1 m before and one after gate 3
+    v = plan.states[plan.gate_index, 7:10]
+    cos = np.einsum("gi,gi->g", np.asarray(track.normal), v) / np.linalg.norm(v, axis=1)
+    assert np.all(cos >= 0.5)  # every gate within 60 deg of its normal

@@ -53,6 +53,8 @@ class MinSnapConfig:
     """Wall-clock cap (s) of that refinement."""
     z_min: float = 0.5
     """Ground clearance (m), as the time-optimal planner's: knots are added where the path dips lower."""
+    max_incidence_deg: float = 60.0
+    """Gates crossed further off their normal get knots 1 m before and after them (as time-optimal)."""
     lift_rounds: int = 4
     """Rounds of knot insertion for the ground clearance (0: none)."""
 
@@ -268,6 +270,39 @@ def lift_dips(points: np.ndarray, is_gate: np.ndarray, durations: np.ndarray, cl
     return np.asarray(new_p), np.asarray(new_g, bool), np.asarray(new_d)
 
 
+def align_gates(points: np.ndarray, is_gate: np.ndarray, durations: np.ndarray, closed: bool, normals: np.ndarray,
+                max_incidence_deg: float, offset: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Knots ``offset`` m before and after every gate the spline crosses more than ``max_incidence_deg``
+    off its normal (AlphaPilot's G1 and G11: 116 and 113 deg, i.e. backwards, never counted).
+
+    ``normals`` (G, 3) in gate order. Each new knot takes the share of its segment's time that its
+    distance takes of the segment's length.
+    """
+    coef = solve_coefficients(points, durations, closed)
+    starts = np.concatenate([[0.0], np.cumsum(durations)])[:len(points)]
+    vel = evaluate(coef, durations, starts[is_gate], order=1)[1]
+    cos = np.einsum("gi,gi->g", normals, vel) / np.maximum(np.linalg.norm(vel, axis=1), 1e-9)
+    bad = np.zeros(len(points), bool)
+    bad[np.flatnonzero(is_gate)[cos < math.cos(math.radians(max_incidence_deg))]] = True
+    normal_of = np.zeros((len(points), 3))
+    normal_of[is_gate] = normals
+    new_p, new_g, new_d = [], [], []
+    for i, d in enumerate(durations):
+        j = (i + 1) % len(points)
+        new_p.append(points[i]), new_g.append(is_gate[i])
+        length = max(float(np.linalg.norm(points[j] - points[i])), 1e-9)
+        cuts = ([(offset / length, points[i] + offset * normal_of[i])] if bad[i] else []) + \
+               ([(1 - offset / length, points[j] - offset * normal_of[j])] if bad[j] else [])
+        frac = 0.0
+        for f, p in cuts:
+            new_p.append(p), new_g.append(False), new_d.append((f - frac) * d)
+            frac = f
+        new_d.append((1 - frac) * d)
+    new_p.extend(points[len(durations):])
+    new_g.extend(is_gate[len(durations):])
+    return np.asarray(new_p), np.asarray(new_g, bool), np.asarray(new_d)
+
+
 def plan_min_snap(track: Track, params: QuadParams, cfg: MinSnapConfig = MinSnapConfig(),
                   warm: Plan | None = None) -> Plan:
     """Minimum-snap lap (closed track, periodic) or run from rest at the start (open track).
@@ -287,6 +322,11 @@ def plan_min_snap(track: Track, params: QuadParams, cfg: MinSnapConfig = MinSnap
         dist = np.linalg.norm(np.diff(np.concatenate([points, points[:1]]) if track.closed else points, axis=0), axis=1)
         durations = np.maximum(dist, 0.5) / 5.0  # 5 m/s guess; only the ratios matter here
         durations = optimize_ratios(points, durations, track.closed, cfg.opt_iters)
+        aligned = align_gates(points, is_gate, durations, track.closed, np.asarray(track.normal, float),
+                              cfg.max_incidence_deg)
+        if len(aligned[0]) > len(points):
+            points, is_gate, durations = aligned
+            durations = optimize_ratios(points, durations, track.closed, cfg.opt_iters)
         if cfg.refine_iters:
             durations = refine_lap_time(params, points, durations, track.closed, yaw, cfg)
         for _ in range(cfg.lift_rounds):

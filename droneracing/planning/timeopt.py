@@ -136,10 +136,16 @@ def build_nlp(params: QuadParams, track: Track, cfg: TimeOptConfig, nodes: np.nd
     return nlp, np.concatenate(lbg), np.concatenate(ubg), cross
 
 
-def _bounds(params: QuadParams, track: Track, cfg: TimeOptConfig, n: int, s: int):
+def _state_bounds(cfg: TimeOptConfig, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(n+1, 13) lower and upper state bounds: ground clearance, body rates."""
     rate = cfg.max_body_rate if cfg.max_body_rate is not None else np.inf
     xl = np.tile(np.r_[-np.inf, -np.inf, cfg.z_min, -1.1 * np.ones(4), -np.inf * np.ones(3), -rate * np.ones(3)], (n + 1, 1))
     xu = np.tile(np.r_[np.inf * np.ones(3), 1.1 * np.ones(4), np.inf * np.ones(3), rate * np.ones(3)], (n + 1, 1))
+    return xl, xu
+
+
+def _bounds(params: QuadParams, track: Track, cfg: TimeOptConfig, n: int, s: int):
+    xl, xu = _state_bounds(cfg, n)
     if not track.closed:
         x0 = np.r_[np.asarray(track.start_pos, float), np.asarray(quat_from_yaw(track.start_yaw), float), np.zeros(6)]
         xl[0], xu[0] = x0, x0
@@ -184,11 +190,13 @@ def plan_time_optimal(track: Track, params: QuadParams, cfg: TimeOptConfig = Tim
 
 
 def plan_transfer(params: QuadParams, x_start: np.ndarray, x_end: np.ndarray, cfg: TimeOptConfig = TimeOptConfig(),
-                  init_speed: float = 3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  init_speed: float = 3.0, behind: tuple[np.ndarray, np.ndarray] | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Minimum-time flight from state ``x_start`` (13,) to state ``x_end`` (13,), same model and bounds.
 
-    Returns times (N+1,), states (N+1, 13) and thrusts (N+1, 4) (the last row repeats). Raises
-    ValueError if IPOPT does not converge.
+    ``behind`` = (normal, point): every node stays on the back side of that plane (a gate's), up
+    to where ``x_end`` lies. Returns times (N+1,), states (N+1, 13) and thrusts (N+1, 4) (the last
+    row repeats). Raises ValueError if IPOPT does not converge.
     """
     x_start, x_end = np.asarray(x_start, float), np.asarray(x_end, float).copy()
     if x_end[3:7] @ x_start[3:7] < 0:  # q and -q are one attitude: take the short way round
@@ -203,10 +211,15 @@ def plan_transfer(params: QuadParams, x_start: np.ndarray, x_end: np.ndarray, cf
     rows = [i for i in range(13) if i != big]
     g = ca.vertcat(ca.vec(step(X[:, :n], U, ca.repmat(DT, 1, n)) - X[:, 1:]), X[:, 0] - x_start,
                    X[rows, n] - x_end[rows], X[big, n] * np.sign(x_end[big]))
+    lbg, ubg = np.zeros(g.shape[0]), np.zeros(g.shape[0])
+    ubg[-1] = np.inf
+    if behind is not None:
+        normal, point = (np.asarray(v, float) for v in behind)
+        g = ca.vertcat(g, ca.mtimes(ca.DM(normal[None]), X[0:3, :]).T - normal @ point)
+        lbg = np.r_[lbg, np.full(n + 1, -np.inf)]
+        ubg = np.r_[ubg, np.full(n + 1, max(0.0, normal @ (x_end[:3] - point)) + 1e-6)]
     nlp = {"x": ca.vertcat(ca.vec(X), ca.vec(U), DT), "f": n * DT, "g": g}
-    rate = cfg.max_body_rate if cfg.max_body_rate is not None else np.inf
-    xl = np.tile(np.r_[-np.inf, -np.inf, cfg.z_min, -1.1 * np.ones(4), -np.inf * np.ones(3), -rate * np.ones(3)], (n + 1, 1))
-    xu = np.tile(np.r_[np.inf * np.ones(3), 1.1 * np.ones(4), np.inf * np.ones(3), rate * np.ones(3)], (n + 1, 1))
+    xl, xu = _state_bounds(cfg, n)
     lbw = np.concatenate([xl.ravel(), np.full(4 * n, float(params.thrust_min)), [cfg.dt_min]])
     ubw = np.concatenate([xu.ravel(), np.full(4 * n, float(params.thrust_max)), [cfg.dt_max]])
     s = np.linspace(0.0, 1.0, n + 1)[:, None]
@@ -217,8 +230,6 @@ def plan_transfer(params: QuadParams, x_start: np.ndarray, x_end: np.ndarray, cf
     opts = {"ipopt.linear_solver": "mumps", "ipopt.max_iter": cfg.max_iter, "ipopt.tol": cfg.ipopt_tol,
             "ipopt.print_level": 5 if cfg.verbose else 0, "print_time": cfg.verbose, "ipopt.sb": "yes"}
     solver = ca.nlpsol("transfer", "ipopt", nlp, opts)
-    lbg, ubg = np.zeros(g.shape[0]), np.zeros(g.shape[0])
-    ubg[-1] = np.inf
     sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
     if not solver.stats()["success"]:
         raise ValueError(f"time-optimal transfer: IPOPT {solver.stats()['return_status']}")

@@ -47,7 +47,11 @@ def lead_in(plan: Plan, track: Track, params: QuadParams, cfg: TimeOptConfig = T
     if not plan.closed:
         return plan
     x_start = np.r_[np.asarray(track.start_pos, float), np.asarray(quat_from_yaw(track.start_yaw), float), np.zeros(6)]
-    t, x, u = plan_transfer(params, x_start, plan.states[0], cfg)
+    normal, centre = np.asarray(track.normal[0], float), np.asarray(track.pos[0], float)
+    # The environment ends a run that crosses the next gate's plane outside its opening, so the
+    # lead-in stays behind gate 1 (when the start is) and swings round there, not through the plane.
+    behind = (normal, centre) if normal @ (x_start[:3] - centre) < 0 else None
+    t, x, u = plan_transfer(params, x_start, plan.states[0], cfg, behind=behind)
     k, duration = len(t) - 1, float(t[-1])  # the lead-in's last row is the plan's first
     return dataclasses.replace(
         plan, times=np.concatenate([t[:-1], plan.times + duration]), states=np.concatenate([x[:-1], plan.states]),
