@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from droneracing.io import TRAJECTORY_COLUMNS, read_trajectory_csv, write_json, write_trajectory_csv
-from droneracing.planning.commands import add_compare_parser, add_plan_parser
+from droneracing.cli import main
+from droneracing.planning.commands import add_compare_parser, add_plan_parser, compare_runs, plan_and_fly
 from droneracing.track import make_track, track_to_yaml
 
 
@@ -20,8 +21,9 @@ def _parser():
 
 
 def _run(*argv):
+    """The command's result (summary or table); the CLI itself returns exit codes."""
     args = _parser().parse_args(list(argv))
-    return args.func(args)
+    return (plan_and_fly if argv[0] == "plan" else compare_runs)(args)
 
 
 def _fake_ppo_run(path, lap, crashed):
@@ -69,6 +71,7 @@ def test_plan_flies_closed_loop_and_compare_reads_plans_and_ppo(tmp_path):
     md = (tmp_path / "cmp" / "comparison.md").read_text()
     assert "(1.250)" in md and "time-optimal (tracked)" in md
     assert (tmp_path / "cmp" / "comparison.png").exists()
+    assert main(["compare", str(tmp_path / "ppo_a"), str(tmp_path / "min-snap")]) == 0  # the real entry point
     only_crash = _run("compare", str(tmp_path / "ppo_a"))
     assert only_crash["tiny"]["ppo"] == {**only_crash["tiny"]["ppo"], "lap_time_s": None, "crashed": True}
 
@@ -78,3 +81,4 @@ def test_bad_inputs_exit_with_message(tmp_path):
         _run("plan", "--method", "min-snap", "--track", "nowhere", "--out", str(tmp_path))
     with pytest.raises(ValueError, match="no summary.json"):
         _run("compare", str(tmp_path / "missing"))
+    assert main(["compare", str(tmp_path / "missing")]) == 2  # the CLI reports it and exits 2

@@ -59,7 +59,13 @@ def _plan(method: str, track: Any, params: Any, cfg: Any, like: Any = None) -> A
         raise SystemExit(f"droneracing plan: {err}") from None
 
 
-def run_plan(args: argparse.Namespace) -> dict[str, Any]:
+def run_plan(args: argparse.Namespace) -> int:
+    """``droneracing plan``: see :func:`plan_and_fly`; exit code 0."""
+    plan_and_fly(args)
+    return 0
+
+
+def plan_and_fly(args: argparse.Namespace) -> dict[str, Any]:
     """Plan, re-simulate open loop, fly closed loop in the environment, write the result files.
 
     trajectory.csv / .png: the plan; tracked_trajectory.csv / .png: the closed-loop flight;
@@ -231,8 +237,14 @@ def plot_overlay(path: Path, summaries: list[dict[str, Any]]) -> None:
     save_figure(fig, path)
 
 
-def run_compare(args: argparse.Namespace) -> dict[str, Any]:
-    """Print and (with --out) save comparison.md, comparison.json and comparison.png."""
+def run_compare(args: argparse.Namespace) -> int:
+    """``droneracing compare``: see :func:`compare_runs`; exit code 0."""
+    compare_runs(args)
+    return 0
+
+
+def compare_runs(args: argparse.Namespace) -> dict[str, Any]:
+    """Print and (with --out) save comparison.md, comparison.json and comparison.png; return the table."""
     summaries = load_summaries(args.runs)
     table = comparison_table(summaries)
     md = to_markdown(table)
