@@ -49,8 +49,8 @@ class MinSnapConfig:
     """Row spacing (s) of the returned trajectory."""
     refine_iters: int = 15
     """Descent steps on the time-scaled lap time itself after the snap-optimal ratios (0: none)."""
-    refine_budget_s: float = 20.0
-    """Wall-clock cap (s) of that refinement."""
+    refine_budget_s: float | None = None
+    """Optional wall-clock cap (s) of that refinement; None keeps the plan independent of machine load."""
     z_min: float = 0.5
     """Ground clearance (m), as the time-optimal planner's: knots are added where the path dips lower."""
     max_incidence_deg: float = 60.0
@@ -180,7 +180,8 @@ def refine_lap_time(params: QuadParams, points: np.ndarray, durations: np.ndarra
     """
     coarse = dataclasses.replace(cfg, check_dt=1e-2)
     alpha = time_scale(params, points, durations, closed, yaw, coarse, 1e-3)
-    w, t_end = np.log(durations * alpha), time.perf_counter() + cfg.refine_budget_s
+    budget = math.inf if cfg.refine_budget_s is None else cfg.refine_budget_s
+    w, t_end = np.log(durations * alpha), time.perf_counter() + budget
 
     def lap(w: np.ndarray) -> float:
         d = np.exp(w)
