@@ -40,6 +40,8 @@ class PPOConfig:
     """Hidden layer widths of both actor and critic MLPs."""
     init_log_std: float = -1.0
     """Initial log standard deviation of the Gaussian policy (actions in [-1, 1])."""
+    min_log_std: float = -20.0
+    """Floor of the policy's log standard deviation (-20: none); keeps exploration from collapsing."""
     reward_scale: float = 1.0
     """Multiplier on the reward before GAE."""
     total_steps: int = 100_000_000

@@ -32,6 +32,8 @@ class ActorCritic(nn.Module):
     hidden: Sequence[int]
     action_dim: int = 4
     init_log_std: float = -1.0
+    min_log_std: float = -20.0
+    """Floor of the log standard deviation, so exploration cannot collapse."""
     action_bias: float = 0.0
     """Pre-tanh offset so the initial mean action is this tanh-space value (e.g. hover thrust)."""
 
@@ -40,6 +42,7 @@ class ActorCritic(nn.Module):
         pre = MLP(self.hidden, self.action_dim, out_scale=0.01, name="actor")(obs)
         mean = jnp.tanh(pre + jnp.arctanh(jnp.clip(self.action_bias, -0.99, 0.99)))
         log_std = self.param("log_std", nn.initializers.constant(self.init_log_std), (self.action_dim,))
+        log_std = jnp.maximum(log_std, self.min_log_std)
         value = MLP(self.hidden, 1, out_scale=1.0, name="critic")(obs)[..., 0]
         return mean, jnp.broadcast_to(log_std, mean.shape), value
 

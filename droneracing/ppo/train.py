@@ -127,7 +127,8 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
     quad = quad or paper_quad()
     env = make_env(env_config(cfg))
     hover = thrust_to_action(quad, quad.mass * quad.gravity / 4.0)
-    model = ActorCritic(hidden=tuple(cfg.hidden), init_log_std=cfg.init_log_std, action_bias=float(hover))
+    model = ActorCritic(hidden=tuple(cfg.hidden), init_log_std=cfg.init_log_std, min_log_std=cfg.min_log_std,
+                         action_bias=float(hover))
     env_params0 = build_env_params(cfg, track, quad)
     steps_per_update = cfg.num_epochs * cfg.num_minibatches
     lr = (optax.linear_schedule(cfg.lr, 0.1 * cfg.lr, cfg.num_updates * steps_per_update) if cfg.anneal_lr
