@@ -78,7 +78,8 @@ def test_learns_to_fly_through_two_gates():
     from droneracing.evaluate import evaluate, summarize
     track = make_track([[0.0, 0.0, 2.0], [5.0, 0.0, 2.0]], [0.0, 0.0], closed=False, start_pos=[-3.0, 0.0, 2.0])
     cfg = PPOConfig(num_envs=256, num_steps=32, num_minibatches=8, init="distributed", max_episode_steps=200,
-                    crash=0.1, total_steps=256 * 32 * 120, body_rate_steps=0)
+                    crash=0.1, total_steps=256 * 32 * 120, body_rate_steps=0, gamma=0.99, min_log_std=-20.0,
+                    bounds_margin=2.0)
     trainer = make_train(cfg, track=track, quad=paper_quad(3.3))
     ts, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(0))
     policy = make_policy(trainer.model, ts.net_params, ts.stats)

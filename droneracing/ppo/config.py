@@ -20,8 +20,8 @@ class PPOConfig:
     """Passes over each batch."""
     num_minibatches: int = 8
     """Minibatches per epoch."""
-    gamma: float = 0.99
-    """Discount factor (horizon ~100 control steps = 2 s)."""
+    gamma: float = 0.995
+    """Discount factor (horizon ~200 control steps = 4 s: a gate or two ahead)."""
     gae_lambda: float = 0.95
     """GAE lambda."""
     clip_eps: float = 0.2
@@ -40,8 +40,8 @@ class PPOConfig:
     """Hidden layer widths of both actor and critic MLPs."""
     init_log_std: float = -1.0
     """Initial log standard deviation of the Gaussian policy (actions in [-1, 1])."""
-    min_log_std: float = -20.0
-    """Floor of the policy's log standard deviation (-20: none); keeps exploration from collapsing."""
+    min_log_std: float = -1.6
+    """Floor of the policy's log standard deviation (-1.6: std >= 0.2; -20: none); keeps exploration from collapsing."""
     reward_scale: float = 1.0
     """Multiplier on the reward before GAE."""
     total_steps: int = 100_000_000
@@ -50,9 +50,9 @@ class PPOConfig:
     """Episode length in control steps before truncation (500 = 10 s at 50 Hz)."""
     init: str = "distributed"
     """Initial states: 'distributed' (segment centres, then the state pool) or 'start'."""
-    bounds_margin: float = 2.0
-    """Margin (m) around the track's bounding box beyond which the drone has crashed; small, so that
-    flying past a missed gate (which still earns path progress) ends soon."""
+    bounds_margin: float = 5.0
+    """Margin (m) around the track's bounding box beyond which the drone has crashed (time-optimal
+    paths swing several metres outside the gates' box)."""
     body_rate: float = 0.001
     """Weight b of the body-rate penalty |omega|^2 in the initial stage."""
     body_rate_steps: int = 10_000_000
@@ -61,7 +61,7 @@ class PPOConfig:
     """Weight a of the safety reward."""
     d_max: float = 2.5
     """Safety-reward threshold d_max (m)."""
-    crash: float = 1.0
+    crash: float = 5.0
     """Weight of the terminal crash reward."""
     pool_prob: float = 0.5
     """Probability that a reset draws from the pool of states of earlier rollouts, once enabled."""
