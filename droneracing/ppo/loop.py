@@ -109,7 +109,8 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
                     tb.add_scalar(f"eval/{k}", ev[k], n_steps)
             meta["wall_s"] = wall
             _save(out, ts, meta)
-            bar.update((wall - bar.n - wall0) if budget_s else (n_steps - start_steps - bar.n))
+            done = (wall - wall0) if budget_s else (n_steps - start_steps)
+            bar.update(min(done, bar.total) - bar.n)  # tqdm drops its total once n passes it
             lap = row["episode/lap_time"]
             bar.set_postfix_str(f"{row['steps_per_s']:.0f} steps/s, lap {lap:.2f} s, crash {row['episode/crash_ratio']:.2f}, "
                                 f"eval {summary['lap_time_s'] or float('nan'):.2f} s{'(x)' if summary['crashed'] else ''}, "
