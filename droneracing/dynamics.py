@@ -151,18 +151,21 @@ def make_step(cfg: SimConfig) -> Callable[[QuadParams, QuadState, Array], QuadSt
     n = cfg.num_substeps
     dt = cfg.ctrl_dt / n
 
-    def motor(params: QuadParams, thrust: Array, cmd: Array) -> Array:
+    def motor(params: QuadParams, thrust: Array, cmd: Array) -> tuple[Array, Array]:
+        """(mean thrust over the sub-step, thrust at its end) of the first-order lag."""
         if not cfg.motor_lag:
-            return cmd
-        # Exact solution of the first-order lag over one sub-step with the command held.
-        return cmd + (thrust - cmd) * jnp.exp(-dt / params.motor_tau)
+            return cmd, cmd
+        # Exact solution with the command held: f(t) = cmd + (f0 - cmd) exp(-t / tau).
+        decay = jnp.exp(-dt / params.motor_tau)
+        mean = cmd + (thrust - cmd) * params.motor_tau / dt * (1.0 - decay)
+        return mean, cmd + (thrust - cmd) * decay
 
     def step(params: QuadParams, state: QuadState, cmd: Array) -> QuadState:
         cmd = jnp.clip(cmd, params.thrust_min, params.thrust_max)
         x, thrust = to_vector(state), state.thrust
         for _ in range(n):
-            thrust = motor(params, thrust, cmd)
-            x = rk4(f, params, x, thrust, dt)
+            mean, thrust = motor(params, thrust, cmd)
+            x = rk4(f, params, x, mean, dt)
             x = x.at[3:7].set(x[3:7] / jnp.linalg.norm(x[3:7]))
         return from_vector(x, thrust)
 

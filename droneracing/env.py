@@ -199,7 +199,9 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
         return observe(params.track, state.quad, state.acc, state.next_gate, cfg.num_gates_observed)
 
     def reset_to(params: EnvParams, quad: QuadState, next_gate: Array) -> tuple[EnvState, Array]:
-        state = _initial_state(params, quad, next_gate)
+        # Pooled starts are in flight: their observed acceleration is not zero.
+        state = _initial_state(params, quad, next_gate).replace(
+            acc=linear_acceleration(params.quad, quad, cfg.sim.drag))
         return state, observe_state(params, state)
 
     def reset(key: Array, params: EnvParams) -> tuple[EnvState, Array]:
@@ -220,7 +222,8 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
             body_rate=body_rate_penalty(quad.ang_vel),
             crash=jnp.where(crashed, crash_reward(p1, centre, size), 0.0))
         # Laps are timed at the crossing of gate 1, interpolated within the control period.
-        t_cross = state.time + event.frac * dt
+        # Time from the step count, not by summing dt: float32 sums drift by ms over a race.
+        t_cross = (state.steps + event.frac) * dt
         lap_done = passed & (gate == 0) & (state.lap_start >= 0.0)
         lap_time = jnp.where(lap_done, t_cross - state.lap_start, state.last_lap_time)
         finished = passed & (gate == track.num_gates - 1) & (not track.closed)
@@ -229,7 +232,7 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
             next_gate=jnp.where(passed, (gate + 1) % track.num_gates, gate),
             gates_passed=state.gates_passed + passed, laps=state.laps + lap_done,
             lap_start=jnp.where(passed & (gate == 0), t_cross, state.lap_start), last_lap_time=lap_time,
-            time=state.time + dt, steps=state.steps + 1)
+            time=(state.steps + 1) * dt, steps=state.steps + 1)
         return new, terms, (passed, lap_done, crashed, finished, event)
 
     def step(key: Array, params: EnvParams, state: EnvState, action: Array):
@@ -243,7 +246,7 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
         next_state = jax.tree.map(lambda a, b: jnp.where(done, a, b), reset_state, new)
         obs = jnp.where(done, reset_obs, final_obs)
         info = StepInfo(terms=terms, gate_passed=passed, gate_index=state.next_gate, gate_offset=event.offset,
-                        cross_time=state.time + event.frac * dt,
+                        cross_time=(state.steps + event.frac) * dt,
                         lap_completed=lap_done, lap_time=new.last_lap_time,
                         crashed=crashed, finished=finished, final_obs=final_obs, final_state=new)
         return next_state, obs, total_reward(params.reward, terms), terminated, truncated, info

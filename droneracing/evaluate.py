@@ -65,6 +65,8 @@ def evaluate(env_cfg: EnvConfig, params: EnvParams, policy: Policy, laps: int = 
     ``max_time`` (s) bounds the rollout; by default 60 s per lap. Pass a prebuilt, jitted
     ``rollout_fn`` from :func:`make_rollout` to avoid recompiling on repeated calls.
     """
+    if laps < 1:
+        raise ValueError(f"laps must be at least 1, got {laps}")
     dt = env_cfg.sim.ctrl_dt
     max_time = max_time or 60.0 * (laps + 1)
     num_steps = int(math.ceil(max_time / dt))

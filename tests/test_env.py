@@ -139,3 +139,21 @@ def test_evaluate_a_straight_open_course():
     s = summarize(roll, 1)
     assert s["gates_passed"] == 0 and not s["crashed"] and s["duration_s"] == pytest.approx(1.0)
     assert roll.states.shape == (51, 13) and roll.thrusts.shape == (51, 4)
+
+
+def test_reset_to_a_flying_state_observes_its_acceleration():
+    env = make_env(EnvConfig())
+    quad = SPLIT_S.pool.quad
+    falling = jax.tree.map(lambda x: x[0], quad).replace(thrust=jnp.zeros(4))  # rotors off: free fall
+    state, obs = env.reset_to(SPLIT_S, falling, jnp.int32(2))
+    np.testing.assert_allclose(state.acc, [0.0, 0.0, -GRAVITY], atol=1e-5)
+    np.testing.assert_allclose(obs[3:6], [0.0, 0.0, -GRAVITY], atol=1e-5)
+    assert int(state.next_gate) == 2
+
+
+def test_episode_clock_does_not_drift():
+    env = make_env(EnvConfig(init="start", max_steps=10_000))
+    state, _ = env.reset(jax.random.PRNGKey(0), SPLIT_S)
+    state = state.replace(steps=jnp.int32(4999), time=jnp.float32(4999 * 0.02))
+    nxt, *_ = jax.jit(env.step)(jax.random.PRNGKey(1), SPLIT_S, state, jnp.full(4, HOVER))
+    assert float(nxt.time) == pytest.approx(100.0, abs=1e-5)  # summing 0.02 in float32 gives 99.995

@@ -113,7 +113,7 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
     m["episode/crash_ratio"] = crashed.sum() / jnp.maximum(episodes, 1)
     m["episode/lap_time"] = jnp.where(lap_done.any(), (lap_time * lap_done).sum() / jnp.maximum(lap_done.sum(), 1),
                                       jnp.nan)
-    m["episode/gates_per_s"] = gate_passed.mean() / 0.02
+    m["episode/gates_per_s"] = gate_passed.mean() / env_config(cfg).sim.ctrl_dt
     m["weights/body_rate"] = w.body_rate
     m["pool/prob"] = env_params.pool.prob
     return m
