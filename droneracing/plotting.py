@@ -88,4 +88,3 @@ def save_figure(fig, out: str | Path) -> None:
     atomic_write_bytes(out, buf.getvalue())
 
 
-_save = save_figure  # older name, still imported by droneracing.ppo.report

@@ -74,7 +74,7 @@ def plot_learning_curve(run_dir: str | Path, out: str | Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from droneracing.plotting import _save
+    from droneracing.plotting import save_figure
 
     run_dir = Path(run_dir)
     metrics = read_csv(run_dir / "metrics.csv") if (run_dir / "metrics.csv").exists() else {}
@@ -95,4 +95,4 @@ def plot_learning_curve(run_dir: str | Path, out: str | Path) -> None:
             ax2.plot(metrics[x] * scale, metrics["episode/crash_ratio"], lw=0.8)
         ax2.set_ylabel("training crash ratio"), ax2.set_xlabel(label), ax2.grid(alpha=0.3)
     fig.suptitle(f"PPO learning curve: {run_dir.name}")
-    _save(fig, out)
+    save_figure(fig, out)
