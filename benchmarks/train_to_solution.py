@@ -1,13 +1,15 @@
 """Train-to-solution: train on a track for a wall-clock budget, evaluate, compare with time-optimal.
 
-Reference lap times are the paper's (CPC time-optimal; the paper's RL) until droneracing.planning
-provides our own time-optimal numbers on the same model.
+The reference lap is our own time-optimal planner's on the same quadrotor model, read from
+benchmarks/results/planners_builtin.json (written by bench_planners_builtin.py); the paper's CPC
+and RL lap times are reported beside it.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 from pathlib import Path
 
 from droneracing.io import write_json
@@ -20,17 +22,31 @@ TARGETS = {"split_s": (20.0, 1.05, 6.18, 6.50), "alphapilot": (30.0, 1.03, 8.06,
            "airsim": (45.0, 1.05, 11.40, 11.82)}
 
 
-def run(track: str, minutes: float | None, out: Path, seed: int, laps: int) -> dict:
+PLANNERS = Path(__file__).parent / "results" / "planners_builtin.json"
+
+
+def time_optimal_lap(track: str) -> tuple[float, str]:
+    """Our planner's time-optimal lap for the track, or the paper's CPC lap if it was not run."""
+    if PLANNERS.exists():
+        for row in json.loads(PLANNERS.read_text())["rows"]:
+            if row["track"] == track and row.get("timeopt_lap_s"):
+                return float(row["timeopt_lap_s"]), f"droneracing time-optimal planner ({PLANNERS.name})"
+    return TARGETS[track][2], "paper CPC (Table I)"
+
+
+def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, overrides: dict) -> dict:
     """Train, evaluate the best policy and report the ratio to the reference."""
-    budget, ratio, optimal, paper_rl = TARGETS[track]
+    budget, ratio, paper_cpc, paper_rl = TARGETS[track]
+    optimal, reference = time_optimal_lap(track)
     minutes = minutes or budget
-    cfg = dataclasses.replace(PPOConfig(), track=track)
+    cfg = dataclasses.replace(PPOConfig(), track=track, **overrides)
     meta = run_training(cfg, out, seed=seed, minutes=minutes)
     summary = evaluate_run(out, laps)
     lap = summary["lap_time_s"]
     result = {"track": track, "minutes": minutes, "train_steps": summary.get("train_steps"), "lap_time_s": lap,
               "lap_times_s": summary["lap_times_s"], "crashed": summary["crashed"],
-              "reference_time_optimal_s": optimal, "reference": "paper CPC (Table I)", "paper_rl_s": paper_rl,
+              "reference_time_optimal_s": optimal, "reference": reference, "paper_cpc_s": paper_cpc,
+              "paper_rl_s": paper_rl,
               "ratio_to_time_optimal": lap / optimal if lap else None, "target_ratio": ratio,
               "solved": bool(lap and not summary["crashed"] and lap / optimal <= ratio
                              and len(summary["lap_times_s"]) >= laps),
@@ -47,9 +63,15 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--laps", type=int, default=4)
     parser.add_argument("--runs", default="runs/solution")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="override a PPOConfig field (JSON value), e.g. --set num_envs=1024")
     args = parser.parse_args()
+    overrides = {}
+    for item in args.set:
+        name, _, value = item.partition("=")
+        overrides[name] = json.loads(value)
     for track in args.track or ["split_s"]:
-        result = run(track, args.minutes, Path(args.runs) / track, args.seed, args.laps)
+        result = run(track, args.minutes, Path(args.runs) / track, args.seed, args.laps, overrides)
         write_json(Path(__file__).parent / "results" / f"train_to_solution_{track}.json", result)
 
 

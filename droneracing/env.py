@@ -18,8 +18,8 @@ from jax import Array
 from droneracing.dynamics import QuadParams, QuadState, SimConfig, hover_state, linear_acceleration, make_step
 from droneracing.gates import gate_events
 from droneracing.math import quat_from_yaw
-from droneracing.observation import GATE_OBS_SIZE, QUAD_OBS_SIZE, observe
-from droneracing.rewards import (RewardParams, RewardTerms, body_rate_penalty, crash_reward, gate_distances,
+from droneracing.observation import GATE_FRAME_OBS_SIZE, GATE_OBS_SIZE, QUAD_OBS_SIZE, observe
+from droneracing.rewards import (RewardParams, RewardTerms, approach_reward, body_rate_penalty, crash_reward, gate_distances,
                                  progress_reward, reward_params, safety_reward, total_reward)
 from droneracing.track import Track
 
@@ -32,11 +32,13 @@ class EnvConfig:
     """Simulator settings (control period, RK4 sub-step, motor lag, drag)."""
     num_gates_observed: int = 2
     """N, the number of future gates in the observation (the paper's default is two)."""
+    gate_frame_obs: bool = False
+    """Also observe position and velocity in the next gate's frame (6 values; not in the paper)."""
     max_steps: int = 1000
     """Episode length in control steps before truncation (1000 steps = 20 s at 50 Hz)."""
     init: str = "distributed"
-    """'distributed': hover around random path-segment centres, or from the state pool in params;
-    'start': at rest at the track's start position."""
+    """'distributed': hover around random path-segment centres (or, one draw in num_gates + 1, at
+    the race start), or from the state pool in params; 'start': at rest at the track's start."""
     init_pos_noise: float = 1.0
     """Half-width (m) of the box around a segment centre where distributed starts are drawn."""
     init_yaw_noise: float = 0.5
@@ -53,7 +55,7 @@ class EnvConfig:
 
     @property
     def obs_size(self) -> int:
-        return QUAD_OBS_SIZE + GATE_OBS_SIZE * self.num_gates_observed
+        return QUAD_OBS_SIZE + GATE_OBS_SIZE * self.num_gates_observed + GATE_FRAME_OBS_SIZE * self.gate_frame_obs
 
 
 @struct.dataclass
@@ -162,7 +164,11 @@ def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams) -> tuple[Qu
     """Hover around a random segment centre, or, with probability pool.prob, a pooled state."""
     t, pool = params.track, params.pool
     k_gate, k_pos, k_yaw, k_use, k_pick = jax.random.split(key, 5)
-    gate = jax.random.randint(k_gate, (), 0, t.num_gates)
+    # One draw in num_gates + 1 is the race start itself (at rest, heading at gate 1): evaluations
+    # start there, and on a circuit no segment centre is near it.
+    pick_gate = jax.random.randint(k_gate, (), 0, t.num_gates + 1)
+    at_start = pick_gate == t.num_gates
+    gate = jnp.where(at_start, 0, pick_gate)
     centre = 0.5 * (previous_centre(t, gate) + t.pos[gate])
     pos = centre + jax.random.uniform(k_pos, (3,), minval=-cfg.init_pos_noise, maxval=cfg.init_pos_noise)
     ahead = jnp.dot(pos - t.pos[gate], t.normal[gate]) + cfg.init_behind
@@ -170,6 +176,8 @@ def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams) -> tuple[Qu
     pos = pos.at[2].set(jnp.maximum(pos[2], 0.5))
     d = t.pos[gate] - pos
     yaw = jnp.arctan2(d[1], d[0]) + jax.random.uniform(k_yaw, (), minval=-cfg.init_yaw_noise, maxval=cfg.init_yaw_noise)
+    pos = jnp.where(at_start, t.start_pos, pos)
+    yaw = jnp.where(at_start, t.start_yaw, yaw)
     hover = hover_state(params.quad, pos, quat_from_yaw(yaw))
     pick = jax.random.randint(k_pick, (), 0, jnp.maximum(pool.count, 1))
     use_pool = (jax.random.uniform(k_use) < pool.prob) & (pool.count > 0)
@@ -196,7 +204,8 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
         raise ValueError(f"EnvConfig.init must be 'distributed' or 'start', got {cfg.init!r}")
 
     def observe_state(params: EnvParams, state: EnvState) -> Array:
-        return observe(params.track, state.quad, state.acc, state.next_gate, cfg.num_gates_observed)
+        return observe(params.track, state.quad, state.acc, state.next_gate, cfg.num_gates_observed,
+                       cfg.gate_frame_obs)
 
     def reset_to(params: EnvParams, quad: QuadState, next_gate: Array) -> tuple[EnvState, Array]:
         # Pooled starts are in flight: their observed acceleration is not zero.
@@ -218,6 +227,7 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
         d_plane, d_axis = gate_distances(p1, centre, normal)
         terms = RewardTerms(
             progress=progress_reward(p0, p1, previous_centre(track, gate), centre),
+            approach=approach_reward(p0, p1, centre),
             safety=safety_reward(d_plane, d_axis, params.reward.d_max, size),
             body_rate=body_rate_penalty(quad.ang_vel),
             crash=jnp.where(crashed, crash_reward(p1, centre, size), 0.0))

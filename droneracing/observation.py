@@ -11,6 +11,7 @@ from droneracing.track import Track
 
 QUAD_OBS_SIZE = 18
 GATE_OBS_SIZE = 4
+GATE_FRAME_OBS_SIZE = 6
 
 
 def spherical(d: Array) -> Array:
@@ -48,6 +49,21 @@ def observe_quad(quad: QuadState, acc: Array) -> Array:
     return jnp.concatenate([quad.vel, acc, quat_to_rot(quad.quat).reshape(-1), quad.ang_vel])
 
 
-def observe(track: Track, quad: QuadState, acc: Array, next_gate: Array, num_gates: int) -> Array:
-    """Full observation of size 18 + 4 * num_gates."""
-    return jnp.concatenate([observe_quad(quad, acc), observe_gates(track, quad, next_gate, num_gates)])
+def observe_gate_frame(track: Track, quad: QuadState, next_gate: Array) -> Array:
+    """(6,) the drone's position and velocity in the next gate's frame (x along its normal).
+
+    Not in the paper. Its observation gives the next gate's direction and distance but its
+    orientation only as the angle alpha, so on a track the policy must learn every gate's normal
+    by heart; here the offset from the gate's axis and the approach velocity are read off directly.
+    """
+    rot = track.rot[next_gate]
+    return jnp.concatenate([rot.T @ (quad.pos - track.pos[next_gate]), rot.T @ quad.vel])
+
+
+def observe(track: Track, quad: QuadState, acc: Array, next_gate: Array, num_gates: int,
+            gate_frame: bool = False) -> Array:
+    """Full observation: 18 + 4 * num_gates values (the paper's), + 6 with ``gate_frame``."""
+    parts = [observe_quad(quad, acc), observe_gates(track, quad, next_gate, num_gates)]
+    if gate_frame:
+        parts.append(observe_gate_frame(track, quad, next_gate))
+    return jnp.concatenate(parts)

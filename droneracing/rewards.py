@@ -12,17 +12,19 @@ class RewardParams:
     """Weights of the reward terms and the safety-reward threshold; arrays, so they can change
     during training (the body-rate penalty is used only in an initial stage) without recompiling."""
 
-    progress: Array  # () weight of the path-progress reward
+    progress: Array  # () weight of the path-progress reward (the paper's projection onto the segment)
+    approach: Array  # () weight of the gate-approach reward (decrease of the distance to the gate centre)
     safety: Array  # () a, weight of the safety reward
     body_rate: Array  # () b, weight of the body-rate penalty |omega|^2
     crash: Array  # () weight of the terminal crash reward
     d_max: Array  # () m, distance to the gate plane below which the safety reward acts
 
 
-def reward_params(progress=1.0, safety=0.0, body_rate=0.0, crash=1.0, d_max=2.5) -> RewardParams:
-    """RewardParams from plain numbers."""
+def reward_params(progress=1.0, safety=0.0, body_rate=0.0, crash=1.0, d_max=2.5, approach=0.0) -> RewardParams:
+    """RewardParams from plain numbers (the defaults are the paper's reward without its optional terms)."""
     f = lambda v: jnp.asarray(v, jnp.float32)
-    return RewardParams(progress=f(progress), safety=f(safety), body_rate=f(body_rate), crash=f(crash), d_max=f(d_max))
+    return RewardParams(progress=f(progress), approach=f(approach), safety=f(safety), body_rate=f(body_rate),
+                        crash=f(crash), d_max=f(d_max))
 
 
 @struct.dataclass
@@ -30,6 +32,7 @@ class RewardTerms:
     """Unweighted per-step reward terms, reported separately as reward/<term>."""
 
     progress: Array
+    approach: Array
     safety: Array
     body_rate: Array
     crash: Array
@@ -44,6 +47,17 @@ def path_progress(p: Array, g1: Array, g2: Array) -> Array:
 def progress_reward(p_prev: Array, p: Array, g1: Array, g2: Array) -> Array:
     """r_p = s(p_t) - s(p_{t-1})."""
     return path_progress(p, g1, g2) - path_progress(p_prev, g1, g2)
+
+
+def approach_reward(p_prev: Array, p: Array, centre: Array) -> Array:
+    """r_a = |p_{t-1} - g| - |p_t - g|: how much closer to the next gate's centre the step came.
+
+    Not in the paper: a potential-based alternative to the projection progress. Both telescope to
+    the same total per segment, but the projection's gradient points along the segment whatever
+    the drone's offset, while this one points at the gate centre, so aiming is rewarded at every
+    step instead of only by the pass-or-crash outcome at the gate plane.
+    """
+    return jnp.linalg.norm(p_prev - centre) - jnp.linalg.norm(p - centre)
 
 
 def safety_reward(d_p: Array, d_n: Array, d_max: Array, gate_size: Array) -> Array:
@@ -80,6 +94,6 @@ def crash_reward(p: Array, centre: Array, gate_size: Array) -> Array:
 
 
 def total_reward(w: RewardParams, terms: RewardTerms) -> Array:
-    """r = w_p r_p + a r_s - b |omega|^2 + w_c r_T."""
-    return (w.progress * terms.progress + w.safety * terms.safety - w.body_rate * terms.body_rate
+    """r = w_p r_p + w_a r_a + a r_s - b |omega|^2 + w_c r_T."""
+    return (w.progress * terms.progress + w.approach * terms.approach + w.safety * terms.safety - w.body_rate * terms.body_rate
             + w.crash * terms.crash)

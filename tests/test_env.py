@@ -74,14 +74,15 @@ def test_time_limit_truncates_not_terminates():
 
 
 def test_reward_is_the_weighted_sum_of_named_terms():
-    params = SPLIT_S.replace(reward=reward_params(progress=2.0, safety=0.5, body_rate=0.01, crash=1.0, d_max=5.0))
+    params = SPLIT_S.replace(reward=reward_params(progress=2.0, approach=0.7, safety=0.5, body_rate=0.01, crash=1.0,
+                                                   d_max=5.0))
     env = make_env(EnvConfig(init="start"))
     state, _ = env.reset(jax.random.PRNGKey(0), params)
     _, _, r, _, _, info = jax.jit(env.step)(jax.random.PRNGKey(1), params, state, jnp.array([1.0, -1.0, 0.5, 0.2]))
     t = info.terms
-    expected = 2.0 * t.progress + 0.5 * t.safety - 0.01 * t.body_rate + t.crash
+    expected = 2.0 * t.progress + 0.7 * t.approach + 0.5 * t.safety - 0.01 * t.body_rate + t.crash
     assert float(r) == pytest.approx(float(expected), rel=1e-5)
-    assert float(t.body_rate) > 0.0 and float(t.safety) < 0.0
+    assert float(t.body_rate) > 0.0 and float(t.safety) < 0.0 and float(t.approach) != 0.0
 
 
 def test_same_key_same_rollout_and_vmap_equals_loop():
@@ -117,6 +118,10 @@ def test_distributed_init_covers_every_segment_at_hover():
     t = SPLIT_S.track
     behind = jnp.einsum("ni,ni->n", states.quad.pos - t.pos[states.next_gate], t.normal[states.next_gate])
     assert float(behind.max()) <= -1.0 + 1e-5
+    # about one start in eight (7 segments + the race start) is the race start itself
+    at_start = np.all(np.isclose(np.asarray(states.quad.pos), np.asarray(t.start_pos)), axis=1)
+    assert 0.07 < at_start.mean() < 0.19
+    assert np.all(np.asarray(states.next_gate)[at_start] == 0)
 
 
 def test_pool_states_are_used_with_their_probability():

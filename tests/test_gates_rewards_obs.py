@@ -10,7 +10,7 @@ from droneracing.dynamics import QuadState
 from droneracing.gates import gate_events
 from droneracing.math import quat_from_yaw
 from droneracing.observation import observe, observe_gates, spherical
-from droneracing.rewards import crash_reward, gate_distances, path_progress, progress_reward, safety_reward
+from droneracing.rewards import approach_reward, crash_reward, gate_distances, path_progress, progress_reward, safety_reward
 from droneracing.track import make_track
 
 # Gate 0 at (0, 0, 2) traversed along +x; gate 1 at (10, 0, 2) traversed along +y. Opening 1.6 m.
@@ -83,6 +83,20 @@ def test_progress_reward_projects_on_the_segment():
     assert float(r) == pytest.approx(1.4, rel=1e-6)
 
 
+def test_approach_reward_is_the_decrease_of_the_distance_to_the_gate():
+    g = jnp.array([0.0, 0.0, 2.0])
+    # from 5 m to 3 m away: +2; sideways on a circle around the gate: 0; away: negative
+    assert float(approach_reward(jnp.array([5.0, 0.0, 2.0]), jnp.array([3.0, 0.0, 2.0]), g)) == pytest.approx(2.0)
+    assert float(approach_reward(jnp.array([3.0, 4.0, 2.0]), jnp.array([0.0, 5.0, 2.0]), g)) == pytest.approx(0.0, abs=1e-6)
+    assert float(approach_reward(jnp.array([0.0, 1.0, 2.0]), jnp.array([0.0, 2.0, 2.0]), g)) == pytest.approx(-1.0)
+    # unlike the projection progress, flying parallel to the segment but off to the side earns less
+    g1 = jnp.array([-10.0, 0.0, 2.0])
+    on_axis = approach_reward(jnp.array([-4.0, 0.0, 2.0]), jnp.array([-3.0, 0.0, 2.0]), g)
+    off_axis = approach_reward(jnp.array([-4.0, 3.0, 2.0]), jnp.array([-3.0, 3.0, 2.0]), g)
+    assert float(off_axis) < float(on_axis) == pytest.approx(1.0)
+    assert float(progress_reward(jnp.array([-4.0, 3.0, 2.0]), jnp.array([-3.0, 3.0, 2.0]), g1, g)) == pytest.approx(1.0)
+
+
 def test_safety_reward_hand_computed():
     # d_p = 1.0 from the plane, d_max = 2: f = 0.5, v = max(0.5 * 1.6 / 6, 0.05) = 0.13333
     # d_n = 0.4: r = -0.25 (1 - exp(-0.5 0.16 / 0.13333)) = -0.25 (1 - exp(-0.6)) = -0.112797
@@ -129,6 +143,11 @@ def test_gate_observation_of_a_crafted_state():
     np.testing.assert_allclose(full[:6], [1.0, 2.0, 3.0, 0.0, 0.0, -1.0])
     np.testing.assert_allclose(full[6:15], [0, -1, 0, 1, 0, 0, 0, 0, 1], atol=1e-6)  # R_WB row-major
     np.testing.assert_allclose(full[15:18], [0.1, 0.2, 0.3])
+    # gate-frame extension: gate 1 at (10, 0, 2) faces +y, so its frame is the world turned by 90 deg:
+    # drone at (-4, 0, 2) - (10, 0, 2) = (-14, 0, 0) world -> (0, 14, 0); velocity (1, 2, 3) -> (2, -1, 3)
+    extended = observe(TRACK, quad, jnp.array([0.0, 0.0, -1.0]), jnp.int32(1), 2, gate_frame=True)
+    assert extended.shape == (32,)
+    np.testing.assert_allclose(extended[-6:], [0.0, 14.0, 0.0, 2.0, -1.0, 3.0], atol=1e-5)
 
 
 def test_open_course_observes_the_last_gate_repeatedly():

@@ -5,7 +5,11 @@ import numpy as np
 import pytest
 
 from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.networks import gaussian_log_prob, init_stats, normalize, update_stats
+import jax
+
+from droneracing.dynamics import mix, paper_quad
+from droneracing.ppo.networks import (ROTOR_MODES, gaussian_log_prob, init_stats, noise_basis, normalize,
+                                      sample_action, update_stats)
 from droneracing.ppo.ppo import Batch, Transition, gae, ppo_loss
 
 
@@ -71,3 +75,32 @@ def test_running_stats_match_numpy():
     np.testing.assert_allclose(s.var, flat.var(0), rtol=1e-3)
     z = normalize(s, jnp.asarray(flat))
     assert float(jnp.abs(z.mean())) < 1e-3 and abs(float(z.std()) - 1.0) < 1e-2
+
+
+def test_rotor_mode_noise_is_collective_or_one_torque_per_mode():
+    basis = noise_basis(True)
+    np.testing.assert_allclose(basis @ basis.T, np.eye(4), atol=1e-6)
+    quad = paper_quad()
+    # Each mode moves exactly one of (collective thrust, roll, pitch, yaw torque).
+    effects = np.array([np.concatenate([[c], eta]) for c, eta in
+                        (mix(quad, jnp.full(4, 2.0) + 0.1 * jnp.asarray(row)) for row in ROTOR_MODES)])
+    base = np.concatenate([[mix(quad, jnp.full(4, 2.0))[0]], mix(quad, jnp.full(4, 2.0))[1]])
+    moved = np.abs(effects - base) > 1e-6
+    np.testing.assert_array_equal(moved, np.eye(4, dtype=bool))
+
+
+def test_log_prob_in_a_rotated_basis():
+    basis = noise_basis(True)
+    mean, action = jnp.array([0.1, -0.2, 0.0, 0.3]), jnp.array([0.3, 0.1, -0.2, 0.2])
+    # equal stds: rotation invariant
+    same = jnp.full(4, -1.0)
+    np.testing.assert_allclose(gaussian_log_prob(mean, same, action, basis), gaussian_log_prob(mean, same, action),
+                               rtol=1e-5)
+    # unequal stds: the density of the mode coordinates z = B (a - mean)
+    log_std = jnp.array([-0.5, -2.0, -2.0, -3.0])
+    z = basis @ (action - mean)
+    expected = np.sum(-0.5 * (z / np.exp(log_std)) ** 2 - log_std - 0.5 * np.log(2 * np.pi))
+    np.testing.assert_allclose(gaussian_log_prob(mean, log_std, action, basis), expected, rtol=1e-5)
+    # samples have the per-mode stds in mode coordinates
+    x = jax.vmap(lambda k: sample_action(k, mean, log_std, basis))(jax.random.split(jax.random.PRNGKey(0), 20000))
+    np.testing.assert_allclose(np.std((x - mean) @ basis.T, axis=0), np.exp(log_std), rtol=0.03)

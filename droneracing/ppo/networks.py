@@ -47,9 +47,28 @@ class ActorCritic(nn.Module):
         return mean, jnp.broadcast_to(log_std, mean.shape), value
 
 
-def gaussian_log_prob(mean: Array, log_std: Array, action: Array) -> Array:
-    """Log density of a diagonal Gaussian, summed over the last axis."""
-    z = (action - mean) * jnp.exp(-log_std)
+# Rows: the collective, roll, pitch and yaw modes of the four rotor thrusts (orthonormal; the
+# signs follow droneracing.dynamics.mix). Exploration noise drawn in this basis can be large in
+# collective thrust, which is benign, and small in the torques, which tumble the drone.
+ROTOR_MODES = 0.5 * np.array([[1.0, 1.0, 1.0, 1.0], [1.0, -1.0, -1.0, 1.0], [-1.0, -1.0, 1.0, 1.0],
+                              [1.0, -1.0, 1.0, -1.0]], np.float32)
+
+
+def noise_basis(rotor_modes: bool) -> Array | None:
+    """The orthonormal basis of the policy's Gaussian (rows), or None for independent rotors."""
+    return jnp.asarray(ROTOR_MODES) if rotor_modes else None
+
+
+def sample_action(key: Array, mean: Array, log_std: Array, basis: Array | None = None) -> Array:
+    """mean + noise, the noise N(0, diag(std^2)) in the coordinates of ``basis`` (rows) if given."""
+    noise = jnp.exp(log_std) * jax.random.normal(key, mean.shape)
+    return mean + (noise if basis is None else noise @ basis)
+
+
+def gaussian_log_prob(mean: Array, log_std: Array, action: Array, basis: Array | None = None) -> Array:
+    """Log density of a Gaussian diagonal in ``basis`` (orthonormal rows; None: the standard basis)."""
+    d = action - mean
+    z = (d if basis is None else d @ basis.T) * jnp.exp(-log_std)
     return jnp.sum(-0.5 * z * z - log_std - 0.5 * jnp.log(2 * jnp.pi), axis=-1)
 
 
@@ -89,13 +108,14 @@ def normalize(stats: RunningStats, obs: Array, clip: float = 10.0) -> Array:
     return jnp.clip((obs - stats.mean) / jnp.sqrt(stats.var + 1e-8), -clip, clip)
 
 
-def make_policy(model: ActorCritic, net_params, stats: RunningStats, deterministic: bool = True):
+def make_policy(model: ActorCritic, net_params, stats: RunningStats, deterministic: bool = True,
+                basis: Array | None = None):
     """An evaluate.py policy ``policy(state, obs, key) -> action`` from trained parameters."""
 
     def policy(state, obs: Array, key: Array) -> Array:
         mean, log_std, _ = model.apply(net_params, normalize(stats, obs))
         if deterministic:
             return mean
-        return jnp.clip(mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape), -1.0, 1.0)
+        return jnp.clip(sample_action(key, mean, log_std, basis), -1.0, 1.0)
 
     return policy

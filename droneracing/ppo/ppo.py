@@ -10,7 +10,7 @@ import optax
 from jax import Array
 
 from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.networks import gaussian_entropy, gaussian_log_prob
+from droneracing.ppo.networks import gaussian_entropy, gaussian_log_prob, noise_basis
 
 
 class Transition(NamedTuple):
@@ -60,7 +60,7 @@ def gae(tr: Transition, last_value: Array, gamma: float, lam: float) -> tuple[Ar
 def ppo_loss(net_params, apply_fn: Callable, batch: Batch, cfg: PPOConfig) -> tuple[Array, dict]:
     """Clipped surrogate + clipped value loss - entropy bonus; advantages normalized per minibatch."""
     mean, log_std, value = apply_fn(net_params, batch.obs)
-    log_prob = gaussian_log_prob(mean, log_std, batch.action)
+    log_prob = gaussian_log_prob(mean, log_std, batch.action, noise_basis(cfg.rotor_modes_noise))
     ratio = jnp.exp(log_prob - batch.log_prob)
     adv = (batch.advantage - batch.advantage.mean()) / (batch.advantage.std() + 1e-8)
     policy_loss = -jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - cfg.clip_eps, 1 + cfg.clip_eps) * adv).mean()

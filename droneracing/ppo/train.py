@@ -21,7 +21,8 @@ from jax import Array
 from droneracing.dynamics import QuadParams, paper_quad
 from droneracing.env import Env, EnvConfig, EnvParams, EnvState, make_env, make_params, thrust_to_action
 from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.networks import ActorCritic, RunningStats, gaussian_log_prob, init_stats, normalize, update_stats
+from droneracing.ppo.networks import (ActorCritic, RunningStats, gaussian_log_prob, init_stats, noise_basis, normalize,
+                                     sample_action, update_stats)
 from droneracing.ppo.ppo import Batch, Transition, gae, update_epochs
 from droneracing.rewards import reward_params
 from droneracing.track import Track, get_track
@@ -57,12 +58,13 @@ class Trainer(NamedTuple):
 
 def env_config(cfg: PPOConfig) -> EnvConfig:
     """The training environment's static config."""
-    return EnvConfig(max_steps=cfg.max_episode_steps, init=cfg.init, bounds_margin=cfg.bounds_margin)
+    return EnvConfig(max_steps=cfg.max_episode_steps, init=cfg.init, bounds_margin=cfg.bounds_margin,
+                     gate_frame_obs=cfg.gate_frame_obs, num_gates_observed=cfg.num_gates_observed)
 
 
 def build_env_params(cfg: PPOConfig, track: Track, quad: QuadParams) -> EnvParams:
     """EnvParams with the config's reward weights and a pool with room for one state per env."""
-    reward = reward_params(progress=1.0, safety=cfg.safety, body_rate=cfg.body_rate, crash=cfg.crash, d_max=cfg.d_max)
+    reward = reward_params(progress=cfg.progress, approach=cfg.approach, safety=cfg.safety, body_rate=cfg.body_rate, crash=cfg.crash, d_max=cfg.d_max)
     return make_params(quad, track, reward, pool_size=cfg.num_envs)
 
 
@@ -75,11 +77,12 @@ def rollout(key: Array, env: Env, model: ActorCritic, ts: TrainState, cfg: PPOCo
         k_act, k_env = jax.random.split(k)
         norm_obs = normalize(ts.stats, obs)
         mean, log_std, value = model.apply(ts.net_params, norm_obs)
-        action = mean + jnp.exp(log_std) * jax.random.normal(k_act, mean.shape)
+        basis = noise_basis(cfg.rotor_modes_noise)
+        action = sample_action(k_act, mean, log_std, basis)
         keys = jax.random.split(k_env, cfg.num_envs)
         nxt, obs2, reward, term, trunc, info = step(keys, ts.env_params, env_state, jnp.clip(action, -1.0, 1.0))
         final_value = model.apply(ts.net_params, normalize(ts.stats, info.final_obs))[2]
-        tr = Transition(obs=norm_obs, action=action, log_prob=gaussian_log_prob(mean, log_std, action), value=value,
+        tr = Transition(obs=norm_obs, action=action, log_prob=gaussian_log_prob(mean, log_std, action, basis), value=value,
                         reward=reward * cfg.reward_scale, terminated=term, truncated=trunc, final_value=final_value)
         logged = (info.terms, info.crashed, term | trunc, info.lap_completed, info.lap_time, info.gate_passed)
         return (nxt, obs2), (tr, obs, logged, (env_state.quad, env_state.next_gate))
@@ -105,7 +108,8 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
     """Per-update means: weighted reward terms, crash ratio, lap time of laps completed, gate rate."""
     terms, crashed, done, lap_done, lap_time, gate_passed = logged
     w = env_params.reward
-    m = {"reward/progress": w.progress * terms.progress.mean(), "reward/safety": w.safety * terms.safety.mean(),
+    m = {"reward/progress": w.progress * terms.progress.mean(), "reward/approach": w.approach * terms.approach.mean(),
+         "reward/safety": w.safety * terms.safety.mean(),
          "reward/body_rate": -w.body_rate * terms.body_rate.mean(), "reward/crash": w.crash * terms.crash.mean()}
     m["reward/total"] = sum(m.values())
     episodes = done.sum()
