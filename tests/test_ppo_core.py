@@ -47,7 +47,7 @@ def _apply(value):
 
 
 def test_ppo_loss_clips_ratio_and_values():
-    cfg = PPOConfig(clip_eps=0.2, vf_coef=0.5, ent_coef=0.0)
+    cfg = PPOConfig(clip_eps=0.2, vf_coef=0.5, ent_coef=0.0, rotor_modes_noise=False)  # 1-D actions
     action = jnp.array([[0.0], [0.0]])
     new_lp = gaussian_log_prob(jnp.zeros((2, 1)), jnp.zeros((2, 1)), action)  # log N(0; 0, 1)
     # Old log-probs chosen so that ratio = exp(new - old) = [2, 0.5].

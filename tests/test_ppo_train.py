@@ -55,6 +55,15 @@ def test_body_rate_penalty_only_in_initial_stage():
     np.testing.assert_allclose(metrics["weights/body_rate"], [0.5, 0.0, 0.0])
 
 
+def test_gate_size_curriculum_shrinks_training_gates_to_their_true_size():
+    cfg = dataclasses.replace(TINY, gate_scale_start=2.0, gate_scale_steps=2 * TINY.batch_size,
+                              total_steps=TINY.batch_size * 4)
+    trainer = make_train(cfg)
+    _, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(0))
+    np.testing.assert_allclose(metrics["weights/gate_size_m"], [3.2, 2.4, 1.6, 1.6], rtol=1e-6)
+    assert float(trainer.env_params.track.size.mean()) == pytest.approx(1.6)  # evaluations: the true gates
+
+
 def test_checkpoint_round_trip_gives_identical_actions(trained, tmp_path):
     trainer, ts, _ = trained
     ckpt.save_state(tmp_path, ts)

@@ -72,6 +72,12 @@ class PPOConfig:
     """Weight b of the body-rate penalty |omega|^2 in the initial stage."""
     body_rate_steps: int = 10_000_000
     """Environment steps of the initial stage with the body-rate penalty; zero weight after."""
+    gate_scale_start: float = 1.0
+    """Gate-size curriculum (not in the paper): training gates start this many times their side
+    length and shrink linearly to their true size over gate_scale_steps; 1 switches it off.
+    Evaluations always use the true gates."""
+    gate_scale_steps: int = 40_000_000
+    """Environment steps over which the training gates shrink to their true size."""
     safety: float = 0.0
     """Weight a of the safety reward."""
     d_max: float = 2.5

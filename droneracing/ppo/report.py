@@ -69,7 +69,7 @@ def read_csv(path: str | Path) -> dict[str, np.ndarray]:
 
 
 def plot_learning_curve(run_dir: str | Path, out: str | Path) -> None:
-    """Evaluation lap time and training crash ratio vs wall-clock time and environment steps."""
+    """Evaluation lap time, training crash ratio and gate rate vs wall-clock time and environment steps."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -92,7 +92,11 @@ def plot_learning_curve(run_dir: str | Path, out: str | Path) -> None:
         ax.set_ylabel("lap time (s)"), ax.legend(fontsize=8), ax.grid(alpha=0.3)
         ax2 = axes[1, col]
         if metrics:
-            ax2.plot(metrics[x] * scale, metrics["episode/crash_ratio"], lw=0.8)
-        ax2.set_ylabel("training crash ratio"), ax2.set_xlabel(label), ax2.grid(alpha=0.3)
+            ax2.plot(metrics[x] * scale, metrics["episode/crash_ratio"], lw=0.8, label="crash ratio")
+            if "episode/gates_per_s" in metrics:
+                ax2.plot(metrics[x] * scale, metrics["episode/gates_per_s"], lw=0.8, label="gates / s per env")
+        if evals:
+            ax2.plot(evals[x] * scale, evals["gates_passed"] / 10.0, ".", ms=3, label="eval gates passed / 10")
+        ax2.set_ylabel("training"), ax2.set_xlabel(label), ax2.grid(alpha=0.3), ax2.legend(fontsize=8)
     fig.suptitle(f"PPO learning curve: {run_dir.name}")
     save_figure(fig, out)

@@ -119,8 +119,15 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
                                       jnp.nan)
     m["episode/gates_per_s"] = gate_passed.mean() / env_config(cfg).sim.ctrl_dt
     m["weights/body_rate"] = w.body_rate
+    m["weights/gate_size_m"] = env_params.track.size.mean()
     m["pool/prob"] = env_params.pool.prob
     return m
+
+
+def gate_scale(cfg: PPOConfig, steps: Array) -> Array:
+    """Factor on the gates' side length after ``steps`` environment steps (the gate-size curriculum)."""
+    done = jnp.minimum(steps.astype(jnp.float32) / max(cfg.gate_scale_steps, 1), 1.0)
+    return (cfg.gate_scale_start + (1.0 - cfg.gate_scale_start) * done).astype(jnp.float32)
 
 
 def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | None = None) -> Trainer:
@@ -150,7 +157,10 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
     def update(ts: TrainState) -> tuple[TrainState, dict]:
         key, k_roll, k_sgd, k_pool = jax.random.split(ts.key, 4)
         body_rate = jnp.where(ts.steps < cfg.body_rate_steps, cfg.body_rate, 0.0).astype(jnp.float32)
-        ts = ts.replace(env_params=ts.env_params.replace(reward=ts.env_params.reward.replace(body_rate=body_rate)))
+        scale = gate_scale(cfg, ts.steps)
+        ts = ts.replace(env_params=ts.env_params.replace(
+            reward=ts.env_params.reward.replace(body_rate=body_rate),
+            track=ts.env_params.track.replace(size=env_params0.track.size * scale)))
         env_state, obs, tr, raw_obs, logged, pooled = rollout(k_roll, env, model, ts, cfg)
         last_value = model.apply(ts.net_params, normalize(ts.stats, obs))[2]
         advantage, target = gae(tr, last_value, cfg.gamma, cfg.gae_lambda)
