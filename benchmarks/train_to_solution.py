@@ -12,7 +12,7 @@ import dataclasses
 import json
 from pathlib import Path
 
-from droneracing.io import write_json
+from droneracing.io import versions, write_json
 from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.evaluation import evaluate_run
 from droneracing.ppo.loop import run_training
@@ -34,6 +34,15 @@ def time_optimal_lap(track: str) -> tuple[float, str]:
     return TARGETS[track][2], "paper CPC (Table I)"
 
 
+def training_tail(run_dir: Path, rows: int = 5) -> dict:
+    """Training gate rate, crash ratio and throughput over the last few logged chunks of a run."""
+    from droneracing.ppo.report import read_csv
+    m = read_csv(run_dir / "metrics.csv")
+    tail = lambda k: float(m[k][-rows:].mean()) if k in m and len(m[k]) else None
+    return {"train_gates_per_s": tail("episode/gates_per_s"), "train_crash_ratio": tail("episode/crash_ratio"),
+            "train_steps_per_s": tail("steps_per_s"), "train_wall_s": float(m["wall_s"][-1]) if m else None}
+
+
 def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, overrides: dict) -> dict:
     """Train, evaluate the best policy and report the ratio to the reference."""
     budget, ratio, paper_cpc, paper_rl = TARGETS[track]
@@ -51,7 +60,8 @@ def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, over
               "solved": bool(lap and not summary["crashed"] and lap / optimal <= ratio
                              and len(summary["lap_times_s"]) >= laps),
               "best_found_at_wall_s": meta.get("best_wall_s"), "best_found_at_steps": meta.get("best_steps"),
-              "run_dir": str(out)}
+              "run_dir": str(out), **training_tail(out), "config": dataclasses.asdict(cfg), "seed": seed,
+              "versions": versions()}
     print(result)
     return result
 
