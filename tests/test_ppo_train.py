@@ -64,6 +64,21 @@ def test_gate_size_curriculum_shrinks_training_gates_to_their_true_size():
     assert float(trainer.env_params.track.size.mean()) == pytest.approx(1.6)  # evaluations: the true gates
 
 
+def test_exploration_noise_is_the_same_in_newtons_for_every_thrust_to_weight():
+    from droneracing.dynamics import paper_quad
+    stds = []
+    for twr in (3.3, 6.4):
+        trainer = make_train(TINY, track=make_track([[0.0, 0.0, 2.0], [5.0, 0.0, 2.0]], [0.0, 0.0]),
+                             quad=paper_quad(twr))
+        ts = trainer.init(jax.random.PRNGKey(0))
+        _, log_std, _ = trainer.model.apply(ts.net_params, ts.obs[:1])
+        quad = trainer.env_params.quad
+        newtons = float(jnp.exp(log_std[0, 0])) * float(quad.thrust_max - quad.thrust_min) / 2.0
+        stds.append(newtons)
+    assert stds[0] == pytest.approx(np.exp(TINY.init_log_std) * float(paper_quad(3.3).thrust_max) / 2.0, rel=1e-5)
+    assert stds[1] == pytest.approx(stds[0], rel=1e-5)
+
+
 def test_checkpoint_round_trip_gives_identical_actions(trained, tmp_path):
     trainer, ts, _ = trained
     ckpt.save_state(tmp_path, ts)

@@ -42,7 +42,8 @@ class PPOConfig:
     init_log_std: float = -2.0
     """Initial log standard deviation of the Gaussian policy (actions in [-1, 1]; -2: std 0.14,
     about 0.4 N at thrust-to-weight 3.3). Larger noise tumbles the drone: at -1 (std 0.37, 1.1 N
-    per rotor) every episode crashed within a second and learning stalled."""
+    per rotor) every episode crashed within a second and learning stalled. Both stds are for
+    thrust-to-weight 3.3 and scaled by 3.3 / TWR on other quadrotors (the same noise in newtons)."""
     rotor_modes_noise: bool = True
     """Draw exploration noise independently in the collective, roll, pitch and yaw modes of the
     rotor thrusts (one std each) instead of per rotor; the actions are rotor thrusts either way."""

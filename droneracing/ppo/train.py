@@ -10,6 +10,7 @@ drawn from with probability ``pool_prob`` (distributed initialization, stage two
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Callable, NamedTuple
 
 import jax
@@ -130,6 +131,19 @@ def gate_scale(cfg: PPOConfig, steps: Array) -> Array:
     return (cfg.gate_scale_start + (1.0 - cfg.gate_scale_start) * done).astype(jnp.float32)
 
 
+REFERENCE_TWR = 3.3
+
+
+def noise_shift(quad: QuadParams) -> float:
+    """Offset added to the configured log stds, ln(3.3 m g / 4 / (f_max - f_min)).
+
+    The config's stds are for a thrust-to-weight ratio of 3.3; on other quadrotors they are scaled
+    so that the exploration noise is the same in newtons (actions span f_min..f_max).
+    """
+    reference = REFERENCE_TWR * float(quad.mass) * float(quad.gravity) / 4.0
+    return math.log(reference / (float(quad.thrust_max) - float(quad.thrust_min)))
+
+
 def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | None = None) -> Trainer:
     """Build the trainer for a config (the track by name from cfg unless given)."""
     if track is None:
@@ -138,8 +152,9 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
     quad = quad or paper_quad()
     env = make_env(env_config(cfg))
     hover = thrust_to_action(quad, quad.mass * quad.gravity / 4.0)
-    model = ActorCritic(hidden=tuple(cfg.hidden), init_log_std=cfg.init_log_std, min_log_std=cfg.min_log_std,
-                         action_bias=float(hover))
+    shift = noise_shift(quad)
+    model = ActorCritic(hidden=tuple(cfg.hidden), init_log_std=cfg.init_log_std + shift,
+                         min_log_std=cfg.min_log_std + shift, action_bias=float(hover))
     env_params0 = build_env_params(cfg, track, quad)
     steps_per_update = cfg.num_epochs * cfg.num_minibatches
     lr = (optax.linear_schedule(cfg.lr, 0.1 * cfg.lr, cfg.num_updates * steps_per_update) if cfg.anneal_lr
