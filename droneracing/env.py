@@ -19,8 +19,8 @@ from droneracing.dynamics import QuadParams, QuadState, SimConfig, hover_state, 
 from droneracing.gates import gate_events
 from droneracing.math import quat_from_yaw
 from droneracing.observation import GATE_FRAME_OBS_SIZE, GATE_OBS_SIZE, QUAD_OBS_SIZE, observe
-from droneracing.rewards import (RewardParams, RewardTerms, approach_reward, body_rate_penalty, crash_reward, gate_distances,
-                                 progress_reward, reward_params, safety_reward, total_reward)
+from droneracing.rewards import (RewardParams, RewardTerms, approach_reward, body_rate_penalty, crash_reward,
+                                 gate_distances, progress_reward, reward_params, safety_reward, total_reward)
 from droneracing.track import Track
 
 

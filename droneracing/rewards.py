@@ -95,5 +95,5 @@ def crash_reward(p: Array, centre: Array, gate_size: Array) -> Array:
 
 def total_reward(w: RewardParams, terms: RewardTerms) -> Array:
     """r = w_p r_p + w_a r_a + a r_s - b |omega|^2 + w_c r_T."""
-    return (w.progress * terms.progress + w.approach * terms.approach + w.safety * terms.safety - w.body_rate * terms.body_rate
-            + w.crash * terms.crash)
+    return (w.progress * terms.progress + w.approach * terms.approach + w.safety * terms.safety
+            - w.body_rate * terms.body_rate + w.crash * terms.crash)

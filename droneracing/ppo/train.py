@@ -65,7 +65,8 @@ def env_config(cfg: PPOConfig) -> EnvConfig:
 
 def build_env_params(cfg: PPOConfig, track: Track, quad: QuadParams) -> EnvParams:
     """EnvParams with the config's reward weights and a pool with room for one state per env."""
-    reward = reward_params(progress=cfg.progress, approach=cfg.approach, safety=cfg.safety, body_rate=cfg.body_rate, crash=cfg.crash, d_max=cfg.d_max)
+    reward = reward_params(progress=cfg.progress, approach=cfg.approach, safety=cfg.safety, body_rate=cfg.body_rate,
+                           crash=cfg.crash, d_max=cfg.d_max)
     return make_params(quad, track, reward, pool_size=cfg.num_envs)
 
 
@@ -83,8 +84,9 @@ def rollout(key: Array, env: Env, model: ActorCritic, ts: TrainState, cfg: PPOCo
         keys = jax.random.split(k_env, cfg.num_envs)
         nxt, obs2, reward, term, trunc, info = step(keys, ts.env_params, env_state, jnp.clip(action, -1.0, 1.0))
         final_value = model.apply(ts.net_params, normalize(ts.stats, info.final_obs))[2]
-        tr = Transition(obs=norm_obs, action=action, log_prob=gaussian_log_prob(mean, log_std, action, basis), value=value,
-                        reward=reward * cfg.reward_scale, terminated=term, truncated=trunc, final_value=final_value)
+        tr = Transition(obs=norm_obs, action=action, log_prob=gaussian_log_prob(mean, log_std, action, basis),
+                        value=value, reward=reward * cfg.reward_scale, terminated=term, truncated=trunc,
+                        final_value=final_value)
         logged = (info.terms, info.crashed, term | trunc, info.lap_completed, info.lap_time, info.gate_passed)
         return (nxt, obs2), (tr, obs, logged, (env_state.quad, env_state.next_gate))
 
