@@ -79,6 +79,16 @@ def test_exploration_noise_is_the_same_in_newtons_for_every_thrust_to_weight():
     assert stds[1] == pytest.approx(stds[0], rel=1e-5)
 
 
+def test_pool_switches_on_by_gate_success_or_rare_crashes():
+    two = dataclasses.replace(TINY, total_steps=TINY.batch_size * 2)
+    _, metrics = jax.jit(make_train(two).train)(jax.random.PRNGKey(0))
+    np.testing.assert_allclose(metrics["pool/prob"], [0.0, 0.0])  # crash EMA starts at 1: off
+    assert np.all((metrics["episode/gate_success"] >= 0) & (metrics["episode/gate_success"] <= 1))
+    on = dataclasses.replace(two, pool_success_threshold=-1.0)
+    _, metrics = jax.jit(make_train(on).train)(jax.random.PRNGKey(0))
+    np.testing.assert_allclose(metrics["pool/prob"], [0.0, on.pool_prob])  # refilled and on after update 1
+
+
 def test_checkpoint_round_trip_gives_identical_actions(trained, tmp_path):
     trainer, ts, _ = trained
     ckpt.save_state(tmp_path, ts)

@@ -92,6 +92,10 @@ class PPOConfig:
     """Probability that a reset draws from the pool of states of earlier rollouts, once enabled."""
     pool_crash_threshold: float = 0.5
     """The pool is enabled while the running fraction of episodes ending in a crash is below this."""
+    pool_success_threshold: float = 1.0
+    """... or while the fraction of gate encounters that are passes (passes / (passes + crashes))
+    is above this (1: never). With hover starts nearly every episode ends in a crash, so the crash
+    criterion alone may never switch the pool on."""
     eval_every: int = 20
     """Updates between deterministic evaluations (and checkpoints) in the training loop."""
     eval_laps: int = 4

@@ -95,13 +95,16 @@ def rollout(key: Array, env: Env, model: ActorCritic, ts: TrainState, cfg: PPOCo
     return env_state, obs, tr, raw_obs, logged, pooled
 
 
-def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, cfg: PPOConfig) -> EnvParams:
-    """Fill the state pool with states drawn from this rollout; enable it once crashes are rare."""
+def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, cfg: PPOConfig,
+                 gate_success: Array | float = 0.0) -> EnvParams:
+    """Fill the state pool with states drawn from this rollout; enable it once crashes are rare
+    (running crash ratio below pool_crash_threshold) or gates are passed reliably (this rollout's
+    passes / (passes + crashes) above pool_success_threshold)."""
     quads, gates = pooled
     flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), (quads, gates))
     idx = jax.random.randint(key, (cfg.num_envs,), 0, flat[1].shape[0])
     quad, next_gate = jax.tree.map(lambda x: x[idx], flat)
-    enabled = crash_ema < cfg.pool_crash_threshold
+    enabled = (crash_ema < cfg.pool_crash_threshold) | (gate_success > cfg.pool_success_threshold)
     pool = env_params.pool.replace(quad=quad, next_gate=next_gate, count=jnp.int32(cfg.num_envs),
                                    prob=jnp.where(enabled, cfg.pool_prob, 0.0).astype(jnp.float32))
     return env_params.replace(pool=pool)
@@ -121,6 +124,8 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
     m["episode/lap_time"] = jnp.where(lap_done.any(), (lap_time * lap_done).sum() / jnp.maximum(lap_done.sum(), 1),
                                       jnp.nan)
     m["episode/gates_per_s"] = gate_passed.mean() / env_config(cfg).sim.ctrl_dt
+    passes = gate_passed.sum()
+    m["episode/gate_success"] = passes / jnp.maximum(passes + crashed.sum(), 1)
     m["weights/body_rate"] = w.body_rate
     m["weights/gate_size_m"] = env_params.track.size.mean()
     m["pool/prob"] = env_params.pool.prob
@@ -187,7 +192,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         metrics = {**rollout_metrics(ts.env_params, logged, cfg), **loss_stats}
         episodes = logged[2].sum()
         crash_ema = jnp.where(episodes > 0, 0.9 * ts.crash_ema + 0.1 * metrics["episode/crash_ratio"], ts.crash_ema)
-        env_params = refresh_pool(k_pool, ts.env_params, pooled, crash_ema, cfg)
+        env_params = refresh_pool(k_pool, ts.env_params, pooled, crash_ema, cfg, metrics["episode/gate_success"])
         new = TrainState(net_params=net_params, opt_state=opt_state, stats=update_stats(ts.stats, raw_obs),
                          env_params=env_params, env_state=env_state, obs=obs, key=key, update=ts.update + 1,
                          steps=ts.steps + cfg.batch_size, crash_ema=crash_ema)
