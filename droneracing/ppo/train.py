@@ -148,7 +148,8 @@ def noise_shift(quad: QuadParams) -> float:
     so that the exploration noise is the same in newtons (actions span f_min..f_max).
     """
     reference = REFERENCE_TWR * float(quad.mass) * float(quad.gravity) / 4.0
-    return math.log(reference / (float(quad.thrust_max) - float(quad.thrust_min)))
+    shift = math.log(reference / (float(quad.thrust_max) - float(quad.thrust_min)))
+    return 0.0 if abs(shift) < 1e-6 else shift  # float32 parameters: exactly 0 at TWR 3.3
 
 
 def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | None = None) -> Trainer:
