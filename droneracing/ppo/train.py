@@ -73,13 +73,13 @@ def build_env_params(cfg: PPOConfig, track: Track, quad: QuadParams) -> EnvParam
 def rollout(key: Array, env: Env, model: ActorCritic, ts: TrainState, cfg: PPOConfig):
     """Step all envs num_steps times; returns (env_state, obs, Transition, per-step info, pooled states)."""
     step = jax.vmap(env.step, in_axes=(0, None, 0, 0))
+    basis = noise_basis(cfg.rotor_modes_noise)
 
     def body(carry, k):
         env_state, obs = carry
         k_act, k_env = jax.random.split(k)
         norm_obs = normalize(ts.stats, obs)
         mean, log_std, value = model.apply(ts.net_params, norm_obs)
-        basis = noise_basis(cfg.rotor_modes_noise)
         action = sample_action(k_act, mean, log_std, basis)
         keys = jax.random.split(k_env, cfg.num_envs)
         nxt, obs2, reward, term, trunc, info = step(keys, ts.env_params, env_state, jnp.clip(action, -1.0, 1.0))
@@ -95,8 +95,8 @@ def rollout(key: Array, env: Env, model: ActorCritic, ts: TrainState, cfg: PPOCo
     return env_state, obs, tr, raw_obs, logged, pooled
 
 
-def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, cfg: PPOConfig,
-                 gate_success: Array | float = 0.0) -> EnvParams:
+def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, gate_success: Array,
+                 cfg: PPOConfig) -> EnvParams:
     """Fill the state pool with states drawn from this rollout; enable it once crashes are rare
     (running crash ratio below pool_crash_threshold) or gates are passed reliably (this rollout's
     passes / (passes + crashes) above pool_success_threshold)."""
@@ -193,7 +193,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         metrics = {**rollout_metrics(ts.env_params, logged, cfg), **loss_stats}
         episodes = logged[2].sum()
         crash_ema = jnp.where(episodes > 0, 0.9 * ts.crash_ema + 0.1 * metrics["episode/crash_ratio"], ts.crash_ema)
-        env_params = refresh_pool(k_pool, ts.env_params, pooled, crash_ema, cfg, metrics["episode/gate_success"])
+        env_params = refresh_pool(k_pool, ts.env_params, pooled, crash_ema, metrics["episode/gate_success"], cfg)
         new = TrainState(net_params=net_params, opt_state=opt_state, stats=update_stats(ts.stats, raw_obs),
                          env_params=env_params, env_state=env_state, obs=obs, key=key, update=ts.update + 1,
                          steps=ts.steps + cfg.batch_size, crash_ema=crash_ema)
