@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 from pathlib import Path
 
 from droneracing.io import versions, write_json
@@ -61,6 +62,7 @@ def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, over
                              and len(summary["lap_times_s"]) >= laps),
               "best_found_at_wall_s": meta.get("best_wall_s"), "best_found_at_steps": meta.get("best_steps"),
               "run_dir": str(out), **training_tail(out), "config": dataclasses.asdict(cfg), "seed": seed,
+              "cpu_cores_used": len(os.sched_getaffinity(0)), "cpu_count": os.cpu_count(),
               "versions": versions()}
     print(result)
     return result
@@ -73,6 +75,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--laps", type=int, default=4)
     parser.add_argument("--runs", default="runs/solution")
+    parser.add_argument("--tag", default="", help="suffix of the result file name")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override a PPOConfig field (JSON value), e.g. --set num_envs=1024")
     args = parser.parse_args()
@@ -82,7 +85,7 @@ def main() -> None:
         overrides[name] = json.loads(value)
     for track in args.track or ["split_s"]:
         result = run(track, args.minutes, Path(args.runs) / track, args.seed, args.laps, overrides)
-        write_json(Path(__file__).parent / "results" / f"train_to_solution_{track}.json", result)
+        write_json(Path(__file__).parent / "results" / f"train_to_solution_{track}{args.tag}.json", result)
 
 
 if __name__ == "__main__":

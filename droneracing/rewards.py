@@ -17,14 +17,17 @@ class RewardParams:
     safety: Array  # () a, weight of the safety reward
     body_rate: Array  # () b, weight of the body-rate penalty |omega|^2
     crash: Array  # () weight of the terminal crash reward
+    crash_penalty: Array  # () constant paid on every crash (not in the paper)
+    gate_bonus: Array  # () constant earned on every gate passed (not in the paper)
     d_max: Array  # () m, distance to the gate plane below which the safety reward acts
 
 
-def reward_params(progress=1.0, safety=0.0, body_rate=0.0, crash=1.0, d_max=2.5, approach=0.0) -> RewardParams:
+def reward_params(progress=1.0, safety=0.0, body_rate=0.0, crash=1.0, d_max=2.5, approach=0.0, crash_penalty=0.0,
+                  gate_bonus=0.0) -> RewardParams:
     """RewardParams from plain numbers (the defaults are the paper's reward without its optional terms)."""
     f = lambda v: jnp.asarray(v, jnp.float32)
     return RewardParams(progress=f(progress), approach=f(approach), safety=f(safety), body_rate=f(body_rate),
-                        crash=f(crash), d_max=f(d_max))
+                        crash=f(crash), crash_penalty=f(crash_penalty), gate_bonus=f(gate_bonus), d_max=f(d_max))
 
 
 @struct.dataclass
@@ -36,6 +39,8 @@ class RewardTerms:
     safety: Array
     body_rate: Array
     crash: Array
+    collision: Array  # -1 on a crash, else 0
+    gate: Array  # 1 when the target gate was passed, else 0
 
 
 def path_progress(p: Array, g1: Array, g2: Array) -> Array:
@@ -94,6 +99,7 @@ def crash_reward(p: Array, centre: Array, gate_size: Array) -> Array:
 
 
 def total_reward(w: RewardParams, terms: RewardTerms) -> Array:
-    """r = w_p r_p + w_a r_a + a r_s - b |omega|^2 + w_c r_T."""
+    """r = w_p r_p + w_a r_a + a r_s - b |omega|^2 + w_c r_T + c (-1 on a crash) + g (1 on a pass)."""
     return (w.progress * terms.progress + w.approach * terms.approach + w.safety * terms.safety
-            - w.body_rate * terms.body_rate + w.crash * terms.crash)
+            - w.body_rate * terms.body_rate + w.crash * terms.crash + w.crash_penalty * terms.collision
+            + w.gate_bonus * terms.gate)

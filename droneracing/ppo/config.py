@@ -88,6 +88,14 @@ class PPOConfig:
     already costs the episode's future reward, and the term, large far from the gate, taught
     policies to stay high over low gates rather than risk the ground (at weight 1, 3x slower
     early learning on Split-S)."""
+    crash_penalty: float = 5.0
+    """Constant paid on every crash (not in the paper). Without it, crashing costs only the reward
+    still to come, and where that is negative, right after a gate that is followed by a sharp turn
+    (Split-S G2, G4 and G7: the distance to the next gate grows first), clipping the frame scores
+    better than passing: every Split-S episode ended in a crash. At 5 the first crash-free 4-lap
+    evaluation came after 5 min (one core); at 2 the crash ratio was still 0.7 after 12 min."""
+    gate_bonus: float = 0.0
+    """Constant earned on every gate passed (not in the paper)."""
     pool_prob: float = 0.5
     """Probability that a reset draws from the pool of states of earlier rollouts, once enabled."""
     pool_crash_threshold: float = 0.5

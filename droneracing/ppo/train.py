@@ -66,7 +66,8 @@ def env_config(cfg: PPOConfig) -> EnvConfig:
 def build_env_params(cfg: PPOConfig, track: Track, quad: QuadParams) -> EnvParams:
     """EnvParams with the config's reward weights and a pool with room for one state per env."""
     reward = reward_params(progress=cfg.progress, approach=cfg.approach, safety=cfg.safety, body_rate=cfg.body_rate,
-                           crash=cfg.crash, d_max=cfg.d_max)
+                           crash=cfg.crash, crash_penalty=cfg.crash_penalty, gate_bonus=cfg.gate_bonus,
+                           d_max=cfg.d_max)
     return make_params(quad, track, reward, pool_size=cfg.num_envs)
 
 
@@ -116,7 +117,8 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
     w = env_params.reward
     m = {"reward/progress": w.progress * terms.progress.mean(), "reward/approach": w.approach * terms.approach.mean(),
          "reward/safety": w.safety * terms.safety.mean(),
-         "reward/body_rate": -w.body_rate * terms.body_rate.mean(), "reward/crash": w.crash * terms.crash.mean()}
+         "reward/body_rate": -w.body_rate * terms.body_rate.mean(), "reward/crash": w.crash * terms.crash.mean(),
+         "reward/crash_penalty": w.crash_penalty * terms.collision.mean(), "reward/gate_bonus": w.gate_bonus * terms.gate.mean()}
     m["reward/total"] = sum(m.values())
     episodes = done.sum()
     m["episode/count"] = episodes.astype(jnp.float32)
