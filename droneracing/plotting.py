@@ -73,7 +73,10 @@ def _equal_3d(fig) -> None:
     for ax in fig.axes:
         if hasattr(ax, "get_zlim"):
             lims = np.array([ax.get_xlim(), ax.get_ylim(), ax.get_zlim()])
-            ax.set_box_aspect(tuple(np.maximum(lims[:, 1] - lims[:, 0], 1e-3)))
+            span = np.maximum(lims[:, 1] - lims[:, 0], 1e-3)
+            ax.set_box_aspect(tuple(span))
+            # a flat track squeezes the z axis: fewer ticks keep its labels apart
+            ax.zaxis.set_major_locator(plt.MaxNLocator(max(2, int(8 * span[2] / span[:2].max()))))
 
 
 def save_figure(fig, out: str | Path) -> None:

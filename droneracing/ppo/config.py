@@ -20,9 +20,10 @@ class PPOConfig:
     """Passes over each batch."""
     num_minibatches: int = 8
     """Minibatches per epoch."""
-    gamma: float = 0.99
-    """Discount factor (horizon ~100 control steps = 2 s, about two gates at racing speed); 0.99
-    passed gates 40% more often than 0.995 after 20 M steps on Split-S."""
+    gamma: float = 0.98
+    """Discount factor (horizon ~50 control steps = 1 s, about one gate at racing speed). With
+    the crash penalty, best Split-S lap after 12 min on one core: 7.07 s at 0.98, 7.84 s at 0.97,
+    8.70 s at 0.99, 10.05 s at 0.995."""
     gae_lambda: float = 0.95
     """GAE lambda."""
     clip_eps: float = 0.2
