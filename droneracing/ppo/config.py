@@ -23,7 +23,8 @@ class PPOConfig:
     gamma: float = 0.98
     """Discount factor (horizon ~50 control steps = 1 s, about one gate at racing speed). With
     the crash penalty, best Split-S lap after 12 min on one core: 7.07 s at 0.98, 7.84 s at 0.97,
-    8.70 s at 0.99, 10.05 s at 0.995."""
+    8.70 s at 0.99, 10.05 s at 0.995. On AlphaPilot (gates ~1 s apart at 35 m/s) use 0.99: in
+    30 min 0.98 learned no lap, 0.99 a crash-free 10.33 s."""
     gae_lambda: float = 0.95
     """GAE lambda."""
     clip_eps: float = 0.2
