@@ -98,8 +98,14 @@ def crash_reward(p: Array, centre: Array, gate_size: Array) -> Array:
     return -jnp.minimum((d_g / gate_size) ** 2, 20.0)
 
 
+def weighted_terms(w: RewardParams, terms: RewardTerms) -> dict[str, Array]:
+    """Each term times its weight (and sign), keyed by the weight's name; they sum to the reward."""
+    return {"progress": w.progress * terms.progress, "approach": w.approach * terms.approach,
+            "safety": w.safety * terms.safety, "body_rate": -w.body_rate * terms.body_rate,
+            "crash": w.crash * terms.crash, "crash_penalty": w.crash_penalty * terms.collision,
+            "gate_bonus": w.gate_bonus * terms.gate}
+
+
 def total_reward(w: RewardParams, terms: RewardTerms) -> Array:
     """r = w_p r_p + w_a r_a + a r_s - b |omega|^2 + w_c r_T + c (-1 on a crash) + g (1 on a pass)."""
-    return (w.progress * terms.progress + w.approach * terms.approach + w.safety * terms.safety
-            - w.body_rate * terms.body_rate + w.crash * terms.crash + w.crash_penalty * terms.collision
-            + w.gate_bonus * terms.gate)
+    return sum(weighted_terms(w, terms).values())

@@ -25,7 +25,7 @@ from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.networks import (ActorCritic, RunningStats, gaussian_log_prob, init_stats, noise_basis, normalize,
                                      sample_action, update_stats)
 from droneracing.ppo.ppo import Batch, Transition, gae, update_epochs
-from droneracing.rewards import reward_params
+from droneracing.rewards import reward_params, weighted_terms
 from droneracing.track import Track, get_track
 
 
@@ -114,11 +114,7 @@ def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, ga
 def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
     """Per-update means: weighted reward terms, crash ratio, lap time of laps completed, gate rate."""
     terms, crashed, done, lap_done, lap_time, gate_passed = logged
-    w = env_params.reward
-    m = {"reward/progress": w.progress * terms.progress.mean(), "reward/approach": w.approach * terms.approach.mean(),
-         "reward/safety": w.safety * terms.safety.mean(),
-         "reward/body_rate": -w.body_rate * terms.body_rate.mean(), "reward/crash": w.crash * terms.crash.mean(),
-         "reward/crash_penalty": w.crash_penalty * terms.collision.mean(), "reward/gate_bonus": w.gate_bonus * terms.gate.mean()}
+    m = {f"reward/{name}": v.mean() for name, v in weighted_terms(env_params.reward, terms).items()}
     m["reward/total"] = sum(m.values())
     episodes = done.sum()
     m["episode/count"] = episodes.astype(jnp.float32)
@@ -128,7 +124,7 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
     m["episode/gates_per_s"] = gate_passed.mean() / env_config(cfg).sim.ctrl_dt
     passes = gate_passed.sum()
     m["episode/gate_success"] = passes / jnp.maximum(passes + crashed.sum(), 1)
-    m["weights/body_rate"] = w.body_rate
+    m["weights/body_rate"] = env_params.reward.body_rate
     m["weights/gate_size_m"] = env_params.track.size.mean()
     m["pool/prob"] = env_params.pool.prob
     return m
