@@ -231,7 +231,8 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
             safety=safety_reward(d_plane, d_axis, params.reward.d_max, size),
             body_rate=body_rate_penalty(quad.ang_vel),
             crash=jnp.where(crashed, crash_reward(p1, centre, size), 0.0),
-            collision=-crashed.astype(jnp.float32), gate=passed.astype(jnp.float32))
+            collision=-crashed.astype(jnp.float32), impact=jnp.where(crashed, -jnp.linalg.norm(quad.vel), 0.0),
+            gate=passed.astype(jnp.float32))
         # Laps are timed at the crossing of gate 1, interpolated within the control period.
         # Time from the step count, not by summing dt: float32 sums drift by ms over a race.
         t_cross = (state.steps + event.frac) * dt

@@ -18,16 +18,18 @@ class RewardParams:
     body_rate: Array  # () b, weight of the body-rate penalty |omega|^2
     crash: Array  # () weight of the terminal crash reward
     crash_penalty: Array  # () constant paid on every crash (not in the paper)
+    crash_speed: Array  # () s, times the speed at a crash: paid on every crash (not in the paper)
     gate_bonus: Array  # () constant earned on every gate passed (not in the paper)
     d_max: Array  # () m, distance to the gate plane below which the safety reward acts
 
 
 def reward_params(progress=1.0, safety=0.0, body_rate=0.0, crash=1.0, d_max=2.5, approach=0.0, crash_penalty=0.0,
-                  gate_bonus=0.0) -> RewardParams:
+                  gate_bonus=0.0, crash_speed=0.0) -> RewardParams:
     """RewardParams from plain numbers (the defaults are the paper's reward without its optional terms)."""
     f = lambda v: jnp.asarray(v, jnp.float32)
     return RewardParams(progress=f(progress), approach=f(approach), safety=f(safety), body_rate=f(body_rate),
-                        crash=f(crash), crash_penalty=f(crash_penalty), gate_bonus=f(gate_bonus), d_max=f(d_max))
+                        crash=f(crash), crash_penalty=f(crash_penalty), crash_speed=f(crash_speed),
+                        gate_bonus=f(gate_bonus), d_max=f(d_max))
 
 
 @struct.dataclass
@@ -40,6 +42,7 @@ class RewardTerms:
     body_rate: Array
     crash: Array
     collision: Array  # -1 on a crash, else 0
+    impact: Array  # -|v| (m/s) on a crash, else 0
     gate: Array  # 1 when the target gate was passed, else 0
 
 
@@ -103,9 +106,11 @@ def weighted_terms(w: RewardParams, terms: RewardTerms) -> dict[str, Array]:
     return {"progress": w.progress * terms.progress, "approach": w.approach * terms.approach,
             "safety": w.safety * terms.safety, "body_rate": -w.body_rate * terms.body_rate,
             "crash": w.crash * terms.crash, "crash_penalty": w.crash_penalty * terms.collision,
+            "crash_speed": w.crash_speed * terms.impact,
             "gate_bonus": w.gate_bonus * terms.gate}
 
 
 def total_reward(w: RewardParams, terms: RewardTerms) -> Array:
-    """r = w_p r_p + w_a r_a + a r_s - b |omega|^2 + w_c r_T + c (-1 on a crash) + g (1 on a pass)."""
+    """r = w_p r_p + w_a r_a + a r_s - b |omega|^2 + w_c r_T + c (-1 on a crash) + c_v (-|v| on a crash)
+    + g (1 on a pass)."""
     return sum(weighted_terms(w, terms).values())

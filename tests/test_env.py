@@ -67,7 +67,7 @@ def test_crash_terminates_and_auto_resets_with_the_crash_reward():
     assert float(info.terms.collision) == -1.0 and float(info.terms.gate) == 0.0
 
 
-def test_crash_penalty_and_gate_bonus_are_constants_per_event():
+def test_crash_penalties_and_gate_bonus_are_paid_per_event():
     params = SPLIT_S.replace(reward=reward_params(progress=0.0, crash=0.0, crash_penalty=3.0, gate_bonus=2.0))
     env = make_env(EnvConfig(init="start"))
     state, _ = env.reset(jax.random.PRNGKey(0), params)
@@ -76,6 +76,13 @@ def test_crash_penalty_and_gate_bonus_are_constants_per_event():
     low = state.replace(quad=state.quad.replace(pos=jnp.array([-5.0, -4.5, 0.001])))
     *_, r, term, _, info = step(jax.random.PRNGKey(1), params, low, jnp.full(4, -1.0))
     assert bool(term) and float(r) == pytest.approx(-3.0)
+    # ... and with crash_speed 0.5 s, another 0.5 s times the speed at the crash
+    fast = low.replace(quad=low.quad.replace(vel=jnp.array([0.0, 3.0, -4.0])))
+    paid = params.replace(reward=params.reward.replace(crash_speed=jnp.float32(0.5)))
+    *_, r, term, _, info = step(jax.random.PRNGKey(1), paid, fast, jnp.full(4, -1.0))
+    speed = float(jnp.linalg.norm(info.final_state.quad.vel))
+    assert bool(term) and speed > 5.0 and float(info.terms.impact) == pytest.approx(-speed)
+    assert float(r) == pytest.approx(-3.0 - 0.5 * speed, rel=1e-5)
     # flying through G1's centre along its normal earns exactly +2
     g = params.track.pos[0]
     near = state.replace(quad=state.quad.replace(pos=g - jnp.array([0.05, 0.0, 0.0]), vel=jnp.array([10.0, 0.0, 0.0])))
@@ -99,7 +106,8 @@ def test_reward_is_the_weighted_sum_of_named_terms():
     _, _, r, _, _, info = jax.jit(env.step)(jax.random.PRNGKey(1), params, state, jnp.array([1.0, -1.0, 0.5, 0.2]))
     t = info.terms
     expected = 2.0 * t.progress + 0.7 * t.approach + 0.5 * t.safety - 0.01 * t.body_rate + t.crash
-    params = params.replace(reward=params.reward.replace(crash_penalty=jnp.float32(4.0), gate_bonus=jnp.float32(1.5)))
+    params = params.replace(reward=params.reward.replace(crash_penalty=jnp.float32(4.0), gate_bonus=jnp.float32(1.5),
+                                                         crash_speed=jnp.float32(2.0)))
     _, _, r2, _, _, _ = jax.jit(env.step)(jax.random.PRNGKey(1), params, state, jnp.array([1.0, -1.0, 0.5, 0.2]))
     assert float(r2) == pytest.approx(float(r), rel=1e-6)  # neither event happened
     assert float(r) == pytest.approx(float(expected), rel=1e-5)

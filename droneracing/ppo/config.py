@@ -96,6 +96,10 @@ class PPOConfig:
     (Split-S G2, G4 and G7: the distance to the next gate grows first), clipping the frame scores
     better than passing: every Split-S episode ended in a crash. At 5 the first crash-free 4-lap
     evaluation came after 5 min (one core); at 2 the crash ratio was still 0.7 after 12 min."""
+    crash_speed: float = 0.0
+    """Seconds of flight paid on every crash, times the speed at the crash (not in the paper):
+    a crash at v m/s costs crash_speed * v, about what the approach reward can lose while turning
+    away from the next gate at that speed for crash_speed seconds."""
     gate_bonus: float = 0.0
     """Constant earned on every gate passed (not in the paper)."""
     pool_prob: float = 0.5
