@@ -25,6 +25,14 @@ class PPOConfig:
     the crash penalty, best Split-S lap after 12 min on one core: 7.07 s at 0.98, 7.84 s at 0.97,
     8.70 s at 0.99, 10.05 s at 0.995. On AlphaPilot (gates ~1 s apart at 35 m/s) use 0.99: in
     30 min 0.98 learned no lap, 0.99 a crash-free 10.33 s."""
+    gamma_final: float = 0.0
+    """If above 0, the discount moves linearly from gamma to this value between gamma_start_steps and
+    gamma_end_steps environment steps (a short horizon learns the gates fast, a longer one then
+    stops trading the lap for speed right now)."""
+    gamma_start_steps: int = 0
+    """Environment steps at which the discount starts to move towards gamma_final."""
+    gamma_end_steps: int = 0
+    """Environment steps at which the discount reaches gamma_final."""
     gae_lambda: float = 0.95
     """GAE lambda."""
     clip_eps: float = 0.2

@@ -131,6 +131,15 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
     return m
 
 
+def discount(cfg: PPOConfig, steps: Array) -> Array:
+    """The discount after ``steps`` environment steps (gamma, or on its way to gamma_final)."""
+    if cfg.gamma_final <= 0.0:
+        return jnp.float32(cfg.gamma)
+    span = max(cfg.gamma_end_steps - cfg.gamma_start_steps, 1)
+    done = jnp.clip((steps.astype(jnp.float32) - cfg.gamma_start_steps) / span, 0.0, 1.0)
+    return (cfg.gamma + (cfg.gamma_final - cfg.gamma) * done).astype(jnp.float32)
+
+
 def gate_scale(cfg: PPOConfig, steps: Array) -> Array:
     """Factor on the gates' side length after ``steps`` environment steps (the gate-size curriculum)."""
     done = jnp.minimum(steps.astype(jnp.float32) / max(cfg.gate_scale_steps, 1), 1.0)
@@ -185,11 +194,12 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
             track=ts.env_params.track.replace(size=env_params0.track.size * scale)))
         env_state, obs, tr, raw_obs, logged, pooled = rollout(k_roll, env, model, ts, cfg)
         last_value = model.apply(ts.net_params, normalize(ts.stats, obs))[2]
-        advantage, target = gae(tr, last_value, cfg.gamma, cfg.gae_lambda)
+        gamma = discount(cfg, ts.steps)
+        advantage, target = gae(tr, last_value, gamma, cfg.gae_lambda)
         batch = Batch(obs=tr.obs, action=tr.action, log_prob=tr.log_prob, value=tr.value, advantage=advantage,
                       target=target)
         net_params, opt_state, loss_stats = update_epochs(k_sgd, ts.net_params, ts.opt_state, batch, model.apply, tx, cfg)
-        metrics = {**rollout_metrics(ts.env_params, logged, cfg), **loss_stats}
+        metrics = {**rollout_metrics(ts.env_params, logged, cfg), **loss_stats, "weights/gamma": gamma}
         episodes = logged[2].sum()
         crash_ema = jnp.where(episodes > 0, 0.9 * ts.crash_ema + 0.1 * metrics["episode/crash_ratio"], ts.crash_ema)
         env_params = refresh_pool(k_pool, ts.env_params, pooled, crash_ema, metrics["episode/gate_success"], cfg)
