@@ -23,6 +23,10 @@ TARGETS = {"split_s": (20.0, 1.05, 6.18, 6.50), "alphapilot": (30.0, 1.03, 8.06,
            "airsim": (45.0, 1.05, 11.40, 11.82)}
 
 
+# Per-track settings that differ from PPOConfig's defaults (measured in the README's status table);
+# --set overrides them.
+TRACK_SETTINGS = {"alphapilot": {"gamma": 0.99}}
+
 PLANNERS = Path(__file__).parent / "results" / "planners_builtin.json"
 
 
@@ -49,7 +53,7 @@ def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, over
     budget, ratio, paper_cpc, paper_rl = TARGETS[track]
     optimal, reference = time_optimal_lap(track)
     minutes = minutes or budget
-    cfg = dataclasses.replace(PPOConfig(), track=track, **overrides)
+    cfg = dataclasses.replace(PPOConfig(), track=track, **{**TRACK_SETTINGS.get(track, {}), **overrides})
     meta = run_training(cfg, out, seed=seed, minutes=minutes)
     summary = evaluate_run(out, laps)
     lap = summary["lap_time_s"]
@@ -82,7 +86,8 @@ def main() -> None:
     overrides = {}
     for item in args.set:
         name, _, value = item.partition("=")
-        overrides[name] = json.loads(value)
+        value = json.loads(value)
+        overrides[name] = tuple(value) if isinstance(value, list) else value  # e.g. hidden=[64,64]
     for track in args.track or ["split_s"]:
         result = run(track, args.minutes, Path(args.runs) / track, args.seed, args.laps, overrides)
         write_json(Path(__file__).parent / "results" / f"train_to_solution_{track}{args.tag}.json", result)
