@@ -25,7 +25,7 @@ TARGETS = {"split_s": (20.0, 1.05, 6.18, 6.50), "alphapilot": (30.0, 1.03, 8.06,
 
 # Per-track settings that differ from PPOConfig's defaults (measured in the README's status table);
 # --set overrides them.
-TRACK_SETTINGS = {"alphapilot": {"gamma": 0.99}}
+TRACK_SETTINGS = {"alphapilot": {"gamma": 0.99}, "airsim": {"gamma": 0.99}}
 
 PLANNERS = Path(__file__).parent / "results" / "planners_builtin.json"
 

@@ -130,3 +130,17 @@ def test_learns_to_fly_through_two_gates():
     rate = np.asarray(metrics["episode/gates_per_s"])
     assert rate[-20:].mean() > 0.3 > 5 * rate[:2].mean(), rate  # random flight passes ~0.03 gates/s; measured ~0.45 late
     assert summary["gates_passed"] >= 1, summary
+
+
+def test_checkpoint_without_a_newer_field_resumes_with_the_configs_value(trained, tmp_path):
+    from flax import serialization
+    trainer, ts, _ = trained
+    old = serialization.to_state_dict(ts)
+    del old["env_params"]["reward"]["crash_speed"]  # as written before the field existed
+    (tmp_path / ckpt.CHECKPOINT).write_bytes(serialization.msgpack_serialize(old))
+    fresh = trainer.init(jax.random.PRNGKey(5)).replace(
+        env_params=ts.env_params.replace(reward=ts.env_params.reward.replace(crash_speed=jnp.float32(0.25))))
+    restored = ckpt.load_state(tmp_path, fresh)
+    assert float(restored.env_params.reward.crash_speed) == 0.25
+    np.testing.assert_array_equal(restored.env_params.reward.approach, ts.env_params.reward.approach)
+    np.testing.assert_array_equal(restored.env_state.quad.pos, ts.env_state.quad.pos)

@@ -23,8 +23,25 @@ def save_state(run_dir: str | Path, state) -> None:
 
 
 def load_state(run_dir: str | Path, template):
-    """Restore a TrainState saved by :func:`save_state` into the structure of ``template``."""
-    return serialization.from_bytes(template, (Path(run_dir) / CHECKPOINT).read_bytes())
+    """Restore a TrainState saved by :func:`save_state` into the structure of ``template``.
+
+    Fields the checkpoint lacks (written before they existed, such as a newer reward weight) keep
+    the template's values, i.e. those of the run's config; fields of other shapes are an error.
+    """
+    path = Path(run_dir) / CHECKPOINT
+    saved = serialization.msgpack_restore(path.read_bytes())
+    merged = _fill_missing(saved, serialization.to_state_dict(template))
+    try:
+        return serialization.from_state_dict(template, merged)
+    except (ValueError, KeyError) as err:
+        raise ValueError(f"{path}: does not fit this run's config: {err}") from None
+
+
+def _fill_missing(saved, template):
+    """``saved`` with the entries only ``template`` has added, recursively (dicts of arrays)."""
+    if not isinstance(saved, dict) or not isinstance(template, dict):
+        return saved
+    return {k: _fill_missing(saved[k], v) if k in saved else v for k, v in template.items()}
 
 
 def save_policy(path: str | Path, net_params, stats: RunningStats) -> None:

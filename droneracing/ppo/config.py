@@ -47,8 +47,10 @@ class PPOConfig:
     """Linearly anneal the learning rate over total_steps."""
     max_grad_norm: float = 0.5
     """Global gradient-norm clip."""
-    hidden: tuple[int, ...] = (128, 128)
-    """Hidden layer widths of both actor and critic MLPs."""
+    hidden: tuple[int, ...] = (64, 64)
+    """Hidden layer widths of both actor and critic MLPs. 64x64 trains 2x faster than 128x128 on a
+    CPU (94,000 vs 48,000 steps/s on one core) and flew Split-S in 6.59 s after 12 min on one core,
+    where 128x128 reached 7.19 s."""
     init_log_std: float = -2.0
     """Initial log standard deviation of the Gaussian policy (actions in [-1, 1]; -2: std 0.14,
     about 0.4 N at thrust-to-weight 3.3). Larger noise tumbles the drone: at -1 (std 0.37, 1.1 N
@@ -62,8 +64,9 @@ class PPOConfig:
     noise collapses within 20 M steps and with it the exploration that finds the harder gates."""
     reward_scale: float = 0.1
     """Multiplier on the reward before GAE."""
-    total_steps: int = 100_000_000
-    """Environment steps the schedule (learning rate, stages) is planned for."""
+    total_steps: int = 200_000_000
+    """Environment steps the schedule (learning rate, stages) is planned for (about 35 min on one
+    core with the defaults)."""
     max_episode_steps: int = 500
     """Episode length in control steps before truncation (500 = 10 s at 50 Hz)."""
     gate_frame_obs: bool = True
