@@ -21,10 +21,10 @@ class PPOConfig:
     num_minibatches: int = 8
     """Minibatches per epoch."""
     gamma: float = 0.98
-    """Discount factor (horizon ~50 control steps = 1 s, about one gate at racing speed). With
-    the crash penalty, best Split-S lap after 12 min on one core: 7.07 s at 0.98, 7.84 s at 0.97,
-    8.70 s at 0.99, 10.05 s at 0.995. On AlphaPilot (gates ~1 s apart at 35 m/s) use 0.99: in
-    30 min 0.98 learned no lap, 0.99 a crash-free 10.33 s."""
+    """Discount factor (horizon ~50 control steps = 1 s, about one gate at racing speed). Best
+    Split-S lap after 12 min on one core (128x128 networks): 7.07 s at 0.98, 7.84 s at 0.97,
+    8.70 s at 0.99, 10.05 s at 0.995. On the faster AlphaPilot and AirSim (thrust-to-weight 6.4)
+    use 0.99: on AlphaPilot 0.98 learned no lap in 30 min, 0.99 a crash-free 10.33 s."""
     gamma_final: float = 0.0
     """If above 0, the discount moves linearly from gamma to this value between gamma_start_steps and
     gamma_end_steps environment steps (a short horizon learns the gates fast, a longer one then
