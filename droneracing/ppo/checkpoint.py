@@ -26,7 +26,8 @@ def load_state(run_dir: str | Path, template):
     """Restore a TrainState saved by :func:`save_state` into the structure of ``template``.
 
     Fields the checkpoint lacks (written before they existed, such as a newer reward weight) keep
-    the template's values, i.e. those of the run's config; fields of other shapes are an error.
+    the template's values, i.e. those of the run's config; a checkpoint that does not fit the
+    template's structure is a ValueError naming the file.
     """
     path = Path(run_dir) / CHECKPOINT
     saved = serialization.msgpack_restore(path.read_bytes())

@@ -67,8 +67,7 @@ def build_env_params(cfg: PPOConfig, track: Track, quad: QuadParams) -> EnvParam
     """EnvParams with the config's reward weights and a pool with room for one state per env."""
     reward = reward_params(progress=cfg.progress, approach=cfg.approach, safety=cfg.safety, body_rate=cfg.body_rate,
                            crash=cfg.crash, crash_penalty=cfg.crash_penalty, crash_speed=cfg.crash_speed,
-                           gate_bonus=cfg.gate_bonus,
-                           d_max=cfg.d_max)
+                           gate_bonus=cfg.gate_bonus, d_max=cfg.d_max)
     return make_params(quad, track, reward, pool_size=cfg.num_envs)
 
 
