@@ -130,18 +130,22 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
     return m
 
 
+def _ramp(steps: Array, start: int, end: int) -> Array:
+    """0 before ``start`` environment steps, 1 after ``end``, linear in between (the schedules)."""
+    return jnp.clip((steps.astype(jnp.float32) - start) / max(end - start, 1), 0.0, 1.0)
+
+
 def discount(cfg: PPOConfig, steps: Array) -> Array:
     """The discount after ``steps`` environment steps (gamma, or on its way to gamma_final)."""
     if cfg.gamma_final <= 0.0:
         return jnp.float32(cfg.gamma)
-    span = max(cfg.gamma_end_steps - cfg.gamma_start_steps, 1)
-    done = jnp.clip((steps.astype(jnp.float32) - cfg.gamma_start_steps) / span, 0.0, 1.0)
+    done = _ramp(steps, cfg.gamma_start_steps, cfg.gamma_end_steps)
     return (cfg.gamma + (cfg.gamma_final - cfg.gamma) * done).astype(jnp.float32)
 
 
 def gate_scale(cfg: PPOConfig, steps: Array) -> Array:
     """Factor on the gates' side length after ``steps`` environment steps (the gate-size curriculum)."""
-    done = jnp.minimum(steps.astype(jnp.float32) / max(cfg.gate_scale_steps, 1), 1.0)
+    done = _ramp(steps, 0, cfg.gate_scale_steps)
     return (cfg.gate_scale_start + (1.0 - cfg.gate_scale_start) * done).astype(jnp.float32)
 
 
