@@ -24,8 +24,11 @@ TARGETS = {"split_s": (20.0, 1.05, 6.18, 6.50), "alphapilot": (30.0, 1.03, 8.06,
 
 
 # Per-track settings that differ from PPOConfig's defaults (measured in the README's status table);
-# --set overrides them.
-TRACK_SETTINGS = {"alphapilot": {"gamma": 0.99}, "airsim": {"gamma": 0.99}}
+# --set overrides them. The faster quadrotor of AlphaPilot and AirSim (thrust-to-weight 6.4) needs
+# the longer discount, and there the state pool's earlier, larger share that speeds up Split-S
+# stalled learning (AlphaPilot: no crash-free race in 16 min with threshold 0.8 / share 0.75).
+SLOW_POOL = {"pool_crash_threshold": 0.5, "pool_prob": 0.5}
+TRACK_SETTINGS = {"alphapilot": {"gamma": 0.99, **SLOW_POOL}, "airsim": {"gamma": 0.99, **SLOW_POOL}}
 
 PLANNERS = Path(__file__).parent / "results" / "planners_builtin.json"
 
@@ -48,13 +51,24 @@ def training_tail(run_dir: Path, rows: int = 5) -> dict:
             "train_steps_per_s": tail("steps_per_s"), "train_wall_s": float(m["wall_s"][-1]) if m else None}
 
 
-def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, overrides: dict) -> dict:
-    """Train, evaluate the best policy and report the ratio to the reference."""
+def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, overrides: dict,
+        resume: bool = False) -> dict:
+    """Train (or, with ``resume``, finish an interrupted run), evaluate the best policy, and report
+    the ratio to the reference."""
     budget, ratio, paper_cpc, paper_rl = TARGETS[track]
     optimal, reference = time_optimal_lap(track)
     minutes = minutes or budget
     cfg = dataclasses.replace(PPOConfig(), track=track, **{**TRACK_SETTINGS.get(track, {}), **overrides})
-    meta = run_training(cfg, out, seed=seed, minutes=minutes)
+    done_min = 0.0
+    if resume and (out / "checkpoint.json").exists():
+        saved = json.loads((out / "config.json").read_text())
+        if saved["ppo"] != json.loads(json.dumps(dataclasses.asdict(cfg))) or saved["seed"] != seed:
+            raise SystemExit(f"{out / 'config.json'}: the run to resume has another config or seed")
+        done_min = json.loads((out / "checkpoint.json").read_text())["wall_s"] / 60.0
+    if minutes > done_min:
+        meta = run_training(cfg, out, seed=seed, minutes=minutes - done_min, resume=resume)
+    else:
+        meta = json.loads((out / "checkpoint.json").read_text())
     summary = evaluate_run(out, laps)
     lap = summary["lap_time_s"]
     result = {"track": track, "minutes": minutes, "train_steps": summary.get("train_steps"), "lap_time_s": lap,
@@ -65,7 +79,8 @@ def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, over
               "solved": bool(lap and not summary["crashed"] and lap / optimal <= ratio
                              and len(summary["lap_times_s"]) >= laps),
               "best_found_at_wall_s": meta.get("best_wall_s"), "best_found_at_steps": meta.get("best_steps"),
-              "run_dir": str(out), **training_tail(out), "config": dataclasses.asdict(cfg), "seed": seed,
+              "run_dir": str(out), "resumed_at_min": done_min if resume else None, **training_tail(out),
+              "config": dataclasses.asdict(cfg), "seed": seed,
               "cpu_cores_used": len(os.sched_getaffinity(0)), "cpu_count": os.cpu_count(),
               "versions": versions()}
     print(result)
@@ -80,6 +95,8 @@ def main() -> None:
     parser.add_argument("--laps", type=int, default=4)
     parser.add_argument("--runs", default="runs/solution")
     parser.add_argument("--tag", default="", help="suffix of the result file name")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the run in --runs/<track> up to the budget (same config and seed)")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override a PPOConfig field (JSON value), e.g. --set num_envs=1024")
     args = parser.parse_args()
@@ -89,7 +106,7 @@ def main() -> None:
         value = json.loads(value)
         overrides[name] = tuple(value) if isinstance(value, list) else value  # e.g. hidden=[64,64]
     for track in args.track or ["split_s"]:
-        result = run(track, args.minutes, Path(args.runs) / track, args.seed, args.laps, overrides)
+        result = run(track, args.minutes, Path(args.runs) / track, args.seed, args.laps, overrides, args.resume)
         write_json(Path(__file__).parent / "results" / f"train_to_solution_{track}{args.tag}.json", result)
 
 
