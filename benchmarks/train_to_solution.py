@@ -24,11 +24,8 @@ TARGETS = {"split_s": (20.0, 1.05, 6.18, 6.50), "alphapilot": (30.0, 1.03, 8.06,
 
 
 # Per-track settings that differ from PPOConfig's defaults (measured in the README's status table);
-# --set overrides them. The faster quadrotor of AlphaPilot and AirSim (thrust-to-weight 6.4) needs
-# the longer discount, and there the state pool's earlier, larger share that speeds up Split-S
-# stalled learning (AlphaPilot: no crash-free race in 16 min with threshold 0.8 / share 0.75).
-SLOW_POOL = {"pool_crash_threshold": 0.5, "pool_prob": 0.5}
-TRACK_SETTINGS = {"alphapilot": {"gamma": 0.99, **SLOW_POOL}, "airsim": {"gamma": 0.99, **SLOW_POOL}}
+# --set overrides them.
+TRACK_SETTINGS = {"alphapilot": {"gamma": 0.99}, "airsim": {"gamma": 0.99}}
 
 PLANNERS = Path(__file__).parent / "results" / "planners_builtin.json"
 

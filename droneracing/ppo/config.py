@@ -113,16 +113,13 @@ class PPOConfig:
     away from the next gate at that speed for crash_speed seconds."""
     gate_bonus: float = 0.0
     """Constant earned on every gate passed (not in the paper)."""
-    pool_prob: float = 0.75
-    """Probability that a reset draws from the pool of states of earlier rollouts, once enabled.
-    Split-S, best lap after 12 min on one core, seed 1 (seed 2): 0.5 with threshold 0.5 8.04 s
-    (7.99 s); 0.5 with threshold 0.8 7.42 s; 0.75 with threshold 0.8 6.91 s (7.17 s); at 0.9 the
-    few hover starts left were too little: no lap in 9 min."""
-    pool_crash_threshold: float = 0.8
-    """The pool is enabled while the running fraction of episodes ending in a crash is below this
-    (1: from the first update on). States in flight teach the racing speeds that hover starts
-    reach only late in an episode; at 0.5 the pool switched on minutes later, and on AirSim,
-    whose crash ratio stayed above 0.5, hardly ever."""
+    pool_prob: float = 0.5
+    """Probability that a reset draws from the pool of states of earlier rollouts, once enabled."""
+    pool_crash_threshold: float = 0.5
+    """The pool is enabled while the running fraction of episodes ending in a crash is below this.
+    Earlier and more pool starts did not help on average: best Split-S lap after 12 min on one core,
+    seeds 0-3, at threshold 0.5 / share 0.5: 6.50 / 8.04 / 7.99 / 8.22 s; at 0.8 / 0.75: 7.67 / 6.91
+    / 7.17 / 8.61 s."""
     pool_success_threshold: float = 1.0
     """... or while the fraction of gate encounters that are passes (passes / (passes + crashes))
     is above this (1: never). With hover starts nearly every episode ends in a crash, so the crash
