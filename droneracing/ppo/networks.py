@@ -110,7 +110,11 @@ def normalize(stats: RunningStats, obs: Array, clip: float = 10.0) -> Array:
 
 def make_policy(model: ActorCritic, net_params, stats: RunningStats, deterministic: bool = True,
                 basis: Array | None = None):
-    """An evaluate.py policy ``policy(state, obs, key) -> action`` from trained parameters."""
+    """An evaluate.py policy ``policy(state, obs, key) -> action`` from trained parameters.
+
+    The stochastic policy (``deterministic=False``) samples like training only when given the
+    training's noise basis, ``noise_basis(cfg.rotor_modes_noise)``.
+    """
 
     def policy(state, obs: Array, key: Array) -> Array:
         mean, log_std, _ = model.apply(net_params, normalize(stats, obs))
