@@ -56,16 +56,15 @@ def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, over
     optimal, reference = time_optimal_lap(track)
     minutes = minutes or budget
     cfg = dataclasses.replace(PPOConfig(), track=track, **{**TRACK_SETTINGS.get(track, {}), **overrides})
-    done_min = 0.0
+    meta, done_min = {}, 0.0
     if resume and (out / "checkpoint.json").exists():
         saved = json.loads((out / "config.json").read_text())
         if saved["ppo"] != json.loads(json.dumps(dataclasses.asdict(cfg))) or saved["seed"] != seed:
             raise SystemExit(f"{out / 'config.json'}: the run to resume has another config or seed")
-        done_min = json.loads((out / "checkpoint.json").read_text())["wall_s"] / 60.0
+        meta = json.loads((out / "checkpoint.json").read_text())
+        done_min = meta["wall_s"] / 60.0
     if minutes > done_min:
         meta = run_training(cfg, out, seed=seed, minutes=minutes - done_min, resume=resume)
-    else:
-        meta = json.loads((out / "checkpoint.json").read_text())
     summary = evaluate_run(out, laps)
     lap = summary["lap_time_s"]
     result = {"track": track, "minutes": minutes, "train_steps": summary.get("train_steps"), "lap_time_s": lap,
