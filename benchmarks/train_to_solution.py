@@ -13,10 +13,12 @@ import json
 import os
 from pathlib import Path
 
+from droneracing.devices import split_cpu
 from droneracing.io import versions, write_json
 from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.evaluation import evaluate_run
 from droneracing.ppo.loop import run_training
+from droneracing.ppo.train import resolve_devices
 
 # track: (minutes budget, allowed ratio to time-optimal, paper time-optimal s, paper RL s)
 TARGETS = {"split_s": (20.0, 1.05, 6.18, 6.50), "alphapilot": (30.0, 1.03, 8.06, 8.14),
@@ -55,7 +57,7 @@ def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, over
     budget, ratio, paper_cpc, paper_rl = TARGETS[track]
     optimal, reference = time_optimal_lap(track)
     minutes = minutes or budget
-    cfg = dataclasses.replace(PPOConfig(), track=track, **{**TRACK_SETTINGS.get(track, {}), **overrides})
+    cfg = resolve_devices(dataclasses.replace(PPOConfig(), track=track, **{**TRACK_SETTINGS.get(track, {}), **overrides}))
     meta, done_min = {}, 0.0
     if resume and (out / "checkpoint.json").exists():
         saved = json.loads((out / "config.json").read_text())
@@ -96,6 +98,7 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override a PPOConfig field (JSON value), e.g. --set num_envs=1024")
     args = parser.parse_args()
+    split_cpu()  # one JAX device per core: the run splits its envs over them
     overrides = {}
     for item in args.set:
         name, _, value = item.partition("=")

@@ -59,6 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``droneracing`` command."""
+    from droneracing.devices import split_cpu
+    split_cpu()  # one CPU device per core: training splits its envs over them
     args = build_parser().parse_args(argv)
     try:
         code = args.func(args)

@@ -1,4 +1,4 @@
-"""Test settings: JAX's persistent compilation cache makes repeated test runs fast."""
+"""Test settings: JAX's persistent compilation cache makes repeated test runs fast; two CPU devices."""
 
 import os
 from pathlib import Path
@@ -9,6 +9,8 @@ import pytest
 jax.config.update("jax_compilation_cache_dir", os.environ.get(
     "DRONERACING_JAX_CACHE", str(Path(__file__).resolve().parent.parent / ".jax_cache")))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+# Two CPU devices on any machine, so that the data-parallel trainer is tested everywhere.
+jax.config.update("jax_num_cpu_devices", 2)
 
 
 @pytest.fixture

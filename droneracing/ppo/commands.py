@@ -160,6 +160,8 @@ def add_demo_parser(subparsers) -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Stand-alone entry point (``python -m droneracing.ppo.commands``) with just these commands."""
+    from droneracing.devices import split_cpu
+    split_cpu()
     parser = argparse.ArgumentParser(prog="droneracing")
     sub = parser.add_subparsers(dest="command", required=True)
     for add in (add_train_parser, add_evaluate_parser, add_demo_parser):

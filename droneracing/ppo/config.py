@@ -14,6 +14,12 @@ class PPOConfig:
     num_envs: int = 512
     """Parallel environments (vmapped). 512 envs x 64 steps with 5 epochs of 8 minibatches learned
     fastest per wall-clock second of the settings tried on a 2-core CPU."""
+    num_devices: int = 0
+    """Devices the environments are split over (data-parallel PPO: each device steps num_envs /
+    num_devices of them and the gradients are averaged over devices); 0: every local device, at
+    most as many as divide num_envs. The ``droneracing`` command makes one CPU device per core, so
+    on a 2-core CPU 0 means 2 (187,000 instead of 107,000 steps/s). Results depend on the number
+    (each device draws its own noise), so a run records the number it used."""
     num_steps: int = 64
     """Control steps per environment in one rollout (batch = num_envs * num_steps)."""
     num_epochs: int = 5

@@ -15,7 +15,7 @@ from droneracing.io import write_json
 from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.report import is_nominal, make_evaluator
-from droneracing.ppo.train import TrainState, make_chunk, make_train
+from droneracing.ppo.train import TrainState, make_chunk, make_train, place, resolve_devices
 
 EVAL_FIELDS = ["wall_s", "steps", "lap_time_s", "crashed", "gates_passed", "laps_completed", "best_lap_time_s"]
 
@@ -59,6 +59,7 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     """Train until the wall-clock or step budget is spent (or Ctrl-C); returns the best evaluation."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    cfg = resolve_devices(cfg)
     trainer = make_train(cfg)
     meta_path = out / "checkpoint.json"
     ts: TrainState = jax.jit(trainer.init)(jax.random.PRNGKey(seed))
@@ -66,7 +67,9 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     if resume and (out / ckpt.CHECKPOINT).exists():
         ts = ckpt.load_state(out, ts)
         meta = json.loads(meta_path.read_text())
-    ckpt.save_config(out, cfg, {"seed": meta["seed"], "observation_normalization": "running"})
+    ts = place(trainer, ts)
+    ckpt.save_config(out, cfg, {"seed": meta["seed"], "observation_normalization": "running",
+                                "devices": [str(d) for d in jax.local_devices()[:cfg.num_devices]]})
     chunk = jax.jit(make_chunk(trainer, cfg.eval_every))
     evaluate_policy = make_evaluator(trainer, cfg.eval_laps)
     metrics_log, evals_log = CsvLog(out / "metrics.csv"), CsvLog(out / "evals.csv", EVAL_FIELDS)
@@ -89,7 +92,7 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
             row = _chunk_means(metrics)
             n_steps = int(ts.steps)
             wall = wall0 + time.time() - t0
-            ro, summary = evaluate_policy(ts.net_params, ts.stats)
+            ro, summary = evaluate_policy(*jax.device_get((ts.net_params, ts.stats)))
             best = meta["best_lap_time_s"]
             if is_nominal(summary, trainer.env_params.track.closed) and (best is None or summary["lap_time_s"] < best):
                 meta.update(best_lap_time_s=summary["lap_time_s"], best_steps=n_steps, best_wall_s=wall)

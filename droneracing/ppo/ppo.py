@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Callable, NamedTuple
 
 import jax
+import jax.flatten_util
 import jax.numpy as jnp
 import optax
 from jax import Array
@@ -57,12 +58,30 @@ def gae(tr: Transition, last_value: Array, gamma: float, lam: float) -> tuple[Ar
     return advantage, advantage + tr.value
 
 
-def ppo_loss(net_params, apply_fn: Callable, batch: Batch, cfg: PPOConfig) -> tuple[Array, dict]:
-    """Clipped surrogate + clipped value loss - entropy bonus; advantages normalized per minibatch."""
+def pmean_flat(tree, axis_name: str):
+    """``jax.lax.pmean`` of a pytree as one flat vector: one collective instead of one per leaf
+    (on a CPU each costs a synchronization of the devices' threads)."""
+    flat, unravel = jax.flatten_util.ravel_pytree(tree)
+    return unravel(jax.lax.pmean(flat, axis_name))
+
+
+def _normalized(x: Array, axis_name: str | None) -> Array:
+    """z-score x; with ``axis_name``, over the parts of x on all devices (equal sizes)."""
+    if axis_name is None:
+        return (x - x.mean()) / (x.std() + 1e-8)
+    mean, mean_sq = jax.lax.pmean((x.mean(), jnp.mean(x ** 2)), axis_name)
+    var = mean_sq - mean ** 2
+    return (x - mean) / (jnp.sqrt(jnp.maximum(var, 0.0)) + 1e-8)
+
+
+def ppo_loss(net_params, apply_fn: Callable, batch: Batch, cfg: PPOConfig,
+             axis_name: str | None = None) -> tuple[Array, dict]:
+    """Clipped surrogate + clipped value loss - entropy bonus; advantages normalized per minibatch
+    (a minibatch split over devices under ``axis_name`` is normalized as a whole)."""
     mean, log_std, value = apply_fn(net_params, batch.obs)
     log_prob = gaussian_log_prob(mean, log_std, batch.action, noise_basis(cfg.rotor_modes_noise))
     ratio = jnp.exp(log_prob - batch.log_prob)
-    adv = (batch.advantage - batch.advantage.mean()) / (batch.advantage.std() + 1e-8)
+    adv = _normalized(batch.advantage, axis_name)
     policy_loss = -jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - cfg.clip_eps, 1 + cfg.clip_eps) * adv).mean()
     # Unclipped value loss: with crash rewards of up to -20, a 0.2 value clip stalls the critic.
     value_loss = 0.5 * ((value - batch.target) ** 2).mean()
@@ -74,18 +93,24 @@ def ppo_loss(net_params, apply_fn: Callable, batch: Batch, cfg: PPOConfig) -> tu
     return total, stats
 
 
-def update_minibatch(carry, batch: Batch, apply_fn: Callable, tx: optax.GradientTransformation, cfg: PPOConfig):
-    """One gradient step on one minibatch."""
+def update_minibatch(carry, batch: Batch, apply_fn: Callable, tx: optax.GradientTransformation, cfg: PPOConfig,
+                     axis_name: str | None = None):
+    """One gradient step on one minibatch (its parts on all devices under ``axis_name``)."""
     net_params, opt_state = carry
-    grads, stats = jax.grad(ppo_loss, has_aux=True)(net_params, apply_fn, batch, cfg)
+    grads, stats = jax.grad(ppo_loss, has_aux=True)(net_params, apply_fn, batch, cfg, axis_name)
+    if axis_name is not None:
+        grads, stats = pmean_flat((grads, stats), axis_name)
     updates, opt_state = tx.update(grads, opt_state, net_params)
     stats["loss/grad_norm"] = optax.tree.norm(grads)
     return (optax.apply_updates(net_params, updates), opt_state), stats
 
 
 def update_epochs(key: Array, net_params, opt_state, batch: Batch, apply_fn: Callable,
-                  tx: optax.GradientTransformation, cfg: PPOConfig):
-    """num_epochs passes over the flattened batch in shuffled minibatches; returns mean loss stats."""
+                  tx: optax.GradientTransformation, cfg: PPOConfig, axis_name: str | None = None):
+    """num_epochs passes over the flattened batch in shuffled minibatches; returns mean loss stats.
+
+    Under ``axis_name`` each device shuffles its own part of the batch and each minibatch is the
+    union of one part-minibatch per device."""
     flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), batch)
     n = flat.obs.shape[0]
     mb = n // cfg.num_minibatches
@@ -93,7 +118,7 @@ def update_epochs(key: Array, net_params, opt_state, batch: Batch, apply_fn: Cal
     def epoch(carry, k):
         perm = jax.random.permutation(k, n)[: mb * cfg.num_minibatches]
         shuffled = jax.tree.map(lambda x: x[perm].reshape((cfg.num_minibatches, mb) + x.shape[1:]), flat)
-        return jax.lax.scan(lambda c, b: update_minibatch(c, b, apply_fn, tx, cfg), carry, shuffled)
+        return jax.lax.scan(lambda c, b: update_minibatch(c, b, apply_fn, tx, cfg, axis_name), carry, shuffled)
 
     (net_params, opt_state), stats = jax.lax.scan(epoch, (net_params, opt_state),
                                                   jax.random.split(key, cfg.num_epochs))

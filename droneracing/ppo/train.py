@@ -1,7 +1,10 @@
 """make_train(cfg) -> Trainer whose ``train(key)`` is pure (jit it, or vmap it over seeds).
 
 One update = rollout of all envs for num_steps (vmap at the edge) + GAE + num_epochs of minibatch
-SGD, all in one jitted function. The paper's training ingredients live inside the update too, as
+SGD, all in one jitted function. With cfg.num_devices > 1, :func:`make_chunk` runs the same update
+data-parallel under ``shard_map``: each device steps its share of the envs, the rollouts' logs,
+pool states and observations are gathered so that everything but the envs stays replicated, and
+the minibatch gradients are averaged over devices. The paper's training ingredients live inside the update too, as
 arrays in the carried EnvParams: the body-rate penalty weight drops to zero after the initial
 stage, and once episodes crash rarely enough the state pool is refilled from each rollout and
 drawn from with probability ``pool_prob`` (distributed initialization, stage two).
@@ -25,6 +28,9 @@ from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.networks import (ActorCritic, RunningStats, gaussian_log_prob, init_stats, noise_basis, normalize,
                                      sample_action, update_stats)
 from droneracing.ppo.ppo import Batch, Transition, gae, update_epochs
+
+AXIS = "envs"
+"""Name of the device axis the environments are split over."""
 from droneracing.rewards import reward_params, weighted_terms
 from droneracing.track import Track, get_track
 
@@ -82,7 +88,7 @@ def rollout(key: Array, env: Env, model: ActorCritic, ts: TrainState, cfg: PPOCo
         norm_obs = normalize(ts.stats, obs)
         mean, log_std, value = model.apply(ts.net_params, norm_obs)
         action = sample_action(k_act, mean, log_std, basis)
-        keys = jax.random.split(k_env, cfg.num_envs)
+        keys = jax.random.split(k_env, obs.shape[0])
         nxt, obs2, reward, term, trunc, info = step(keys, ts.env_params, env_state, jnp.clip(action, -1.0, 1.0))
         final_value = model.apply(ts.net_params, normalize(ts.stats, info.final_obs))[2]
         tr = Transition(obs=norm_obs, action=action, log_prob=gaussian_log_prob(mean, log_std, action, basis),
@@ -188,20 +194,29 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
             env_params=env_params0, env_state=env_state, obs=obs, key=key,
             update=jnp.int32(0), steps=jnp.int32(0), crash_ema=jnp.float32(1.0))
 
-    def update(ts: TrainState) -> tuple[TrainState, dict]:
+    def update(ts: TrainState, axis_name: str | None = None) -> tuple[TrainState, dict]:
+        """One PPO update; under shard_map (``axis_name`` given) ts.env_state and ts.obs are this
+        device's share of the envs and everything else is replicated."""
         key, k_roll, k_sgd, k_pool = jax.random.split(ts.key, 4)
+        gather = lambda x: x
+        if axis_name is not None:
+            shard = jax.lax.axis_index(axis_name)
+            k_roll, k_sgd = jax.random.fold_in(k_roll, shard), jax.random.fold_in(k_sgd, shard)
+            gather = lambda x: jax.tree.map(lambda a: jax.lax.all_gather(a, axis_name, axis=1, tiled=True), x)
         body_rate = jnp.where(ts.steps < cfg.body_rate_steps, cfg.body_rate, 0.0).astype(jnp.float32)
         scale = gate_scale(cfg, ts.steps)
         ts = ts.replace(env_params=ts.env_params.replace(
             reward=ts.env_params.reward.replace(body_rate=body_rate),
             track=ts.env_params.track.replace(size=env_params0.track.size * scale)))
         env_state, obs, tr, raw_obs, logged, pooled = rollout(k_roll, env, model, ts, cfg)
+        raw_obs, logged, pooled = gather((raw_obs, logged, pooled))  # (num_steps, num_envs, ...)
         last_value = model.apply(ts.net_params, normalize(ts.stats, obs))[2]
         gamma = discount(cfg, ts.steps)
         advantage, target = gae(tr, last_value, gamma, cfg.gae_lambda)
         batch = Batch(obs=tr.obs, action=tr.action, log_prob=tr.log_prob, value=tr.value, advantage=advantage,
                       target=target)
-        net_params, opt_state, loss_stats = update_epochs(k_sgd, ts.net_params, ts.opt_state, batch, model.apply, tx, cfg)
+        net_params, opt_state, loss_stats = update_epochs(k_sgd, ts.net_params, ts.opt_state, batch, model.apply, tx,
+                                                          cfg, axis_name)
         metrics = {**rollout_metrics(ts.env_params, logged, cfg), **loss_stats, "weights/gamma": gamma}
         episodes = logged[2].sum()
         crash_ema = jnp.where(episodes > 0, 0.9 * ts.crash_ema + 0.1 * metrics["episode/crash_ratio"], ts.crash_ema)
@@ -217,6 +232,56 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
     return Trainer(cfg=cfg, env=env, model=model, env_params=env_params0, init=init, update=update, train=train)
 
 
+def resolve_devices(cfg: PPOConfig) -> PPOConfig:
+    """cfg with num_devices fixed to a number of local devices (0: as many as there are, at most as
+    many as divide num_envs), or a ValueError saying why the number does not work here."""
+    available = jax.local_device_count()
+    n = cfg.num_devices or max(d for d in range(1, available + 1) if cfg.num_envs % d == 0)
+    if n < 1:
+        raise ValueError(f"num_devices must be 0 (all) or positive, got {cfg.num_devices}")
+    if n > available:
+        raise ValueError(f"num_devices={n}, but JAX sees {available} {jax.default_backend()} device(s); on a CPU "
+                         f"call jax.config.update('jax_num_cpu_devices', {n}) before JAX's first operation "
+                         "(the droneracing command makes one CPU device per core)")
+    if cfg.num_envs % n or (cfg.batch_size // n) < cfg.num_minibatches:
+        raise ValueError(f"num_envs={cfg.num_envs} does not split into {n} equal shares of at least "
+                         f"num_minibatches={cfg.num_minibatches} samples per rollout step")
+    return dataclasses.replace(cfg, num_devices=n)
+
+
+def _state_specs() -> TrainState:
+    """PartitionSpecs (a prefix of the TrainState tree): the envs are split, the rest replicated."""
+    from jax.sharding import PartitionSpec as P
+    rep = P()
+    return TrainState(net_params=rep, opt_state=rep, stats=rep, env_params=rep, env_state=P(AXIS), obs=P(AXIS),
+                      key=rep, update=rep, steps=rep, crash_ema=rep)
+
+
+def _mesh(cfg: PPOConfig):
+    return jax.sharding.Mesh(jax.local_devices()[:max(cfg.num_devices, 1)], (AXIS,))
+
+
+def place(trainer: Trainer, ts: TrainState) -> TrainState:
+    """Put a TrainState where :func:`make_chunk` expects it (the envs split over the devices)."""
+    if trainer.cfg.num_devices <= 1:
+        return ts
+    mesh = _mesh(trainer.cfg)
+    shardings = jax.tree.map(lambda spec: jax.sharding.NamedSharding(mesh, spec), _state_specs(),
+                             is_leaf=lambda x: isinstance(x, jax.sharding.PartitionSpec))
+    return jax.device_put(ts, shardings)
+
+
 def make_chunk(trainer: Trainer, num_updates: int) -> Callable[[TrainState], tuple[TrainState, dict]]:
-    """``chunk(ts)``: num_updates updates in one scan; the caller jits it (metrics stacked per update)."""
-    return lambda ts: jax.lax.scan(lambda s, _: trainer.update(s), ts, None, length=num_updates)
+    """``chunk(ts)``: num_updates updates in one scan; the caller jits it (metrics stacked per update).
+
+    With trainer.cfg.num_devices > 1 the chunk is data-parallel over that many local devices
+    (give it a state from :func:`place`); the metrics are the same global figures either way.
+    """
+    if trainer.cfg.num_devices <= 1:
+        return lambda ts: jax.lax.scan(lambda s, _: trainer.update(s), ts, None, length=num_updates)
+    from jax.sharding import PartitionSpec as P
+    chunk = lambda ts: jax.lax.scan(lambda s, _: trainer.update(s, AXIS), ts, None, length=num_updates)
+    # check_vma off: all_gather's results count as device-varying, but what the update computes from
+    # them (stats, pool, crash_ema, metrics) is the same on every device, as are the pmean'd params.
+    return jax.shard_map(chunk, mesh=_mesh(trainer.cfg), in_specs=(_state_specs(),), out_specs=(_state_specs(), P()),
+                         check_vma=False)

@@ -1,0 +1,87 @@
+"""Data-parallel PPO over several devices (two CPU devices here, see conftest.py)."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+from jax.sharding import PartitionSpec as P
+
+from droneracing.ppo import checkpoint as ckpt
+from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.loop import run_training
+from droneracing.ppo.networks import ActorCritic, gaussian_log_prob, noise_basis
+from droneracing.ppo.ppo import Batch, update_minibatch
+from droneracing.ppo.train import AXIS, _mesh, _state_specs, make_chunk, make_train, place, resolve_devices
+
+TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=2, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 4,
+                 num_devices=2, eval_every=1, eval_laps=1, eval_max_lap_s=1.0)
+
+
+def test_resolve_devices_picks_a_divisor_and_explains_what_does_not_fit():
+    assert jax.local_device_count() == 2
+    assert resolve_devices(dataclasses.replace(TINY, num_devices=0)).num_devices == 2
+    assert resolve_devices(dataclasses.replace(TINY, num_devices=0, num_envs=15)).num_devices == 1
+    with pytest.raises(ValueError, match="jax_num_cpu_devices"):
+        resolve_devices(dataclasses.replace(TINY, num_devices=3))
+    with pytest.raises(ValueError, match="num_envs=15"):
+        resolve_devices(dataclasses.replace(TINY, num_envs=15))
+
+
+def test_a_minibatch_split_over_devices_takes_the_single_device_step():
+    model = ActorCritic(hidden=(8, 8), init_log_std=-1.0, min_log_std=-3.0, action_bias=0.0)
+    k = jax.random.split(jax.random.PRNGKey(0), 6)
+    n, obs = 64, 5
+    x = jax.random.normal(k[0], (n, obs))
+    params = model.init(k[0], x[0])
+    mean, log_std, _ = model.apply(params, x)
+    action = mean + jnp.exp(log_std) * jax.random.normal(k[1], (n, 4))
+    old = gaussian_log_prob(mean, log_std, action, noise_basis(TINY.rotor_modes_noise))
+    batch = Batch(obs=x, action=action, log_prob=old + 0.3 * jax.random.normal(k[2], (n,)),
+                  value=jax.random.normal(k[3], (n,)), advantage=3.0 + 2.0 * jax.random.normal(k[4], (n,)),
+                  target=jax.random.normal(k[5], (n,)))
+    tx = optax.chain(optax.clip_by_global_norm(0.5), optax.adam(1e-2))
+    carry = (params, tx.init(params))
+    (want, _), want_stats = update_minibatch(carry, batch, model.apply, tx, TINY)
+    step = lambda c, b: update_minibatch(c, b, model.apply, tx, TINY, AXIS)
+    sharded = jax.shard_map(step, mesh=_mesh(TINY), in_specs=(P(), P(AXIS)), out_specs=P(), check_vma=False)
+    (got, _), got_stats = jax.jit(sharded)(carry, batch)
+    for a, b in zip(jax.tree.leaves(want), jax.tree.leaves(got)):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+    for name in want_stats:
+        np.testing.assert_allclose(want_stats[name], got_stats[name], rtol=1e-5, atol=1e-6, err_msg=name)
+    assert not np.allclose(jax.tree.leaves(want)[0], jax.tree.leaves(params)[0])  # the step did move
+
+
+def test_replicated_state_stays_identical_on_every_device():
+    trainer = make_train(TINY)
+    ts = place(trainer, jax.jit(trainer.init)(jax.random.PRNGKey(0)))
+    assert len(ts.env_state.quad.pos.sharding.device_set) == 2
+
+    def copies(ts):  # each device's own copy of what should be replicated, stacked along a new axis
+        new, _ = trainer.update(trainer.update(ts, AXIS)[0], AXIS)
+        return jax.tree.map(lambda x: x[None], (new.net_params, new.opt_state, new.stats, new.env_params, new.crash_ema))
+
+    out = jax.jit(jax.shard_map(copies, mesh=_mesh(TINY), in_specs=(_state_specs(),), out_specs=P(AXIS),
+                                check_vma=False))(ts)
+    for leaf in jax.tree.leaves(out):
+        np.testing.assert_array_equal(leaf[0], leaf[1])
+    ts2, metrics = jax.jit(make_chunk(trainer, 2))(ts)
+    assert int(ts2.steps) == 2 * TINY.batch_size
+    assert float(ts2.stats.count) == pytest.approx(2 * TINY.batch_size, rel=1e-3)  # every device's observations
+    assert np.all(np.isfinite(metrics["loss/value"]))
+
+
+def test_two_device_run_resumes_exactly(tmp_path):
+    run_training(TINY, tmp_path / "straight", steps=2 * TINY.batch_size, quiet=True)
+    run_training(TINY, tmp_path / "resumed", steps=TINY.batch_size, quiet=True)
+    run_training(TINY, tmp_path / "resumed", steps=TINY.batch_size, resume=True, quiet=True)
+    cfg, data = ckpt.load_config(tmp_path / "resumed")
+    assert cfg.num_devices == 2 and data["devices"] == ["cpu:0", "cpu:1"]
+    template = make_train(TINY).init(jax.random.PRNGKey(1))
+    a, b = (ckpt.load_state(tmp_path / name, template) for name in ("straight", "resumed"))
+    assert int(a.steps) == int(b.steps) == 2 * TINY.batch_size
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+        np.testing.assert_array_equal(x, y)
