@@ -1,4 +1,8 @@
-"""End-to-end PPO training throughput: environment steps per second including the updates."""
+"""End-to-end PPO training throughput: environment steps per second including the updates.
+
+By default the CPU is split into one JAX device per core and the envs over the devices (the
+data-parallel trainer the ``droneracing`` command uses); ``--sweep`` also times one device.
+"""
 
 from __future__ import annotations
 
@@ -9,15 +13,17 @@ from pathlib import Path
 
 import jax
 
+from droneracing.devices import split_cpu
 from droneracing.io import versions, write_json
 from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.train import make_chunk, make_train
+from droneracing.ppo.train import make_chunk, make_train, place, resolve_devices
 
 
 def measure(cfg: PPOConfig, updates: int, repeats: int) -> dict:
     """Best-of-``repeats`` steps/s over chunks of ``updates`` jitted updates (compile excluded)."""
+    cfg = resolve_devices(cfg)
     trainer = make_train(cfg)
-    ts = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+    ts = place(trainer, jax.jit(trainer.init)(jax.random.PRNGKey(0)))
     chunk = jax.jit(make_chunk(trainer, updates))
     t = time.perf_counter()
     ts = jax.block_until_ready(chunk(ts)[0])
@@ -27,7 +33,7 @@ def measure(cfg: PPOConfig, updates: int, repeats: int) -> dict:
         t = time.perf_counter()
         ts = jax.block_until_ready(chunk(ts)[0])
         rates.append(updates * cfg.batch_size / (time.perf_counter() - t))
-    return {"num_envs": cfg.num_envs, "num_steps": cfg.num_steps, "num_epochs": cfg.num_epochs,
+    return {"num_devices": cfg.num_devices, "num_envs": cfg.num_envs, "num_steps": cfg.num_steps, "num_epochs": cfg.num_epochs,
             "num_minibatches": cfg.num_minibatches, "hidden": list(cfg.hidden), "steps_per_s": max(rates),
             "steps_per_s_median": sorted(rates)[len(rates) // 2], "compile_and_first_chunk_s": compile_s}
 
@@ -39,17 +45,19 @@ def main() -> None:
     parser.add_argument("--sweep", action="store_true", help="also time other num_envs / network sizes")
     parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "train_throughput.json"))
     args = parser.parse_args()
+    split_cpu()
     base = PPOConfig()
     configs = [base]
     if args.sweep:
-        configs += [dataclasses.replace(base, num_envs=n) for n in (256, 512, 2048)]
+        configs += [dataclasses.replace(base, num_devices=1)]
+        configs += [dataclasses.replace(base, num_envs=n) for n in (256, 1024, 2048)]
         configs += [dataclasses.replace(base, hidden=h) for h in ((32, 32), (128, 128))]
         configs += [dataclasses.replace(base, num_epochs=4)]
     rows = []
     for cfg in configs:
         row = measure(cfg, args.updates, args.repeats)
         rows.append(row)
-        print(f"num_envs={row['num_envs']:5d} hidden={row['hidden']} epochs={row['num_epochs']}: "
+        print(f"devices={row['num_devices']} num_envs={row['num_envs']:5d} hidden={row['hidden']} epochs={row['num_epochs']}: "
               f"{row['steps_per_s']:,.0f} env steps/s (incl. PPO updates)")
     write_json(args.out, {"default": rows[0], "runs": rows, "target_steps_per_s": 100_000,
                           "cpu_count": __import__("os").cpu_count(), "versions": versions()})
