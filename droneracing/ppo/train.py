@@ -4,10 +4,12 @@ One update = rollout of all envs for num_steps (vmap at the edge) + GAE + num_ep
 SGD, all in one jitted function. With cfg.num_devices > 1, :func:`make_chunk` runs the same update
 data-parallel under ``shard_map``: each device steps its share of the envs, the rollouts' logs,
 pool states and observations are gathered so that everything but the envs stays replicated, and
-the minibatch gradients are averaged over devices. The paper's training ingredients live inside the update too, as
-arrays in the carried EnvParams: the body-rate penalty weight drops to zero after the initial
-stage, and once episodes crash rarely enough the state pool is refilled from each rollout and
-drawn from with probability ``pool_prob`` (distributed initialization, stage two).
+the minibatch gradients are averaged over devices.
+
+The paper's training ingredients live inside the update too, as arrays in the carried EnvParams:
+the body-rate penalty weight drops to zero after the initial stage, and once episodes crash
+rarely enough the state pool is refilled from each rollout and drawn from with probability
+``pool_prob`` (distributed initialization, stage two).
 """
 
 from __future__ import annotations
@@ -28,11 +30,11 @@ from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.networks import (ActorCritic, RunningStats, gaussian_log_prob, init_stats, noise_basis, normalize,
                                      sample_action, update_stats)
 from droneracing.ppo.ppo import Batch, Transition, gae, update_epochs
+from droneracing.rewards import reward_params, weighted_terms
+from droneracing.track import Track, get_track
 
 AXIS = "envs"
 """Name of the device axis the environments are split over."""
-from droneracing.rewards import reward_params, weighted_terms
-from droneracing.track import Track, get_track
 
 
 @struct.dataclass
@@ -244,8 +246,8 @@ def resolve_devices(cfg: PPOConfig) -> PPOConfig:
                          f"call jax.config.update('jax_num_cpu_devices', {n}) before JAX's first operation "
                          "(the droneracing command makes one CPU device per core)")
     if cfg.num_envs % n or (cfg.batch_size // n) < cfg.num_minibatches:
-        raise ValueError(f"num_envs={cfg.num_envs} does not split into {n} equal shares of at least "
-                         f"num_minibatches={cfg.num_minibatches} samples per rollout step")
+        raise ValueError(f"num_envs={cfg.num_envs} x num_steps={cfg.num_steps} does not split into {n} equal "
+                         f"shares of at least num_minibatches={cfg.num_minibatches} samples")
     return dataclasses.replace(cfg, num_devices=n)
 
 
