@@ -18,7 +18,7 @@ class PPOConfig:
     """Devices the environments are split over (data-parallel PPO: each device steps num_envs /
     num_devices of them and the gradients are averaged over devices); 0: every local device, at
     most as many as divide num_envs. The ``droneracing`` command makes one CPU device per core, so
-    on a 2-core CPU 0 means 2 (187,000 instead of 107,000 steps/s). Results depend on the number
+    on a 2-core CPU 0 means 2 (176,000 instead of 107,000 steps/s). Results depend on the number
     (each device draws its own noise), so a run records the number it used."""
     num_steps: int = 64
     """Control steps per environment in one rollout (batch = num_envs * num_steps)."""
