@@ -33,8 +33,8 @@ def measure(cfg: PPOConfig, updates: int, repeats: int) -> dict:
         t = time.perf_counter()
         ts = jax.block_until_ready(chunk(ts)[0])
         rates.append(updates * cfg.batch_size / (time.perf_counter() - t))
-    return {"num_devices": cfg.num_devices, "num_envs": cfg.num_envs, "num_steps": cfg.num_steps, "num_epochs": cfg.num_epochs,
-            "num_minibatches": cfg.num_minibatches, "hidden": list(cfg.hidden), "steps_per_s": max(rates),
+    return {"num_devices": cfg.num_devices, "num_envs": cfg.num_envs, "num_steps": cfg.num_steps,
+            "num_epochs": cfg.num_epochs, "num_minibatches": cfg.num_minibatches, "hidden": list(cfg.hidden), "steps_per_s": max(rates),
             "steps_per_s_median": sorted(rates)[len(rates) // 2], "compile_and_first_chunk_s": compile_s}
 
 
@@ -57,8 +57,8 @@ def main() -> None:
     for cfg in configs:
         row = measure(cfg, args.updates, args.repeats)
         rows.append(row)
-        print(f"devices={row['num_devices']} num_envs={row['num_envs']:5d} hidden={row['hidden']} epochs={row['num_epochs']}: "
-              f"{row['steps_per_s']:,.0f} env steps/s (incl. PPO updates)")
+        print(f"devices={row['num_devices']} num_envs={row['num_envs']:5d} hidden={row['hidden']} "
+              f"epochs={row['num_epochs']}: {row['steps_per_s']:,.0f} env steps/s (incl. PPO updates)")
     write_json(args.out, {"default": rows[0], "runs": rows, "target_steps_per_s": 100_000,
                           "cpu_count": __import__("os").cpu_count(), "versions": versions()})
     print(f"wrote {args.out}")

@@ -57,7 +57,8 @@ def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, over
     budget, ratio, paper_cpc, paper_rl = TARGETS[track]
     optimal, reference = time_optimal_lap(track)
     minutes = minutes or budget
-    cfg = resolve_devices(dataclasses.replace(PPOConfig(), track=track, **{**TRACK_SETTINGS.get(track, {}), **overrides}))
+    cfg = dataclasses.replace(PPOConfig(), track=track, **{**TRACK_SETTINGS.get(track, {}), **overrides})
+    cfg = resolve_devices(cfg)  # the number of devices is part of the config a resumed run must match
     meta, done_min = {}, 0.0
     if resume and (out / "checkpoint.json").exists():
         saved = json.loads((out / "config.json").read_text())

@@ -279,10 +279,11 @@ def make_chunk(trainer: Trainer, num_updates: int) -> Callable[[TrainState], tup
     With trainer.cfg.num_devices > 1 the chunk is data-parallel over that many local devices
     (give it a state from :func:`place`); the metrics are the same global figures either way.
     """
-    if trainer.cfg.num_devices <= 1:
-        return lambda ts: jax.lax.scan(lambda s, _: trainer.update(s), ts, None, length=num_updates)
+    axis = AXIS if trainer.cfg.num_devices > 1 else None
+    chunk = lambda ts: jax.lax.scan(lambda s, _: trainer.update(s, axis), ts, None, length=num_updates)
+    if axis is None:
+        return chunk
     from jax.sharding import PartitionSpec as P
-    chunk = lambda ts: jax.lax.scan(lambda s, _: trainer.update(s, AXIS), ts, None, length=num_updates)
     # check_vma off: all_gather's results count as device-varying, but what the update computes from
     # them (stats, pool, crash_ema, metrics) is the same on every device, as are the pmean'd params.
     return jax.shard_map(chunk, mesh=_mesh(trainer.cfg), in_specs=(_state_specs(),), out_specs=(_state_specs(), P()),
