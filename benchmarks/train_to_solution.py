@@ -15,7 +15,7 @@ from pathlib import Path
 
 from droneracing.devices import split_cpu
 from droneracing.io import versions, write_json
-from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.config import track_config
 from droneracing.ppo.evaluation import evaluate_run
 from droneracing.ppo.loop import run_training
 from droneracing.ppo.train import resolve_devices
@@ -23,11 +23,6 @@ from droneracing.ppo.train import resolve_devices
 # track: (minutes budget, allowed ratio to time-optimal, paper time-optimal s, paper RL s)
 TARGETS = {"split_s": (20.0, 1.05, 6.18, 6.50), "alphapilot": (30.0, 1.03, 8.06, 8.14),
            "airsim": (45.0, 1.05, 11.40, 11.82)}
-
-
-# Per-track settings that differ from PPOConfig's defaults (measured in the README's status table);
-# --set overrides them.
-TRACK_SETTINGS = {"alphapilot": {"gamma": 0.99}, "airsim": {"gamma": 0.99}}
 
 PLANNERS = Path(__file__).parent / "results" / "planners_builtin.json"
 
@@ -57,7 +52,7 @@ def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, over
     budget, ratio, paper_cpc, paper_rl = TARGETS[track]
     optimal, reference = time_optimal_lap(track)
     minutes = minutes or budget
-    cfg = dataclasses.replace(PPOConfig(), track=track, **{**TRACK_SETTINGS.get(track, {}), **overrides})
+    cfg = track_config(track, **overrides)  # the track's own settings (ppo.config.TRACK_SETTINGS), then --set
     cfg = resolve_devices(cfg)  # the number of devices is part of the config a resumed run must match
     meta, done_min = {}, 0.0
     if resume and (out / "checkpoint.json").exists():

@@ -48,3 +48,20 @@ def test_bad_input_gives_one_line_error(tmp_path, args, needle):
     assert r.returncode != 0
     assert "Traceback" not in r.stderr and needle in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_track_settings_apply_under_the_options():
+    import argparse
+
+    from droneracing.ppo.commands import _config, add_train_parser
+    from droneracing.ppo.config import TRACK_SETTINGS, PPOConfig
+
+    sub = argparse.ArgumentParser().add_subparsers()
+    parser = add_train_parser(sub)
+    parse = lambda *a: parser.parse_args(["--out", "x", "--quiet", *a])
+    assert TRACK_SETTINGS["alphapilot"]["gamma"] != PPOConfig.gamma
+    assert _config(parse("--track", "alphapilot")).gamma == TRACK_SETTINGS["alphapilot"]["gamma"]
+    assert _config(parse("--track", "alphapilot", "--gamma", "0.97")).gamma == 0.97
+    assert _config(parse()) == PPOConfig()  # split_s has no settings of its own
+    resumed = PPOConfig(track="alphapilot", gamma=0.95)
+    assert _config(parse("--lr", "0.002"), base=resumed) == PPOConfig(track="alphapilot", gamma=0.95, lr=0.002)

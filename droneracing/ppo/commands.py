@@ -7,7 +7,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.config import TRACK_SETTINGS, PPOConfig, track_config
 
 _SKIP = {"track"}
 
@@ -52,9 +52,17 @@ def _field_docs() -> dict[str, str]:
 
 
 def _config(args: argparse.Namespace, base: PPOConfig | None = None) -> PPOConfig:
+    """The options given on top of ``base`` (a resumed run's config), or of the track's settings."""
     overrides = {f.name: getattr(args, f.name) for f in dataclasses.fields(PPOConfig)
-                 if getattr(args, f.name, None) is not None}
-    return dataclasses.replace(base or PPOConfig(), **overrides)
+                 if f.name not in _SKIP and getattr(args, f.name, None) is not None}
+    if base is not None:
+        return dataclasses.replace(base, **({"track": args.track} if args.track else {}), **overrides)
+    track = args.track or PPOConfig.track
+    applied = {k: v for k, v in TRACK_SETTINGS.get(track, {}).items() if k not in overrides}
+    if applied and not getattr(args, "quiet", False):
+        print(f"{track}: the track's training settings {', '.join(f'{k}={v}' for k, v in applied.items())} "
+              "(options override them)")
+    return track_config(track, **overrides)
 
 
 def _check_track(name: str) -> None:
@@ -75,8 +83,6 @@ def cmd_train(args: argparse.Namespace) -> int:
     try:
         base = ckpt.load_config(args.out)[0] if args.resume and (Path(args.out) / ckpt.CONFIG).exists() else None
         cfg = _config(args, base)
-        if args.track:
-            cfg = dataclasses.replace(cfg, track=args.track)
         _check_track(cfg.track)
         if args.steps and args.total_steps is None and base is None:
             cfg = dataclasses.replace(cfg, total_steps=args.steps)

@@ -148,6 +148,19 @@ class PPOConfig:
         return max(1, self.total_steps // self.batch_size)
 
 
+TRACK_SETTINGS: dict[str, dict] = {
+    "alphapilot": {"gamma": 0.99},
+    "airsim": {"gamma": 0.99},
+}
+"""Settings of the built-in tracks that differ from PPOConfig's defaults, measured in the README's
+training tables: the fast thrust-to-weight-6.4 tracks learn their laps at a discount of 0.99."""
+
+
+def track_config(track: str, **overrides) -> PPOConfig:
+    """PPOConfig for a track: the defaults, then the track's TRACK_SETTINGS, then ``overrides``."""
+    return PPOConfig(**{"track": track, **TRACK_SETTINGS.get(track, {}), **overrides})
+
+
 def config_from_dict(data: dict) -> PPOConfig:
     """PPOConfig from a JSON-loaded dict (lists become tuples; unknown keys are an error)."""
     names = {f.name for f in dataclasses.fields(PPOConfig)}
