@@ -83,7 +83,8 @@ class PPOConfig:
     """Initial states: 'distributed' (segment centres, then the state pool) or 'start'."""
     bounds_margin: float = 5.0
     """Margin (m) around the track's bounding box beyond which the drone has crashed (time-optimal
-    paths swing several metres outside the gates' box)."""
+    paths swing outside the gates' box: 2.2 m on Split-S, 1.9 m on AirSim, 5.4 m on AlphaPilot,
+    whose track setting is 8)."""
     progress: float = 0.0
     """Weight of the paper's path-progress reward (projection onto the segment between gates)."""
     approach: float = 1.0
@@ -149,11 +150,12 @@ class PPOConfig:
 
 
 TRACK_SETTINGS: dict[str, dict] = {
-    "alphapilot": {"gamma": 0.99},
+    "alphapilot": {"gamma": 0.99, "bounds_margin": 8.0},
     "airsim": {"gamma": 0.99},
 }
 """Settings of the built-in tracks that differ from PPOConfig's defaults, measured in the README's
-training tables: the fast thrust-to-weight-6.4 tracks learn their laps at a discount of 0.99."""
+training tables: the fast thrust-to-weight-6.4 tracks learn their laps at a discount of 0.99, and
+AlphaPilot's time-optimal lap swings 5.4 m outside its gates' box (a crash at a 5 m margin)."""
 
 
 def track_config(track: str, **overrides) -> PPOConfig:
