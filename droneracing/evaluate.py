@@ -34,6 +34,7 @@ class Rollout:
     gate_index: list[int]  # which gate each crossing passed
     gate_offsets: np.ndarray  # (P, 2) m, crossing point in the gate frame
     gate_sizes: np.ndarray  # (P,) m, side of each crossed gate
+    gate_times: np.ndarray  # (P,) s, interpolated time of each crossing
     first_crossing_time: float  # s, start of the first flying lap (nan if gate 1 never passed)
 
 
@@ -100,7 +101,26 @@ def _cut(params: EnvParams, state, thrust, info, laps: int, dt: float) -> Rollou
     return Rollout(t=np.arange(end + 1) * dt, states=states, thrusts=thrusts, lap_times=lap_times,
                    crashed=crashed, gates_passed=int(len(passed)), gate_index=gate_idx.tolist(),
                    gate_offsets=np.asarray(info.gate_offset)[passed],
-                   gate_sizes=np.asarray(params.track.size)[gate_idx], first_crossing_time=first_t)
+                   gate_sizes=np.asarray(params.track.size)[gate_idx],
+                   gate_times=np.asarray(info.cross_time, float)[passed], first_crossing_time=first_t)
+
+
+def split_times(rollout: Rollout) -> list[list[float]]:
+    """Gate-to-gate times (s) of each flying lap: from gate 1 to gate 2, ..., and back to gate 1.
+
+    A lap's list may be short where the rollout ended (crash or last lap) before its gate 1.
+    """
+    first = np.flatnonzero(np.asarray(rollout.gate_index) == 0)
+    if not len(first):
+        return []
+    t, idx = rollout.gate_times[first[0]:], np.asarray(rollout.gate_index)[first[0]:]
+    laps, lap = [], []
+    for k in range(1, len(t)):
+        lap.append(float(t[k] - t[k - 1]))
+        if idx[k] == 0:
+            laps.append(lap)
+            lap = []
+    return laps + ([lap] if lap else [])
 
 
 def summarize(rollout: Rollout, laps: int) -> dict:
@@ -113,6 +133,7 @@ def summarize(rollout: Rollout, laps: int) -> dict:
         "lap_times_s": [float(x) for x in rollout.lap_times],
         "laps_requested": laps,
         "laps_completed": len(rollout.lap_times),
+        "split_times_s": split_times(rollout),
         "crashed": rollout.crashed,
         "gates_passed": rollout.gates_passed,
         "safety_margin_m": stat(margin),

@@ -10,7 +10,7 @@ import pytest
 
 from droneracing.dynamics import GRAVITY, SimConfig, paper_quad, to_vector
 from droneracing.env import EnvConfig, action_to_thrust, make_env, make_params, thrust_to_action
-from droneracing.evaluate import evaluate, summarize
+from droneracing.evaluate import Rollout, evaluate, split_times, summarize
 from droneracing.math import quat_from_yaw
 from droneracing.rewards import reward_params
 from droneracing.track import get_track, make_track
@@ -191,3 +191,13 @@ def test_episode_clock_does_not_drift():
     state = state.replace(steps=jnp.int32(4999), time=jnp.float32(4999 * 0.02))
     nxt, *_ = jax.jit(env.step)(jax.random.PRNGKey(1), SPLIT_S, state, jnp.full(4, HOVER))
     assert float(nxt.time) == pytest.approx(100.0, abs=1e-5)  # summing 0.02 in float32 gives 99.995
+
+
+def test_split_times_cut_flying_laps_at_gate_1():
+    # lead-in to gate 1 at 1.0 s, one lap of three gates, then a crash before gate 3 of the second
+    t = np.array([1.0, 1.5, 2.25, 3.0, 3.5])
+    roll = Rollout(t=np.zeros(1), states=np.zeros((1, 13)), thrusts=np.zeros((1, 4)), lap_times=[2.0], crashed=True,
+                   gates_passed=5, gate_index=[0, 1, 2, 0, 1], gate_offsets=np.zeros((5, 2)), gate_sizes=np.ones(5),
+                   gate_times=t, first_crossing_time=1.0)
+    assert split_times(roll) == [[0.5, 0.75, 0.75], [0.5]]
+    assert split_times(dataclasses.replace(roll, gate_index=[1, 2, 1, 2, 1])) == []  # gate 1 never passed

@@ -54,6 +54,9 @@ def test_plan_flies_closed_loop_and_compare_reads_plans_and_ppo(tmp_path):
     assert not s["tracked_crashed"] and len(s["tracked_lap_times_s"]) == 2
     assert s["tracked_gates_passed"] == 2 * 4 + 1  # lead-in to gate 1, then two laps
     np.testing.assert_allclose(s["tracked_lap_times_s"], s["tracked_reference_lap_time_s"], rtol=0.02)
+    # gate-to-gate splits of each flying lap: one per gate, adding up to the lap time
+    assert [len(lap) for lap in s["tracked_split_times_s"]] == [4, 4]
+    np.testing.assert_allclose([sum(lap) for lap in s["tracked_split_times_s"]], s["tracked_lap_times_s"], atol=1e-4)
     assert s["max_gate_error_m"] <= 0.3 + 0.02  # 'disc' gates: crossing on the plane within tol (plus drift)
     tracked = read_trajectory_csv(tmp_path / "time-optimal" / "tracked_trajectory.csv")
     assert list(tracked) == TRAJECTORY_COLUMNS
