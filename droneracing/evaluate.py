@@ -91,18 +91,18 @@ def _cut(params: EnvParams, state, thrust, info, laps: int, dt: float) -> Rollou
     lap_times = [float(info.lap_time[i]) for i in lap_idx if i < end] if closed else []
     if not closed and bool(np.asarray(info.finished)[:end].any()):
         lap_times = [float(info.cross_time[end - 1])]  # course time from the start at rest
-    first = passed[np.asarray(info.gate_index)[passed] == 0]
-    first_t = float(info.cross_time[first[0]]) if len(first) else float("nan")
     # One row past the cut: the state after the last step, with that step's thrust repeated.
     final = jax.tree.map(lambda x: np.asarray(x)[end - 1], info.final_state.quad)
     states = np.concatenate([np.asarray(jax.vmap(to_vector)(state.quad))[:end], np.asarray(to_vector(final))[None]])
     thrusts = np.concatenate([np.asarray(thrust)[:end], np.asarray(thrust)[end - 1:end]])
     gate_idx = np.asarray(info.gate_index)[passed]
+    gate_times = np.asarray(info.cross_time, float)[passed]
+    first_t = float(gate_times[gate_idx == 0][0]) if (gate_idx == 0).any() else float("nan")
     return Rollout(t=np.arange(end + 1) * dt, states=states, thrusts=thrusts, lap_times=lap_times,
                    crashed=crashed, gates_passed=int(len(passed)), gate_index=gate_idx.tolist(),
                    gate_offsets=np.asarray(info.gate_offset)[passed],
                    gate_sizes=np.asarray(params.track.size)[gate_idx],
-                   gate_times=np.asarray(info.cross_time, float)[passed], first_crossing_time=first_t)
+                   gate_times=gate_times, first_crossing_time=first_t)
 
 
 def split_times(rollout: Rollout) -> list[list[float]]:
