@@ -53,7 +53,7 @@ def test_bad_input_gives_one_line_error(tmp_path, args, needle):
 def test_track_settings_apply_under_the_options():
     import argparse
 
-    from droneracing.ppo.commands import _config, add_train_parser
+    from droneracing.ppo.commands import _config, _track_settings_applied, add_train_parser
     from droneracing.ppo.config import TRACK_SETTINGS, PPOConfig
 
     sub = argparse.ArgumentParser().add_subparsers()
@@ -62,6 +62,8 @@ def test_track_settings_apply_under_the_options():
     assert TRACK_SETTINGS["alphapilot"]["gamma"] != PPOConfig.gamma
     assert _config(parse("--track", "alphapilot")).gamma == TRACK_SETTINGS["alphapilot"]["gamma"]
     assert _config(parse("--track", "alphapilot", "--gamma", "0.97")).gamma == 0.97
+    assert "gamma" not in _track_settings_applied(parse("--track", "alphapilot", "--gamma", "0.97"))
+    assert _track_settings_applied(parse("--track", "alphapilot")) == TRACK_SETTINGS["alphapilot"]
     assert _config(parse()) == PPOConfig()  # split_s has no settings of its own
     resumed = PPOConfig(track="alphapilot", gamma=0.95)
     assert _config(parse("--lr", "0.002"), base=resumed) == PPOConfig(track="alphapilot", gamma=0.95, lr=0.002)

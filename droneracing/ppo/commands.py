@@ -51,18 +51,24 @@ def _field_docs() -> dict[str, str]:
     return docs
 
 
+def _overrides(args: argparse.Namespace) -> dict:
+    """The config fields given as options."""
+    return {f.name: getattr(args, f.name) for f in dataclasses.fields(PPOConfig)
+            if f.name not in _SKIP and getattr(args, f.name, None) is not None}
+
+
 def _config(args: argparse.Namespace, base: PPOConfig | None = None) -> PPOConfig:
     """The options given on top of ``base`` (a resumed run's config), or of the track's settings."""
-    overrides = {f.name: getattr(args, f.name) for f in dataclasses.fields(PPOConfig)
-                 if f.name not in _SKIP and getattr(args, f.name, None) is not None}
+    overrides = _overrides(args)
     if base is not None:
         return dataclasses.replace(base, **({"track": args.track} if args.track else {}), **overrides)
-    track = args.track or PPOConfig.track
-    applied = {k: v for k, v in TRACK_SETTINGS.get(track, {}).items() if k not in overrides}
-    if applied and not getattr(args, "quiet", False):
-        print(f"{track}: the track's training settings {', '.join(f'{k}={v}' for k, v in applied.items())} "
-              "(options override them)")
-    return track_config(track, **overrides)
+    return track_config(args.track or PPOConfig.track, **overrides)
+
+
+def _track_settings_applied(args: argparse.Namespace) -> dict:
+    """The track's own settings a new run takes because no option overrides them."""
+    overrides = _overrides(args)
+    return {k: v for k, v in TRACK_SETTINGS.get(args.track or PPOConfig.track, {}).items() if k not in overrides}
 
 
 def _check_track(name: str) -> None:
@@ -83,6 +89,10 @@ def cmd_train(args: argparse.Namespace) -> int:
     try:
         base = ckpt.load_config(args.out)[0] if args.resume and (Path(args.out) / ckpt.CONFIG).exists() else None
         cfg = _config(args, base)
+        applied = {} if base is not None else _track_settings_applied(args)
+        if applied and not args.quiet:
+            print(f"{cfg.track}: the track's training settings {', '.join(f'{k}={v}' for k, v in applied.items())} "
+                  "(options override them)")
         _check_track(cfg.track)
         if args.steps and args.total_steps is None and base is None:
             cfg = dataclasses.replace(cfg, total_steps=args.steps)
