@@ -10,7 +10,7 @@ import pytest
 from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.networks import make_policy
-from droneracing.ppo.train import discount, make_chunk, make_train
+from droneracing.ppo.train import crash_penalty, discount, make_chunk, make_train
 from droneracing.track import make_track
 
 TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=1, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 2)
@@ -62,6 +62,15 @@ def test_discount_schedule_moves_gamma_between_its_steps():
     np.testing.assert_allclose(metrics["weights/gamma"], [0.98, 0.98, 0.985, 0.99, 0.99], rtol=1e-6)
     constant = dataclasses.replace(TINY, gamma=0.97)
     assert float(discount(constant, jnp.int32(10 ** 9))) == pytest.approx(0.97)
+
+
+def test_crash_penalty_schedule_moves_the_penalty_between_its_steps():
+    cfg = dataclasses.replace(TINY, crash_penalty=10.0, crash_penalty_final=5.0,
+                              crash_penalty_start_steps=TINY.batch_size, crash_penalty_end_steps=3 * TINY.batch_size,
+                              total_steps=TINY.batch_size * 5)
+    _, metrics = jax.jit(make_train(cfg).train)(jax.random.PRNGKey(0))
+    np.testing.assert_allclose(metrics["weights/crash_penalty"], [10.0, 10.0, 7.5, 5.0, 5.0], rtol=1e-6)
+    assert float(crash_penalty(dataclasses.replace(TINY, crash_penalty=3.0), jnp.int32(10 ** 9))) == 3.0
 
 
 def test_gate_size_curriculum_shrinks_training_gates_to_their_true_size():

@@ -114,6 +114,15 @@ class PPOConfig:
     (Split-S G2, G4 and G7: the distance to the next gate grows first), clipping the frame scores
     better than passing: every Split-S episode ended in a crash. At 5 the first crash-free 4-lap
     evaluation came after 5 min (one core); at 2 the crash ratio was still 0.7 after 12 min."""
+    crash_penalty_final: float = -1.0
+    """If 0 or above, the crash penalty moves linearly from crash_penalty to this value between
+    crash_penalty_start_steps and crash_penalty_end_steps environment steps (a large penalty gets
+    the policy through gates it would rather dive under, a smaller one then lets it take risks
+    for speed); below 0: constant."""
+    crash_penalty_start_steps: int = 0
+    """Environment steps at which the crash penalty starts to move towards crash_penalty_final."""
+    crash_penalty_end_steps: int = 0
+    """Environment steps at which the crash penalty reaches crash_penalty_final."""
     crash_speed: float = 0.0
     """Seconds of flight paid on every crash, times the speed at the crash (not in the paper):
     a crash at v m/s costs crash_speed * v, about what the approach reward can lose while turning

@@ -133,6 +133,7 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
     passes = gate_passed.sum()
     m["episode/gate_success"] = passes / jnp.maximum(passes + crashed.sum(), 1)
     m["weights/body_rate"] = env_params.reward.body_rate
+    m["weights/crash_penalty"] = env_params.reward.crash_penalty
     m["weights/gate_size_m"] = env_params.track.size.mean()
     m["pool/prob"] = env_params.pool.prob
     return m
@@ -149,6 +150,15 @@ def discount(cfg: PPOConfig, steps: Array) -> Array:
         return jnp.float32(cfg.gamma)
     done = _ramp(steps, cfg.gamma_start_steps, cfg.gamma_end_steps)
     return (cfg.gamma + (cfg.gamma_final - cfg.gamma) * done).astype(jnp.float32)
+
+
+def crash_penalty(cfg: PPOConfig, steps: Array) -> Array:
+    """The crash penalty after ``steps`` environment steps (crash_penalty, or on its way to
+    crash_penalty_final)."""
+    if cfg.crash_penalty_final < 0.0:
+        return jnp.float32(cfg.crash_penalty)
+    done = _ramp(steps, cfg.crash_penalty_start_steps, cfg.crash_penalty_end_steps)
+    return (cfg.crash_penalty + (cfg.crash_penalty_final - cfg.crash_penalty) * done).astype(jnp.float32)
 
 
 def gate_scale(cfg: PPOConfig, steps: Array) -> Array:
@@ -208,7 +218,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         body_rate = jnp.where(ts.steps < cfg.body_rate_steps, cfg.body_rate, 0.0).astype(jnp.float32)
         scale = gate_scale(cfg, ts.steps)
         ts = ts.replace(env_params=ts.env_params.replace(
-            reward=ts.env_params.reward.replace(body_rate=body_rate),
+            reward=ts.env_params.reward.replace(body_rate=body_rate, crash_penalty=crash_penalty(cfg, ts.steps)),
             track=ts.env_params.track.replace(size=env_params0.track.size * scale)))
         env_state, obs, tr, raw_obs, logged, pooled = rollout(k_roll, env, model, ts, cfg)
         raw_obs, logged, pooled = gather((raw_obs, logged, pooled))  # (num_steps, num_envs, ...)
