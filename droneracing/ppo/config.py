@@ -159,12 +159,16 @@ class PPOConfig:
 
 
 TRACK_SETTINGS: dict[str, dict] = {
-    "alphapilot": {"gamma": 0.99, "bounds_margin": 8.0},
+    "alphapilot": {"gamma": 0.99, "bounds_margin": 8.0, "crash_penalty": 10.0, "crash_penalty_final": 5.0,
+                   "crash_penalty_start_steps": 60_000_000, "crash_penalty_end_steps": 100_000_000},
     "airsim": {"gamma": 0.99},
 }
 """Settings of the built-in tracks that differ from PPOConfig's defaults, measured in the README's
 training tables: the fast thrust-to-weight-6.4 tracks learn their laps at a discount of 0.99, and
-AlphaPilot's time-optimal lap swings 5.4 m outside its gates' box (a crash at a 5 m margin)."""
+AlphaPilot's time-optimal lap swings 5.4 m outside its gates' box (a crash at a 5 m margin); its
+crash penalty starts at 10 (at 5 policies dive under G2, out of the 36 m/s straight, and seed 1
+raced not at all in 20 min) and falls to 5 over 60-100 M steps (a constant 10 keeps them
+cautious): 12.75 / 12.04 s after 30 min for seeds 0 / 1 (constant 5: 10.57 s / no race)."""
 
 
 def track_config(track: str, **overrides) -> PPOConfig:
