@@ -144,12 +144,16 @@ def _ramp(steps: Array, start: int, end: int) -> Array:
     return jnp.clip((steps.astype(jnp.float32) - start) / max(end - start, 1), 0.0, 1.0)
 
 
+def _moving(value: float, final: float, steps: Array, start: int, end: int) -> Array:
+    """``value`` moving linearly to ``final`` between ``start`` and ``end`` environment steps."""
+    return (value + (final - value) * _ramp(steps, start, end)).astype(jnp.float32)
+
+
 def discount(cfg: PPOConfig, steps: Array) -> Array:
     """The discount after ``steps`` environment steps (gamma, or on its way to gamma_final)."""
     if cfg.gamma_final <= 0.0:
         return jnp.float32(cfg.gamma)
-    done = _ramp(steps, cfg.gamma_start_steps, cfg.gamma_end_steps)
-    return (cfg.gamma + (cfg.gamma_final - cfg.gamma) * done).astype(jnp.float32)
+    return _moving(cfg.gamma, cfg.gamma_final, steps, cfg.gamma_start_steps, cfg.gamma_end_steps)
 
 
 def crash_penalty(cfg: PPOConfig, steps: Array) -> Array:
@@ -157,14 +161,13 @@ def crash_penalty(cfg: PPOConfig, steps: Array) -> Array:
     crash_penalty_final)."""
     if cfg.crash_penalty_final < 0.0:
         return jnp.float32(cfg.crash_penalty)
-    done = _ramp(steps, cfg.crash_penalty_start_steps, cfg.crash_penalty_end_steps)
-    return (cfg.crash_penalty + (cfg.crash_penalty_final - cfg.crash_penalty) * done).astype(jnp.float32)
+    return _moving(cfg.crash_penalty, cfg.crash_penalty_final, steps, cfg.crash_penalty_start_steps,
+                   cfg.crash_penalty_end_steps)
 
 
 def gate_scale(cfg: PPOConfig, steps: Array) -> Array:
     """Factor on the gates' side length after ``steps`` environment steps (the gate-size curriculum)."""
-    done = _ramp(steps, 0, cfg.gate_scale_steps)
-    return (cfg.gate_scale_start + (1.0 - cfg.gate_scale_start) * done).astype(jnp.float32)
+    return _moving(cfg.gate_scale_start, 1.0, steps, 0, cfg.gate_scale_steps)
 
 
 REFERENCE_TWR = 3.3
