@@ -98,7 +98,10 @@ def main() -> None:
     overrides = {}
     for item in args.set:
         name, _, value = item.partition("=")
-        value = json.loads(value)
+        try:
+            value = json.loads(value)
+        except json.JSONDecodeError:
+            pass  # a plain string, e.g. --set init_trajectory=time-optimal
         overrides[name] = tuple(value) if isinstance(value, list) else value  # e.g. hidden=[64,64]
     for track in args.track or ["split_s"]:
         result = run(track, args.minutes, Path(args.runs) / track, args.seed, args.laps, overrides, args.resume)

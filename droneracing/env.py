@@ -38,7 +38,8 @@ class EnvConfig:
     """Episode length in control steps before truncation (1000 steps = 20 s at 50 Hz)."""
     init: str = "distributed"
     """'distributed': hover around random path-segment centres (or, one draw in num_gates + 1, at
-    the race start), or from the state pool in params; 'start': at rest at the track's start."""
+    the race start), or from the state pool or trajectory starts in params; 'start': at rest at
+    the track's start."""
     init_pos_noise: float = 1.0
     """Half-width (m) of the box around a segment centre where distributed starts are drawn."""
     init_yaw_noise: float = 0.5
@@ -76,6 +77,7 @@ class EnvParams:
     track: Track
     reward: RewardParams
     pool: StatePool
+    demo: StatePool  # fixed states of a given trajectory (droneracing.starts); prob: share of resets
 
 
 @struct.dataclass
@@ -127,9 +129,18 @@ def empty_pool(quad: QuadParams, size: int = 1) -> StatePool:
                      next_gate=jnp.zeros(size, jnp.int32), count=jnp.int32(0), prob=jnp.float32(0.0))
 
 
-def make_params(quad: QuadParams, track: Track, reward: RewardParams | None = None, pool_size: int = 1) -> EnvParams:
-    """EnvParams with default rewards (progress and crash terms) and an empty state pool."""
-    return EnvParams(quad=quad, track=track, reward=reward or reward_params(), pool=empty_pool(quad, pool_size))
+def make_params(quad: QuadParams, track: Track, reward: RewardParams | None = None, pool_size: int = 1,
+                demo: StatePool | None = None) -> EnvParams:
+    """EnvParams with default rewards (progress and crash terms), an empty state pool and the
+    given trajectory starts (none by default)."""
+    return EnvParams(quad=quad, track=track, reward=reward or reward_params(), pool=empty_pool(quad, pool_size),
+                     demo=empty_pool(quad) if demo is None else demo)
+
+
+def demo_pool(quad: QuadState, next_gate: Array, prob: float) -> StatePool:
+    """A fixed pool of trajectory states (batched QuadState, next gate of each) drawn with ``prob``."""
+    return StatePool(quad=quad, next_gate=jnp.asarray(next_gate, jnp.int32), count=jnp.int32(next_gate.shape[0]),
+                     prob=jnp.float32(prob))
 
 
 def action_to_thrust(quad: QuadParams, action: Array) -> Array:
@@ -161,8 +172,9 @@ def _start_quad(key: Array, params: EnvParams) -> tuple[QuadState, Array]:
 
 
 def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams) -> tuple[QuadState, Array]:
-    """Hover around a random segment centre, or, with probability pool.prob, a pooled state."""
-    t, pool = params.track, params.pool
+    """A trajectory state with probability demo.prob; else with probability pool.prob a pooled
+    state, else hovering around a random segment centre."""
+    t, pool, demo = params.track, params.pool, params.demo
     k_gate, k_pos, k_yaw, k_use, k_pick = jax.random.split(key, 5)
     # One draw in num_gates + 1 is the race start itself (at rest, heading at gate 1): evaluations
     # start there, and on a circuit no segment centre is near it.
@@ -180,10 +192,14 @@ def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams) -> tuple[Qu
     yaw = jnp.where(at_start, t.start_yaw, yaw)
     hover = hover_state(params.quad, pos, quat_from_yaw(yaw))
     pick = jax.random.randint(k_pick, (), 0, jnp.maximum(pool.count, 1))
-    use_pool = (jax.random.uniform(k_use) < pool.prob) & (pool.count > 0)
+    pick_demo = jax.random.randint(jax.random.fold_in(k_pick, 1), (), 0, jnp.maximum(demo.count, 1))
+    u = jax.random.uniform(k_use)
+    use_demo = (u < demo.prob) & (demo.count > 0)
+    use_pool = ~use_demo & (u < demo.prob + (1.0 - demo.prob) * pool.prob) & (pool.count > 0)
     pooled = jax.tree.map(lambda x: x[pick], pool.quad)
-    quad = jax.tree.map(lambda a, b: jnp.where(use_pool, a, b), pooled, hover)
-    return quad, jnp.where(use_pool, pool.next_gate[pick], gate)
+    shown = jax.tree.map(lambda x: x[pick_demo], demo.quad)
+    quad = jax.tree.map(lambda a, b, c: jnp.where(use_demo, a, jnp.where(use_pool, b, c)), shown, pooled, hover)
+    return quad, jnp.where(use_demo, demo.next_gate[pick_demo], jnp.where(use_pool, pool.next_gate[pick], gate))
 
 
 def _out_of_bounds(track: Track, pos: Array, margin: float) -> Array:

@@ -129,6 +129,13 @@ class PPOConfig:
     away from the next gate at that speed for crash_speed seconds."""
     gate_bonus: float = 0.0
     """Constant earned on every gate passed (not in the paper)."""
+    init_trajectory: str = ""
+    """Trajectory whose states also start episodes (not in the paper): 'time-optimal' plans the
+    track's time-optimal lap when training starts (its planning time counts in the wall-clock
+    budget), a path names a trajectory.csv (as ``droneracing plan`` or ``evaluate`` write it), ''
+    means none. The run directory keeps the states used as init_trajectory.csv."""
+    init_trajectory_prob: float = 0.25
+    """Share of resets that start from a state of init_trajectory (the rest as without it)."""
     pool_prob: float = 0.5
     """Probability that a reset draws from the pool of states of earlier rollouts, once enabled."""
     pool_crash_threshold: float = 0.5

@@ -15,7 +15,8 @@ from droneracing.io import write_json
 from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.report import is_nominal, make_evaluator
-from droneracing.ppo.train import TrainState, make_chunk, make_train, place, resolve_devices
+from droneracing import starts
+from droneracing.ppo.train import TrainState, make_chunk, make_train, place, resolve_devices, track_and_quad
 
 EVAL_FIELDS = ["wall_s", "steps", "lap_time_s", "crashed", "gates_passed", "laps_completed", "best_lap_time_s"]
 
@@ -60,16 +61,27 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cfg = resolve_devices(cfg)
-    trainer = make_train(cfg)
+    extra, prepare_s = {}, 0.0
+    if cfg.init_trajectory:
+        track, quad = track_and_quad(cfg)
+        path, prepare_s = starts.prepare(cfg.init_trajectory, out, track, quad)
+        trainer = make_train(cfg, track, quad, starts.trajectory_starts(path, track, quad))
+        extra = {"init_trajectory_file": path.name, "init_trajectory_states": int(trainer.env_params.demo.count)}
+        if not quiet:
+            made = f", made in {prepare_s:.1f} s" if prepare_s else ""
+            print(f"starts from {extra['init_trajectory_states']} states of {path}{made}")
+    else:
+        trainer = make_train(cfg)
     meta_path = out / "checkpoint.json"
     ts: TrainState = jax.jit(trainer.init)(jax.random.PRNGKey(seed))
-    meta = {"wall_s": 0.0, "best_lap_time_s": None, "best_steps": None, "seed": seed}
+    # Planning the starting trajectory is part of the run's wall-clock time.
+    meta = {"wall_s": prepare_s, "best_lap_time_s": None, "best_steps": None, "seed": seed}
     if resume and (out / ckpt.CHECKPOINT).exists():
         ts = ckpt.load_state(out, ts)
         meta = json.loads(meta_path.read_text())
     ts = place(trainer, ts)
     ckpt.save_config(out, cfg, {"seed": meta["seed"], "observation_normalization": "running",
-                                "devices": [str(d) for d in jax.local_devices()[:cfg.num_devices]]})
+                                "devices": [str(d) for d in jax.local_devices()[:cfg.num_devices]], **extra})
     chunk = jax.jit(make_chunk(trainer, cfg.eval_every))
     evaluate_policy = make_evaluator(trainer, cfg.eval_laps)
     metrics_log, evals_log = CsvLog(out / "metrics.csv"), CsvLog(out / "evals.csv", EVAL_FIELDS)
@@ -77,7 +89,7 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     tb = SummaryWriter(str(out / "tb"))
     start_steps, wall0 = int(ts.steps), meta["wall_s"]
     budget_steps = start_steps + steps if steps else None
-    budget_s = wall0 + minutes * 60 if minutes else None
+    budget_s = wall0 - prepare_s + minutes * 60 if minutes else None
     bar = _progress(budget_s - wall0 if budget_s else (steps or cfg.total_steps), "s" if budget_s else "steps", quiet)
     t0 = time.time()
     try:

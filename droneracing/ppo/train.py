@@ -25,7 +25,7 @@ from flax import struct
 from jax import Array
 
 from droneracing.dynamics import QuadParams, paper_quad
-from droneracing.env import Env, EnvConfig, EnvParams, EnvState, make_env, make_params, thrust_to_action
+from droneracing.env import Env, EnvConfig, EnvParams, EnvState, demo_pool, make_env, make_params, thrust_to_action
 from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.networks import (ActorCritic, RunningStats, gaussian_log_prob, init_stats, noise_basis, normalize,
                                      sample_action, update_stats)
@@ -71,12 +71,14 @@ def env_config(cfg: PPOConfig) -> EnvConfig:
                      gate_frame_obs=cfg.gate_frame_obs, num_gates_observed=cfg.num_gates_observed)
 
 
-def build_env_params(cfg: PPOConfig, track: Track, quad: QuadParams) -> EnvParams:
-    """EnvParams with the config's reward weights and a pool with room for one state per env."""
+def build_env_params(cfg: PPOConfig, track: Track, quad: QuadParams, starts: tuple | None = None) -> EnvParams:
+    """EnvParams with the config's reward weights, a pool with room for one state per env and the
+    trajectory starts (batched QuadState, next gates) drawn with cfg.init_trajectory_prob."""
     reward = reward_params(progress=cfg.progress, approach=cfg.approach, safety=cfg.safety, body_rate=cfg.body_rate,
                            crash=cfg.crash, crash_penalty=cfg.crash_penalty, crash_speed=cfg.crash_speed,
                            gate_bonus=cfg.gate_bonus, d_max=cfg.d_max)
-    return make_params(quad, track, reward, pool_size=cfg.num_envs)
+    demo = None if starts is None else demo_pool(*starts, cfg.init_trajectory_prob)
+    return make_params(quad, track, reward, pool_size=cfg.num_envs, demo=demo)
 
 
 def rollout(key: Array, env: Env, model: ActorCritic, ts: TrainState, cfg: PPOConfig):
@@ -184,18 +186,26 @@ def noise_shift(quad: QuadParams) -> float:
     return 0.0 if abs(shift) < 1e-6 else shift  # float32 parameters: exactly 0 at TWR 3.3
 
 
-def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | None = None) -> Trainer:
-    """Build the trainer for a config (the track by name from cfg unless given)."""
+def track_and_quad(cfg: PPOConfig) -> tuple[Track, QuadParams]:
+    """cfg's track and the paper's quadrotor at the track's thrust-to-weight ratio (3.3 if it has none)."""
+    track, meta = get_track(cfg.track)
+    return track, paper_quad(meta.get("thrust_to_weight", 3.3))
+
+
+def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | None = None,
+               starts: tuple | None = None) -> Trainer:
+    """Build the trainer for a config (the track by name from cfg unless given); ``starts``: the
+    states of cfg.init_trajectory (:func:`droneracing.starts.trajectory_starts`), if any."""
     if track is None:
-        track, meta = get_track(cfg.track)
-        quad = quad or paper_quad(meta.get("thrust_to_weight", 3.3))
+        track, default_quad = track_and_quad(cfg)
+        quad = quad or default_quad
     quad = quad or paper_quad()
     env = make_env(env_config(cfg))
     hover = thrust_to_action(quad, quad.mass * quad.gravity / 4.0)
     shift = noise_shift(quad)
     model = ActorCritic(hidden=tuple(cfg.hidden), init_log_std=cfg.init_log_std + shift,
                          min_log_std=cfg.min_log_std + shift, action_bias=float(hover))
-    env_params0 = build_env_params(cfg, track, quad)
+    env_params0 = build_env_params(cfg, track, quad, starts)
     steps_per_update = cfg.num_epochs * cfg.num_minibatches
     lr = (optax.linear_schedule(cfg.lr, 0.1 * cfg.lr, cfg.num_updates * steps_per_update) if cfg.anneal_lr
           else cfg.lr)
