@@ -93,6 +93,7 @@ class EnvState:
     last_lap_time: Array  # () s, duration of the last completed lap (0 before the first)
     time: Array  # () s since the episode started
     steps: Array  # () int, control steps taken
+    from_trajectory: Array  # () bool, the episode started from a state of params.demo
 
 
 @struct.dataclass
@@ -160,18 +161,19 @@ def previous_centre(track: Track, next_gate: Array) -> Array:
     return prev if track.closed else jnp.where(next_gate == 0, track.start_pos, prev)
 
 
-def _initial_state(params: EnvParams, quad: QuadState, next_gate: Array) -> EnvState:
+def _initial_state(params: EnvParams, quad: QuadState, next_gate: Array, from_trajectory: Array) -> EnvState:
     z, zi = jnp.float32(0.0), jnp.int32(0)
     return EnvState(quad=quad, acc=jnp.zeros(3), next_gate=jnp.asarray(next_gate, jnp.int32), gates_passed=zi,
-                    laps=zi, lap_start=jnp.float32(-1.0), last_lap_time=z, time=z, steps=zi)
+                    laps=zi, lap_start=jnp.float32(-1.0), last_lap_time=z, time=z, steps=zi,
+                    from_trajectory=jnp.asarray(from_trajectory, bool))
 
 
-def _start_quad(key: Array, params: EnvParams) -> tuple[QuadState, Array]:
+def _start_quad(key: Array, params: EnvParams) -> tuple[QuadState, Array, Array]:
     t = params.track
-    return hover_state(params.quad, t.start_pos, quat_from_yaw(t.start_yaw)), jnp.int32(0)
+    return hover_state(params.quad, t.start_pos, quat_from_yaw(t.start_yaw)), jnp.int32(0), jnp.bool_(False)
 
 
-def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams) -> tuple[QuadState, Array]:
+def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams) -> tuple[QuadState, Array, Array]:
     """A trajectory state with probability demo.prob; else with probability pool.prob a pooled
     state, else hovering around a random segment centre."""
     t, pool, demo = params.track, params.pool, params.demo
@@ -199,7 +201,7 @@ def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams) -> tuple[Qu
     pooled = jax.tree.map(lambda x: x[pick], pool.quad)
     shown = jax.tree.map(lambda x: x[pick_demo], demo.quad)
     quad = jax.tree.map(lambda a, b, c: jnp.where(use_demo, a, jnp.where(use_pool, b, c)), shown, pooled, hover)
-    return quad, jnp.where(use_demo, demo.next_gate[pick_demo], jnp.where(use_pool, pool.next_gate[pick], gate))
+    return quad, jnp.where(use_demo, demo.next_gate[pick_demo], jnp.where(use_pool, pool.next_gate[pick], gate)), use_demo
 
 
 def _out_of_bounds(track: Track, pos: Array, margin: float) -> Array:
@@ -223,9 +225,10 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
         return observe(params.track, state.quad, state.acc, state.next_gate, cfg.num_gates_observed,
                        cfg.gate_frame_obs)
 
-    def reset_to(params: EnvParams, quad: QuadState, next_gate: Array) -> tuple[EnvState, Array]:
+    def reset_to(params: EnvParams, quad: QuadState, next_gate: Array,
+                 from_trajectory: Array = False) -> tuple[EnvState, Array]:
         # Pooled starts are in flight: their observed acceleration is not zero.
-        state = _initial_state(params, quad, next_gate).replace(
+        state = _initial_state(params, quad, next_gate, from_trajectory).replace(
             acc=linear_acceleration(params.quad, quad, cfg.sim.drag))
         return state, observe_state(params, state)
 
@@ -260,7 +263,7 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
             next_gate=jnp.where(passed, (gate + 1) % track.num_gates, gate),
             gates_passed=state.gates_passed + passed, laps=state.laps + lap_done,
             lap_start=jnp.where(passed & (gate == 0), t_cross, state.lap_start), last_lap_time=lap_time,
-            time=(state.steps + 1) * dt, steps=state.steps + 1)
+            time=(state.steps + 1) * dt, steps=state.steps + 1, from_trajectory=state.from_trajectory)
         return new, terms, (passed, lap_done, crashed, finished, event)
 
     def step(key: Array, params: EnvParams, state: EnvState, action: Array):

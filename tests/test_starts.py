@@ -82,3 +82,19 @@ def test_prepare_copies_once_and_names_a_missing_file(tmp_path):
     assert starts.prepare(str(tmp_path / "lap.csv"), run, SQUARE, QUAD) == (path, 0.0)
     with pytest.raises(ValueError, match="no such file: .*nope.csv"):
         starts.prepare(str(tmp_path / "nope.csv"), tmp_path, SQUARE, QUAD)
+
+
+def test_training_counts_trajectory_starts_apart(tmp_path):
+    from droneracing.ppo.config import PPOConfig
+    from droneracing.ppo.train import make_train
+
+    _write_lap(tmp_path / "lap.csv")
+    cfg = PPOConfig(num_envs=16, num_steps=32, num_epochs=1, num_minibatches=2, hidden=(16, 16),
+                    total_steps=16 * 32 * 2, init_trajectory=str(tmp_path / "lap.csv"), init_trajectory_prob=1.0)
+    trainer = make_train(cfg, SQUARE, QUAD, starts.trajectory_starts(tmp_path / "lap.csv", SQUARE, QUAD))
+    ts, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(0))
+    # every episode starts on the lap at 10 m/s, and the untrained policy crashes from there
+    assert float(metrics["episode/count_trajectory"].sum()) > 0
+    assert float(metrics["episode/crash_ratio_trajectory"].max()) > 0.5
+    np.testing.assert_array_equal(metrics["episode/count"], 0.0)
+    assert float(ts.crash_ema) == 1.0  # no episode of its own: the pool's switch does not move

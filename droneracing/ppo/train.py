@@ -98,7 +98,8 @@ def rollout(key: Array, env: Env, model: ActorCritic, ts: TrainState, cfg: PPOCo
         tr = Transition(obs=norm_obs, action=action, log_prob=gaussian_log_prob(mean, log_std, action, basis),
                         value=value, reward=reward * cfg.reward_scale, terminated=term, truncated=trunc,
                         final_value=final_value)
-        logged = (info.terms, info.crashed, term | trunc, info.lap_completed, info.lap_time, info.gate_passed)
+        logged = (info.terms, info.crashed, term | trunc, info.lap_completed, info.lap_time, info.gate_passed,
+                  env_state.from_trajectory)
         return (nxt, obs2), (tr, obs, logged, (env_state.quad, env_state.next_gate))
 
     (env_state, obs), (tr, raw_obs, logged, pooled) = jax.lax.scan(
@@ -122,18 +123,24 @@ def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, ga
 
 
 def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
-    """Per-update means: weighted reward terms, crash ratio, lap time of laps completed, gate rate."""
-    terms, crashed, done, lap_done, lap_time, gate_passed = logged
+    """Per-update means: weighted reward terms, crash ratio, lap time of laps completed, gate rate.
+
+    Episodes started from trajectory states (cfg.init_trajectory) are counted apart: they crash far
+    more often, and counted in, they would keep the crash ratio that switches the pool on high.
+    """
+    terms, crashed, done, lap_done, lap_time, gate_passed, shown = logged
     m = {f"reward/{name}": v.mean() for name, v in weighted_terms(env_params.reward, terms).items()}
     m["reward/total"] = sum(m.values())
-    episodes = done.sum()
-    m["episode/count"] = episodes.astype(jnp.float32)
-    m["episode/crash_ratio"] = crashed.sum() / jnp.maximum(episodes, 1)
+    own, shown_done = done & ~shown, done & shown
+    m["episode/count"] = own.sum().astype(jnp.float32)
+    m["episode/crash_ratio"] = (crashed & ~shown).sum() / jnp.maximum(own.sum(), 1)
+    m["episode/count_trajectory"] = shown_done.sum().astype(jnp.float32)
+    m["episode/crash_ratio_trajectory"] = (crashed & shown).sum() / jnp.maximum(shown_done.sum(), 1)
     m["episode/lap_time"] = jnp.where(lap_done.any(), (lap_time * lap_done).sum() / jnp.maximum(lap_done.sum(), 1),
                                       jnp.nan)
     m["episode/gates_per_s"] = gate_passed.mean() / env_config(cfg).sim.ctrl_dt
-    passes = gate_passed.sum()
-    m["episode/gate_success"] = passes / jnp.maximum(passes + crashed.sum(), 1)
+    passes = (gate_passed & ~shown).sum()
+    m["episode/gate_success"] = passes / jnp.maximum(passes + (crashed & ~shown).sum(), 1)
     m["weights/body_rate"] = env_params.reward.body_rate
     m["weights/crash_penalty"] = env_params.reward.crash_penalty
     m["weights/gate_size_m"] = env_params.track.size.mean()
@@ -243,8 +250,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         net_params, opt_state, loss_stats = update_epochs(k_sgd, ts.net_params, ts.opt_state, batch, model.apply, tx,
                                                           cfg, axis_name)
         metrics = {**rollout_metrics(ts.env_params, logged, cfg), **loss_stats, "weights/gamma": gamma}
-        episodes = logged[2].sum()
-        crash_ema = jnp.where(episodes > 0, 0.9 * ts.crash_ema + 0.1 * metrics["episode/crash_ratio"], ts.crash_ema)
+        crash_ema = jnp.where(metrics["episode/count"] > 0, 0.9 * ts.crash_ema + 0.1 * metrics["episode/crash_ratio"], ts.crash_ema)
         env_params = refresh_pool(k_pool, ts.env_params, pooled, crash_ema, metrics["episode/gate_success"], cfg)
         new = TrainState(net_params=net_params, opt_state=opt_state, stats=update_stats(ts.stats, raw_obs),
                          env_params=env_params, env_state=env_state, obs=obs, key=key, update=ts.update + 1,
