@@ -1,5 +1,7 @@
 """Episode starts from a trajectory: gate labels along a path, the env's draw, the run's copy."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -84,17 +86,21 @@ def test_prepare_copies_once_and_names_a_missing_file(tmp_path):
         starts.prepare(str(tmp_path / "nope.csv"), tmp_path, SQUARE, QUAD)
 
 
-def test_training_counts_trajectory_starts_apart(tmp_path):
+def test_trajectory_starts_come_with_the_pool_and_are_counted_apart(tmp_path):
     from droneracing.ppo.config import PPOConfig
     from droneracing.ppo.train import make_train
 
     _write_lap(tmp_path / "lap.csv")
-    cfg = PPOConfig(num_envs=16, num_steps=32, num_epochs=1, num_minibatches=2, hidden=(16, 16),
-                    total_steps=16 * 32 * 2, init_trajectory=str(tmp_path / "lap.csv"), init_trajectory_prob=1.0)
+    base = PPOConfig(num_envs=16, num_steps=32, num_epochs=1, num_minibatches=2, hidden=(16, 16),
+                     total_steps=16 * 32 * 3, pool_crash_threshold=1.01)  # the pool is on after update 1
+    cfg = dataclasses.replace(base, init_trajectory=str(tmp_path / "lap.csv"), init_trajectory_prob=1.0)
     trainer = make_train(cfg, SQUARE, QUAD, starts.trajectory_starts(tmp_path / "lap.csv", SQUARE, QUAD))
-    ts, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(0))
-    # every episode starts on the lap at 10 m/s, and the untrained policy crashes from there
-    assert float(metrics["episode/count_trajectory"].sum()) > 0
-    assert float(metrics["episode/crash_ratio_trajectory"].max()) > 0.5
-    np.testing.assert_array_equal(metrics["episode/count"], 0.0)
-    assert float(ts.crash_ema) == 1.0  # no episode of its own: the pool's switch does not move
+    _, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(0))
+    _, plain = jax.jit(make_train(base, SQUARE, QUAD).train)(jax.random.PRNGKey(0))
+    # before the pool is on, the run is the one without trajectory starts
+    for k in plain:
+        np.testing.assert_array_equal(metrics[k][0], plain[k][0], err_msg=k)
+    # then every reset starts on the lap at 10 m/s, and the untrained policy crashes from there
+    assert float(metrics["episode/count_trajectory"][0]) == 0
+    assert float(metrics["episode/count_trajectory"][-1]) > 0
+    assert float(metrics["episode/crash_ratio_trajectory"][1:].max()) > 0.5

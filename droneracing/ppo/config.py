@@ -135,7 +135,8 @@ class PPOConfig:
     budget), a path names a trajectory.csv (as ``droneracing plan`` or ``evaluate`` write it), ''
     means none. The run directory keeps the states used as init_trajectory.csv."""
     init_trajectory_prob: float = 0.25
-    """Share of resets that start from a state of init_trajectory (the rest as without it)."""
+    """Share of resets that start from a state of init_trajectory (the rest as without it), while
+    the state pool is on: until then a run is the same as without init_trajectory."""
     pool_prob: float = 0.5
     """Probability that a reset draws from the pool of states of earlier rollouts, once enabled."""
     pool_crash_threshold: float = 0.5

@@ -77,7 +77,7 @@ def build_env_params(cfg: PPOConfig, track: Track, quad: QuadParams, starts: tup
     reward = reward_params(progress=cfg.progress, approach=cfg.approach, safety=cfg.safety, body_rate=cfg.body_rate,
                            crash=cfg.crash, crash_penalty=cfg.crash_penalty, crash_speed=cfg.crash_speed,
                            gate_bonus=cfg.gate_bonus, d_max=cfg.d_max)
-    demo = None if starts is None else demo_pool(*starts, cfg.init_trajectory_prob)
+    demo = None if starts is None else demo_pool(*starts, 0.0)  # drawn once the pool is on (refresh_pool)
     return make_params(quad, track, reward, pool_size=cfg.num_envs, demo=demo)
 
 
@@ -111,7 +111,8 @@ def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, ga
                  cfg: PPOConfig) -> EnvParams:
     """Fill the state pool with states drawn from this rollout; enable it once crashes are rare
     (running crash ratio below pool_crash_threshold) or gates are passed reliably (this rollout's
-    passes / (passes + crashes) above pool_success_threshold)."""
+    passes / (passes + crashes) above pool_success_threshold). Trajectory starts (cfg.init_trajectory)
+    switch on and off with the pool."""
     quads, gates = pooled
     flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), (quads, gates))
     idx = jax.random.randint(key, (cfg.num_envs,), 0, flat[1].shape[0])
@@ -119,7 +120,8 @@ def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, ga
     enabled = (crash_ema < cfg.pool_crash_threshold) | (gate_success > cfg.pool_success_threshold)
     pool = env_params.pool.replace(quad=quad, next_gate=next_gate, count=jnp.int32(cfg.num_envs),
                                    prob=jnp.where(enabled, cfg.pool_prob, 0.0).astype(jnp.float32))
-    return env_params.replace(pool=pool)
+    demo = env_params.demo.replace(prob=jnp.where(enabled, cfg.init_trajectory_prob, 0.0).astype(jnp.float32))
+    return env_params.replace(pool=pool, demo=demo)
 
 
 def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
