@@ -76,12 +76,13 @@ def trajectory_starts(path: str | Path, track: Track, quad: QuadParams) -> tuple
     return states, gates[keep]
 
 
-def prepare(init_trajectory: str, run_dir: str | Path, track: Track, quad: QuadParams) -> tuple[Path, float]:
-    """The run directory's copy of the trajectory that seeds resets, made if it is not there yet:
-    the file ``init_trajectory`` names copied, or for 'time-optimal' the track's time-optimal lap
-    planned now. Returns (path, seconds spent making it: 0 if it was there)."""
+def prepare(init_trajectory: str, run_dir: str | Path, track: Track, quad: QuadParams,
+            reuse: bool = True) -> tuple[Path, float]:
+    """The run directory's copy of the trajectory that seeds resets, made unless it is there and
+    ``reuse`` (a resumed run): the file ``init_trajectory`` names copied, or for 'time-optimal'
+    the track's time-optimal lap planned now. Returns (path, seconds spent making it: 0 if reused)."""
     target = Path(run_dir) / FILE
-    if target.is_file():
+    if reuse and target.is_file():
         return target, 0.0
     t0 = time.perf_counter()
     if init_trajectory == PLANNED:

@@ -82,6 +82,8 @@ def test_prepare_copies_once_and_names_a_missing_file(tmp_path):
     assert path == run / starts.FILE and path.read_text() == (tmp_path / "lap.csv").read_text()
     (tmp_path / "lap.csv").unlink()  # a resumed run reads its own copy
     assert starts.prepare(str(tmp_path / "lap.csv"), run, SQUARE, QUAD) == (path, 0.0)
+    with pytest.raises(ValueError, match="no such file"):  # a new run in the same directory makes its own
+        starts.prepare(str(tmp_path / "lap.csv"), run, SQUARE, QUAD, reuse=False)
     with pytest.raises(ValueError, match="no such file: .*nope.csv"):
         starts.prepare(str(tmp_path / "nope.csv"), tmp_path, SQUARE, QUAD)
 

@@ -64,7 +64,8 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     extra, prepare_s = {}, 0.0
     if cfg.init_trajectory:
         track, quad = track_and_quad(cfg)
-        path, prepare_s = starts.prepare(cfg.init_trajectory, out, track, quad)
+        resuming = resume and (out / ckpt.CHECKPOINT).exists()
+        path, prepare_s = starts.prepare(cfg.init_trajectory, out, track, quad, reuse=resuming)
         trainer = make_train(cfg, track, quad, starts.trajectory_starts(path, track, quad))
         extra = {"init_trajectory_file": path.name, "init_trajectory_states": int(trainer.env_params.demo.count)}
         if not quiet:
