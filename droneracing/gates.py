@@ -19,7 +19,7 @@ class GateEvent:
     offset: Array  # (2,) m, (y, z) of that crossing in the target gate's frame
 
 
-def _plane_crossings(track: Track, p0: Array, p1: Array):
+def plane_crossings(track: Track, p0: Array, p1: Array):
     """Signed distances to every gate plane and the (y, z) of each plane crossing, gate frame."""
     x0 = jnp.einsum("gi,gi->g", track.normal, p0 - track.pos)
     x1 = jnp.einsum("gi,gi->g", track.normal, p1 - track.pos)
@@ -41,7 +41,7 @@ def gate_events(track: Track, target: Array, p0: Array, p1: Array, frame_width: 
     ``miss_is_crash``, crossing the target's plane forwards anywhere outside its opening (flying
     past the gate) ends the run too, so progress cannot be earned beyond a missed gate.
     """
-    x0, x1, frac, yz = _plane_crossings(track, p0, p1)
+    x0, x1, frac, yz = plane_crossings(track, p0, p1)
     forward = (x0 < 0.0) & (x1 >= 0.0)
     backward = (x0 >= 0.0) & (x1 < 0.0)
     extent = jnp.max(jnp.abs(yz), axis=-1)

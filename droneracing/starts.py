@@ -15,10 +15,12 @@ import shutil
 import time
 from pathlib import Path
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from droneracing.dynamics import QuadParams, QuadState
+from droneracing.gates import plane_crossings
 from droneracing.io import TRAJECTORY_COLUMNS, read_trajectory_csv, write_trajectory_csv
 from droneracing.track import Track
 
@@ -31,17 +33,14 @@ PLANNED = "time-optimal"
 def next_gates(track: Track, pos: np.ndarray) -> np.ndarray:
     """(N,) index of the gate each point of a path is heading for, or -1 past an open course's end.
 
-    A gate is passed where the path crosses its plane forwards within one side length of its
-    centre. The first gate is the first one crossed, so a periodic lap that starts on gate 1's
+    A gate is passed where the path crosses its plane forwards (:func:`droneracing.gates.plane_crossings`)
+    less than one side length from its centre along either axis of the opening. The first gate is the first one crossed, so a periodic lap that starts on gate 1's
     plane (just before or just after it) is labelled right either way; gates then follow in order.
     """
-    pos = np.asarray(pos, float)
-    centres, normals, sizes = (np.asarray(a, float) for a in (track.pos, track.normal, track.size))
-    x = np.einsum("ngi,gi->ng", pos[:, None, :] - centres[None], normals)  # (N, G) signed distances
-    frac = np.clip(x[:-1] / np.where(x[:-1] == x[1:], 1.0, x[:-1] - x[1:]), 0.0, 1.0)
-    hit = pos[:-1, None, :] + frac[..., None] * (pos[1:] - pos[:-1])[:, None, :]
-    near = np.linalg.norm(hit - centres[None], axis=-1) < sizes[None]
-    crosses = (x[:-1] < 0.0) & (x[1:] >= 0.0) & near  # (N - 1, G)
+    pos = jnp.asarray(pos, jnp.float32)
+    x0, x1, _, yz = jax.vmap(plane_crossings, (None, 0, 0))(track, pos[:-1], pos[1:])  # (N - 1, G, ...)
+    near = jnp.max(jnp.abs(yz), axis=-1) < track.size
+    crosses = np.asarray((x0 < 0.0) & (x1 >= 0.0) & near)  # (N - 1, G)
     rows, gates = np.nonzero(crosses)
     if rows.size == 0:
         raise ValueError("the trajectory passes no gate of the track")

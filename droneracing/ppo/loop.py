@@ -61,10 +61,10 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cfg = resolve_devices(cfg)
+    resuming = resume and (out / ckpt.CHECKPOINT).exists()
     extra, prepare_s = {}, 0.0
     if cfg.init_trajectory:
         track, quad = track_and_quad(cfg)
-        resuming = resume and (out / ckpt.CHECKPOINT).exists()
         path, prepare_s = starts.prepare(cfg.init_trajectory, out, track, quad, reuse=resuming)
         trainer = make_train(cfg, track, quad, starts.trajectory_starts(path, track, quad))
         extra = {"init_trajectory_file": path.name, "init_trajectory_states": int(trainer.env_params.demo.count)}
@@ -77,7 +77,7 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     ts: TrainState = jax.jit(trainer.init)(jax.random.PRNGKey(seed))
     # Planning the starting trajectory is part of the run's wall-clock time.
     meta = {"wall_s": prepare_s, "best_lap_time_s": None, "best_steps": None, "seed": seed}
-    if resume and (out / ckpt.CHECKPOINT).exists():
+    if resuming:
         ts = ckpt.load_state(out, ts)
         meta = json.loads(meta_path.read_text())
     ts = place(trainer, ts)
