@@ -168,7 +168,8 @@ class PPOConfig:
 
 TRACK_SETTINGS: dict[str, dict] = {
     "alphapilot": {"gamma": 0.99, "bounds_margin": 8.0, "crash_penalty": 10.0, "crash_penalty_final": 5.0,
-                   "crash_penalty_start_steps": 60_000_000, "crash_penalty_end_steps": 100_000_000},
+                   "crash_penalty_start_steps": 60_000_000, "crash_penalty_end_steps": 100_000_000,
+                   "total_steps": 300_000_000},
     "airsim": {"gamma": 0.99},
 }
 """Settings of the built-in tracks that differ from PPOConfig's defaults, measured in the README's
@@ -176,7 +177,10 @@ training tables: the fast thrust-to-weight-6.4 tracks learn their laps at a disc
 AlphaPilot's time-optimal lap swings 5.4 m outside its gates' box (a crash at a 5 m margin); its
 crash penalty starts at 10 (at 5 policies dive under G2, out of the 36 m/s straight, and seed 1
 raced not at all in 20 min) and falls to 5 over 60-100 M steps (a constant 10 keeps them
-cautious): 12.75 / 12.04 s after 30 min for seeds 0 / 1 (constant 5: 10.57 s / no race)."""
+cautious): 12.75 / 12.04 s after 30 min for seeds 0 / 1 (constant 5: 10.57 s / no race). Its
+learning rate is annealed over 300 M steps instead of 200 M (a 30-min run takes 170-230 M steps and
+was still improving): seed 0 reached 13.09 s at 120 M steps instead of 14.65, and 9.59 s after
+30 min (227 M steps) where the 200 M schedule had stopped at 12.75 s (178 M)."""
 
 
 def track_config(track: str, **overrides) -> PPOConfig:
