@@ -33,9 +33,11 @@ PLANNED = "time-optimal"
 def next_gates(track: Track, pos: np.ndarray) -> np.ndarray:
     """(N,) index of the gate each point of a path is heading for, or -1 past an open course's end.
 
-    A gate is passed where the path crosses its plane forwards (:func:`droneracing.gates.plane_crossings`)
-    less than one side length from its centre along either axis of the opening. The first gate is the first one crossed, so a periodic lap that starts on gate 1's
-    plane (just before or just after it) is labelled right either way; gates then follow in order.
+    A gate is passed where the path crosses its plane forwards
+    (:func:`droneracing.gates.plane_crossings`) less than one side length from its centre along
+    either axis of the opening. The first gate is the first one crossed, so a periodic lap that
+    starts on gate 1's plane (just before or just after it) is labelled right either way; gates
+    then follow in order.
     """
     pos = jnp.asarray(pos, jnp.float32)
     x0, x1, _, yz = jax.vmap(plane_crossings, (None, 0, 0))(track, pos[:-1], pos[1:])  # (N - 1, G, ...)
