@@ -1,0 +1,306 @@
+"""``droneracing replay``: one self-contained HTML page replaying runs and plans in 3D (plotly)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from droneracing.io import atomic_write_text, read_summary, read_trajectory_csv
+from droneracing.track import Track, TrackError, get_track
+
+GATE_COLOR = "#ff7f0e"  # orange: outside the speed colour scale, so gates and lines never blend
+MARKER_COLORS = ["#d62728", "#111111", "#e377c2", "#8c564b", "#1f77b4", "#7f7f7f"]
+MARKER_SYMBOLS = ["circle", "diamond", "square", "cross", "x", "circle-open"]
+LINE_DASHES = ["solid", "dash", "dot", "longdash", "dashdot"]
+COLORSCALE = "Viridis"
+
+
+class Run(NamedTuple):
+    """One trajectory to replay, with what its summary.json says about it."""
+
+    label: str  # legend name: the summary's method (+ directory where two share one)
+    path: Path  # the run or plan directory
+    t: np.ndarray  # (N,) s
+    pos: np.ndarray  # (N, 3) world frame, m
+    speed: np.ndarray  # (N,) m/s
+    splits: list[float]  # gate-to-gate times (s) of one lap: G1->G2, ..., last gate->G1 (NaN: not flown)
+    lap_note: str  # which lap the splits are of, e.g. "lap 1 of 4" or "planned lap"
+    lap_time: float | None  # s, the summary's lap time
+
+
+def _track_candidates(summary: dict) -> list[str]:
+    """Track arguments a summary records: its 'track', then the command-line argument of a plan or run."""
+    config = summary.get("config") if isinstance(summary.get("config"), dict) else {}
+    found = [summary.get("track"), config.get("track_arg"), config.get("track")]
+    return [str(c) for c in dict.fromkeys(found) if c]
+
+
+def resolve_track(summary: dict, where: Path) -> tuple[Track, dict]:
+    """The track a summary.json names (built-in name or file path), or a ValueError naming the file."""
+    candidates = _track_candidates(summary)
+    for name in candidates:
+        try:
+            return get_track(name)
+        except TrackError:
+            continue
+    raise ValueError(f"{where}: field 'track' ({', '.join(candidates) or 'missing'}) names no built-in track "
+                     "or readable track file; give one with --track")
+
+
+def same_track(a: Track, b: Track) -> bool:
+    """Two tracks with the same gates (positions, orientations, sizes)."""
+    return a.num_gates == b.num_gates and all(
+        np.allclose(np.asarray(x), np.asarray(y), atol=1e-4) for x, y in ((a.pos, b.pos), (a.rot, b.rot), (a.size, b.size)))
+
+
+def gate_passages(track: Track, t: np.ndarray, pos: np.ndarray) -> list[tuple[float, int]]:
+    """(time, gate) of each gate flown through in race order: forwards across its plane, inside its opening."""
+    normal, rot = np.asarray(track.normal), np.asarray(track.rot)
+    centre, half = np.asarray(track.pos), 0.5 * np.asarray(track.size)
+    x = np.einsum("gi,ngi->ng", normal, pos[:, None, :] - centre[None])  # (N, G) signed plane distances
+    out, target = [], 0
+    for k in range(len(t) - 1):
+        x0, x1 = x[k, target], x[k + 1, target]
+        if x0 < 0.0 <= x1:
+            frac = x0 / (x0 - x1)
+            hit = pos[k] + frac * (pos[k + 1] - pos[k])
+            local = rot[target].T @ (hit - centre[target])
+            if np.max(np.abs(local[1:])) <= half[target]:
+                out.append((float(t[k] + frac * (t[k + 1] - t[k])), target))
+                target = (target + 1) % track.num_gates
+    return out
+
+
+def planned_lap_splits(track: Track, t: np.ndarray, pos: np.ndarray) -> list[list[float]]:
+    """Gate-to-gate laps of a periodic planned lap (flown three times over, so any start point works)."""
+    period = float(t[-1] - t[0])
+    tt = np.concatenate([t, t[1:] + period, t[1:] + 2 * period])
+    pp = np.concatenate([pos, pos[1:], pos[1:]])
+    return _laps(gate_passages(track, tt, pp))
+
+
+def _laps(passages: list[tuple[float, int]]) -> list[list[float]]:
+    """Split times grouped into laps from the first passage of gate 1 (as droneracing.evaluate does)."""
+    first = next((i for i, (_, g) in enumerate(passages) if g == 0), None)
+    if first is None:
+        return []
+    laps, lap = [], []
+    for (t0, _), (t1, g) in zip(passages[first:], passages[first + 1:]):
+        lap.append(t1 - t0)
+        if g == 0:
+            laps.append(lap)
+            lap = []
+    return laps + ([lap] if lap else [])
+
+
+def _pick_lap(laps: list[list[float]], num_gates: int) -> tuple[list[float], str]:
+    """The first complete lap's splits (NaN-padded to one per gate) and a note on which lap it is."""
+    full = [i for i, lap in enumerate(laps) if len(lap) == num_gates]
+    i = full[0] if full else 0
+    lap = [float(v) for v in laps[i]] if laps else []
+    note = f"lap {i + 1} of {len(laps)}" if laps else "no gate passed"
+    return lap + [float("nan")] * (num_gates - len(lap)), note
+
+
+def load_run(directory: str | Path, tracked: bool = False, track: Track | None = None) -> tuple[Run, Track, dict]:
+    """Read a run or plan directory; ``tracked``: a plan's closed-loop flight instead of the plan."""
+    directory = Path(directory)
+    summary = read_summary(directory / "summary.json")
+    if "method" not in summary:
+        raise ValueError(f"{directory / 'summary.json'}: lacks field 'method'")
+    meta: dict = {}
+    if track is None:
+        track, meta = resolve_track(summary, directory / "summary.json")
+    use_tracked = tracked and (directory / "tracked_trajectory.csv").exists()
+    csv = directory / ("tracked_trajectory.csv" if use_tracked else "trajectory.csv")
+    if not csv.exists():
+        raise ValueError(f"{directory}: no {csv.name} here (is it a run or plan directory?)")
+    d = read_trajectory_csv(csv)
+    t, pos = d["t"], np.stack([d["px"], d["py"], d["pz"]], axis=1)
+    speed = np.linalg.norm(np.stack([d["vx"], d["vy"], d["vz"]], axis=1), axis=1)
+    prefix = "tracked_" if use_tracked else ""
+    if isinstance(summary.get(prefix + "split_times_s"), list):
+        splits, note = _pick_lap(summary[prefix + "split_times_s"], track.num_gates)
+    elif "planned_lap_time_s" in summary and summary.get("closed", True):
+        splits, note = _pick_lap(planned_lap_splits(track, t, pos), track.num_gates)
+        note = "planned lap"
+    else:
+        splits, note = [float("nan")] * track.num_gates, "splits not recorded"
+    label = str(summary["method"]) + (" (tracked)" if use_tracked else "")
+    lap = summary.get(prefix + "lap_time_s")
+    run = Run(label, directory, t, pos, speed, splits, note, None if lap is None else float(lap))
+    return run, track, meta
+
+
+def load_runs(dirs: list[Path], tracked: bool = False, track_arg: str | None = None) -> tuple[list[Run], Track, dict]:
+    """Every directory's run on one track; a ValueError naming the directories if their tracks differ."""
+    fixed, meta = get_track(track_arg) if track_arg else (None, {})
+    runs, tracks = [], []
+    for d in dirs:
+        run, track, m = load_run(d, tracked, fixed)
+        runs.append(run), tracks.append(track)
+        meta = meta or m
+        if not same_track(tracks[0], track):
+            raise ValueError(f"{d}: its track differs from that of {dirs[0]} (field 'track'); "
+                             "replay runs of one track together")
+    labels = [r.label for r in runs]
+    runs = [r._replace(label=f"{r.label} [{r.path.name}]") if labels.count(r.label) > 1 else r for r in runs]
+    return runs, tracks[0], meta
+
+
+def gate_corners(track: Track, i: int) -> np.ndarray:
+    """(5, 3) corners of gate ``i``'s square opening, world frame, closed (first corner repeated)."""
+    h = 0.5 * float(track.size[i])
+    yz = np.array([[h, h], [-h, h], [-h, -h], [h, -h], [h, h]])
+    rot = np.asarray(track.rot[i])
+    return np.asarray(track.pos[i]) + yz[:, :1] * rot[:, 1] + yz[:, 1:] * rot[:, 2]
+
+
+def frame_times(runs: list[Run], num_frames: int) -> np.ndarray:
+    """(F,) times of the animation frames, evenly spread over the longest run."""
+    return np.linspace(0.0, max(float(r.t[-1]) for r in runs), max(2, num_frames))
+
+
+def marker_positions(run: Run, times: np.ndarray) -> np.ndarray:
+    """(F, 3) position of the run at each time (held at its last point once it has ended)."""
+    return np.stack([np.interp(times, run.t, run.pos[:, j]) for j in range(3)], axis=1)
+
+
+def _gate_traces(track: Track) -> list[Any]:
+    """One closed square line per gate opening, plus a trace of gate labels above them."""
+    import plotly.graph_objects as go
+    traces = []
+    for i in range(track.num_gates):
+        c = gate_corners(track, i)
+        traces.append(go.Scatter3d(x=c[:, 0], y=c[:, 1], z=c[:, 2], mode="lines", name="gates", legendgroup="gates",
+                                   showlegend=i == 0, line=dict(color=GATE_COLOR, width=9), hoverinfo="text",
+                                   text=f"G{i + 1}"))
+    up = np.asarray(track.rot)[:, :, 2]
+    top = np.asarray(track.pos) + (0.5 * np.asarray(track.size)[:, None] + 0.4) * up
+    traces.append(go.Scatter3d(x=top[:, 0], y=top[:, 1], z=top[:, 2], mode="text", legendgroup="gates",
+                               showlegend=False, text=[f"G{i + 1}" for i in range(track.num_gates)],
+                               textfont=dict(color="#a04000", size=13), hoverinfo="skip"))
+    return traces
+
+
+def _lap_text(run: Run) -> str:
+    return f"{run.label}: {run.lap_time:.2f} s" if run.lap_time is not None else f"{run.label}: no lap"
+
+
+def _run_traces(runs: list[Run], vmax: float) -> tuple[list[Any], list[Any]]:
+    """Per run: its path coloured by speed (one scale, one colour bar) and its drone marker at t = 0."""
+    import plotly.graph_objects as go
+    lines, markers = [], []
+    for k, r in enumerate(runs):
+        colorbar = dict(title=dict(text="speed (m/s)", side="right"), x=0.745, xanchor="right", y=0.08,
+                        yanchor="bottom", len=0.5, thickness=14)
+        lines.append(go.Scatter3d(
+            x=r.pos[:, 0], y=r.pos[:, 1], z=r.pos[:, 2], mode="lines", name=_lap_text(r), legendgroup=f"run{k}",
+            line=dict(color=r.speed, colorscale=COLORSCALE, cmin=0.0, cmax=vmax, width=6,
+                      dash=LINE_DASHES[k % len(LINE_DASHES)], showscale=k == 0, colorbar=colorbar),
+            customdata=np.stack([r.t, r.speed], axis=1),
+            hovertemplate=f"{r.label}<br>t = %{{customdata[0]:.2f}} s<br>%{{customdata[1]:.1f}} m/s<extra></extra>"))
+        markers.append(go.Scatter3d(
+            x=r.pos[:1, 0], y=r.pos[:1, 1], z=r.pos[:1, 2], mode="markers", name=f"{r.label} drone",
+            legendgroup=f"run{k}", marker=dict(size=9, color=MARKER_COLORS[k % len(MARKER_COLORS)],
+                                               symbol=MARKER_SYMBOLS[k % len(MARKER_SYMBOLS)],
+                                               line=dict(color="white", width=1)),
+            hovertemplate=f"{r.label}<extra></extra>"))
+    return lines, markers
+
+
+def _split_table(runs: list[Run], num_gates: int) -> Any:
+    """Gate-to-gate split times, one column per run."""
+    import plotly.graph_objects as go
+    rows = [f"G{i + 1} → G{(i + 1) % num_gates + 1}" for i in range(num_gates)] + ["lap (sum)"]
+    fmt = lambda v: "-" if not np.isfinite(v) else f"{v:.3f}"
+    cols = [[fmt(v) for v in r.splits] + [fmt(float(np.sum(r.splits)))] for r in runs]
+    head = ["split (s)"] + [f"{r.label}<br>({r.lap_note})" for r in runs]
+    fills = ["#e8e8e8"] + [MARKER_COLORS[k % len(MARKER_COLORS)] for k in range(len(runs))]
+    return go.Table(columnwidth=[1.1] + [1.0] * len(runs),
+                    header=dict(values=head, fill_color=fills, font=dict(color=["black"] + ["white"] * len(runs)),
+                                align="center"),
+                    cells=dict(values=[rows] + cols, align=["left"] + ["right"] * len(runs), height=24))
+
+
+def _scene(track: Track, runs: list[Run]) -> dict:
+    """Equal-aspect axes in metres, the ground at z = 0, looking at the track from its south side, above."""
+    pts = np.concatenate([np.asarray(track.pos)] + [r.pos for r in runs])
+    lo, hi = pts.min(axis=0) - 1.0, pts.max(axis=0) + 1.0
+    lo[2], hi[2] = min(0.0, lo[2]), hi[2] + 0.5 * float(np.max(track.size))  # room for the gate labels
+    axis = lambda i, name: dict(title=name, range=[lo[i], hi[i]], backgroundcolor="#f4f4f4", gridcolor="#d0d0d0")
+    return dict(xaxis=axis(0, "x (m)"), yaxis=axis(1, "y (m)"), zaxis=axis(2, "z (m)"), aspectmode="data",
+                camera=dict(eye=dict(x=0.5, y=-1.75, z=1.2), center=dict(x=0, y=0, z=-0.1), up=dict(x=0, y=0, z=1)))
+
+
+def build_figure(runs: list[Run], track: Track, title: str, num_frames: int = 200) -> Any:
+    """The replay figure: gates, speed-coloured paths, split table, and frames moving one marker per run."""
+    import plotly.graph_objects as go
+    from plotly.subplots import make_subplots
+    fig = make_subplots(rows=1, cols=2, column_widths=[0.75, 0.25], horizontal_spacing=0.01,
+                        specs=[[{"type": "scene"}, {"type": "table"}]])
+    vmax = max(float(np.max(r.speed)) for r in runs)
+    lines, markers = _run_traces(runs, vmax)
+    for trace in _gate_traces(track) + lines + markers:
+        fig.add_trace(trace, row=1, col=1)
+    fig.add_trace(_split_table(runs, track.num_gates), row=1, col=2)
+    first_marker = len(fig.data) - 1 - len(runs)
+    idx = list(range(first_marker, first_marker + len(runs)))
+    times = frame_times(runs, num_frames)
+    paths = [marker_positions(r, times) for r in runs]
+    fig.frames = [go.Frame(name=str(f), traces=idx, data=[go.Scatter3d(x=p[f:f + 1, 0], y=p[f:f + 1, 1],
+                                                                        z=p[f:f + 1, 2]) for p in paths])
+                  for f in range(len(times))]
+    step_ms = max(20, int(round(1000 * (times[1] - times[0]))))  # real time where the browser keeps up
+    animate = lambda frames, ms: dict(method="animate", args=[frames, dict(
+        mode="immediate", fromcurrent=True, frame=dict(duration=ms, redraw=True), transition=dict(duration=0))])
+    play = dict(label="▶ play", **animate(None, step_ms))
+    pause = dict(label="❚❚ pause", **animate([None], 0))
+    steps = [dict(label=f"{t:.2f}", **animate([str(f)], 0)) for f, t in enumerate(times)]
+    fig.update_layout(
+        title=dict(text=title, x=0.01), template="plotly_white", margin=dict(l=0, r=0, t=50, b=0),
+        scene=_scene(track, runs), legend=dict(x=0.74, xanchor="right", y=0.98, bgcolor="rgba(255,255,255,0.8)"),
+        updatemenus=[dict(type="buttons", direction="left", showactive=False, buttons=[play, pause],
+                          x=0.01, y=0.02, xanchor="left", yanchor="bottom")],
+        sliders=[dict(active=0, steps=steps, x=0.16, y=0.02, len=0.57, xanchor="left", yanchor="bottom",
+                      currentvalue=dict(prefix="t = ", suffix=" s", xanchor="left"), ticklen=0, tickcolor="rgba(0,0,0,0)",
+                      font=dict(color="rgba(0,0,0,0)"), pad=dict(t=0, b=0))])
+    return fig
+
+
+def write_replay(dirs: list[Path], out: str | Path, title: str | None = None, tracked: bool = False,
+                 track_arg: str | None = None, num_frames: int = 200) -> Path:
+    """Write the replay page of ``dirs`` to ``out`` (plotly.js inlined: opens without a network)."""
+    if num_frames < 2:
+        raise ValueError(f"--frames must be at least 2, got {num_frames}")
+    runs, track, meta = load_runs([Path(d) for d in dirs], tracked, track_arg)
+    title = title or f"{meta.get('title', meta.get('name', 'track'))}: {', '.join(_lap_text(r) for r in runs)}"
+    fig = build_figure(runs, track, title, num_frames)
+    html = fig.to_html(include_plotlyjs=True, full_html=True, auto_play=False, div_id="replay",
+                       config={"displaylogo": False, "responsive": True})
+    atomic_write_text(out, html)
+    return Path(out)
+
+
+def add_replay_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """``droneracing replay DIR... --out race.html``."""
+    p = subparsers.add_parser("replay", help="interactive 3D replay of runs and plans as one HTML page")
+    p.add_argument("runs", nargs="+", type=Path, help="run or plan directories (summary.json, trajectory.csv)")
+    p.add_argument("--out", type=Path, default=Path("race.html"), help="HTML file to write (default race.html)")
+    p.add_argument("--title", default=None, help="page title (default: track and lap times)")
+    p.add_argument("--tracked", action="store_true",
+                   help="for plan directories, replay the closed-loop flight (tracked_trajectory.csv)")
+    p.add_argument("--track", default=None, help="track name or .yaml path (default: each summary's 'track')")
+    p.add_argument("--frames", type=int, default=200, help="animation frames over the longest run (default 200)")
+    p.set_defaults(func=run_replay)
+    return p
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    """``droneracing replay``: write the page, print where; exit code 0."""
+    out = write_replay(args.runs, args.out, args.title, args.tracked, args.track, args.frames)
+    print(f"wrote {out} ({len(args.runs)} run(s), {out.stat().st_size / 1e6:.1f} MB)")
+    return 0
