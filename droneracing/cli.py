@@ -43,6 +43,7 @@ _GROUPS = [
     ("droneracing.ppo.commands", ("add_train_parser", "add_evaluate_parser", "add_demo_parser")),
     ("droneracing.planning.commands", ("add_plan_parser", "add_compare_parser")),
     ("droneracing.replay", ("add_replay_parser",)),
+    ("droneracing.export", ("add_export_parser",)),
 ]
 
 

@@ -1,0 +1,238 @@
+"""Export a run's deterministic policy as ONNX or npz, with the observation normalisation folded in.
+
+The exported function is the one the evaluation flies: ``action = tanh(MLP(z))`` with
+``z = clip((obs - obs_mean) / obs_std, -10, 10)`` and ``obs_std = sqrt(var + 1e-8)``, i.e.
+``droneracing.ppo.networks.normalize`` followed by the actor's Gaussian mean (no noise). The
+actor's pre-tanh offset (hover thrust) is folded into the last layer's bias, so every layer is
+``x = tanh(x @ kernel + bias)``; a final clip to [-1, 1] keeps the action contract explicit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import inspect
+import io
+import json
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from droneracing.io import atomic_write_bytes
+
+FORMATS = ("onnx", "npz")
+FORMAT_VERSION = 1
+NORM_EPS = 1e-8  # the epsilon under the square root in networks.normalize
+ONNX_OPSET = 17
+ONNX_IR_VERSION = 8  # the IR of opset 17, so that older ONNX Runtimes load the file too
+
+
+@dataclasses.dataclass(frozen=True)
+class ExportedPolicy:
+    """The numbers of a deterministic policy: normalisation and tanh layers, all float32."""
+
+    obs_mean: np.ndarray  # (obs,)
+    obs_std: np.ndarray  # (obs,) sqrt(var + NORM_EPS)
+    obs_clip: float  # z-scores are clipped to +-obs_clip
+    kernels: tuple[np.ndarray, ...]  # (in, out) per layer
+    biases: tuple[np.ndarray, ...]  # (out,) per layer; the last includes the actor's action offset
+
+
+def fold_policy(model, net_params, stats) -> ExportedPolicy:
+    """ExportedPolicy of an ActorCritic's actor and the running observation statistics."""
+    from droneracing.ppo.networks import normalize
+    actor = net_params["params"]["actor"]
+    names = sorted(actor, key=lambda n: int(n.split("_")[-1]))  # Dense_0, Dense_1, ...
+    kernels = [np.asarray(actor[n]["kernel"], np.float32) for n in names]
+    biases = [np.asarray(actor[n]["bias"], np.float32) for n in names]
+    offset = np.arctanh(np.clip(np.float32(model.action_bias), -0.99, 0.99)).astype(np.float32)
+    biases[-1] = biases[-1] + offset
+    var = np.asarray(stats.var, np.float32)
+    clip = float(inspect.signature(normalize).parameters["clip"].default)  # the clip make_policy uses
+    return ExportedPolicy(obs_mean=np.asarray(stats.mean, np.float32), obs_std=np.sqrt(var + np.float32(NORM_EPS)),
+                          obs_clip=clip, kernels=tuple(kernels), biases=tuple(biases))
+
+
+def load_run_policy(run_dir: str | Path):
+    """(trainer, net_params, stats, config.json dict, policy file name) of a run's best policy."""
+    import jax
+
+    from droneracing.ppo import checkpoint as ckpt
+    from droneracing.ppo.train import make_train
+
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ValueError(f"{run_dir}: no such run directory")
+    cfg, data = ckpt.load_config(run_dir)
+    source = ckpt.BEST if (run_dir / ckpt.BEST).exists() else "last.msgpack"
+    if not (run_dir / source).exists():
+        raise ValueError(f"{run_dir}: no trained policy yet (neither {ckpt.BEST} nor last.msgpack)")
+    trainer = make_train(cfg)
+    template = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
+    net_params, stats = ckpt.load_policy(run_dir / source, template.net_params, template.stats)
+    return trainer, net_params, stats, data, source
+
+
+def obs_layout(env_cfg) -> list[dict]:
+    """The observation's segments in order: name, start index, size and what the values are."""
+    from droneracing.observation import GATE_FRAME_OBS_SIZE, GATE_OBS_SIZE, QUAD_OBS_SIZE
+    parts = [("vel", 3, "velocity, world frame, m/s"), ("acc", 3, "linear acceleration, world frame, m/s^2"),
+             ("rot", 9, "body-to-world rotation matrix R_WB, row-major"),
+             ("ang_vel", 3, "body rates, body frame, rad/s")]
+    assert sum(p[1] for p in parts) == QUAD_OBS_SIZE
+    for i in range(env_cfg.num_gates_observed):
+        frame = "body frame" if i == 0 else f"frame of gate {i}"
+        parts.append((f"gate_{i + 1}", GATE_OBS_SIZE, f"(r m, theta rad, phi rad) of the next gate {i + 1} centre "
+                      f"from the previous one ({frame}), and alpha rad between its normal and the direction to it"))
+    if env_cfg.gate_frame_obs:
+        parts.append(("gate_frame", GATE_FRAME_OBS_SIZE, "position (m) and velocity (m/s) in the next gate's frame"))
+    starts = np.cumsum([0] + [p[1] for p in parts])
+    return [{"name": n, "start": int(s), "size": k, "description": d} for (n, k, d), s in zip(parts, starts)]
+
+
+def policy_metadata(trainer, data: dict, source: str) -> dict:
+    """What a user of the exported file needs: observation layout, action mapping, track, config."""
+    from droneracing import __version__
+    from droneracing.track import get_track, track_to_yaml
+
+    cfg, env_cfg, quad = trainer.cfg, trainer.env.cfg, trainer.env_params.quad
+    _, track_meta = get_track(cfg.track)
+    extra = {k: track_meta[k] for k in ("title", "thrust_to_weight") if k in track_meta}
+    return {
+        "format_version": FORMAT_VERSION,
+        "droneracing_version": __version__,
+        "obs_size": env_cfg.obs_size,
+        "obs_layout": obs_layout(env_cfg),
+        "action_size": trainer.model.action_dim,
+        "action_to_thrust": {
+            "thrust_min_N": float(quad.thrust_min), "thrust_max_N": float(quad.thrust_max),
+            "formula": "thrust_i = thrust_min + 0.5 * (action_i + 1) * (thrust_max - thrust_min)",
+            "rotors": "f1..f4: roll torque l(f1 - f2 - f3 + f4), pitch l(-f1 - f2 + f3 + f4), "
+                      "yaw kappa(f1 - f2 + f3 - f4), l = arm_length / sqrt(2)"},
+        "ctrl_dt_s": env_cfg.sim.ctrl_dt,
+        "track": {"name": cfg.track, "yaml": track_to_yaml(trainer.env_params.track, Path(cfg.track).stem, **extra)},
+        "quad": {f.name: np.asarray(getattr(quad, f.name)).tolist() for f in dataclasses.fields(quad)},
+        "env": _plain_settings(dataclasses.asdict(env_cfg)),
+        "config": dataclasses.asdict(cfg),
+        "seed": data.get("seed"),
+        "policy_file": source,
+        "normalization": f"z = clip((obs - obs_mean) / obs_std, -c, c), obs_std = sqrt(var + {NORM_EPS:g})",
+    }
+
+
+def _plain(value) -> bool:
+    """Whether JSON holds ``value`` as it is (numbers, strings, and lists or dicts of them)."""
+    if isinstance(value, (list, tuple)):
+        return all(map(_plain, value))
+    if isinstance(value, dict):
+        return all(map(_plain, value.values()))
+    return isinstance(value, (str, int, float, bool, type(None)))
+
+
+def _plain_settings(settings: dict) -> dict:
+    """The settings that JSON can hold (a user's reward terms are functions, and no concern of the policy)."""
+    return {k: v for k, v in settings.items() if _plain(v)}
+
+
+def onnx_model(policy: ExportedPolicy, metadata: dict):
+    """ONNX graph obs (batch, obs) float32 -> action (batch, 4) in [-1, 1], metadata as JSON props."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    def f32(name, v):
+        return numpy_helper.from_array(np.asarray(v, np.float32), name)
+
+    inits = [f32("obs_mean", policy.obs_mean), f32("obs_std", policy.obs_std), f32("z_min", -policy.obs_clip),
+             f32("z_max", policy.obs_clip), f32("action_min", -1.0), f32("action_max", 1.0)]
+    nodes = [helper.make_node("Sub", ["obs", "obs_mean"], ["centred"]),
+             helper.make_node("Div", ["centred", "obs_std"], ["z"]),
+             helper.make_node("Clip", ["z", "z_min", "z_max"], ["x_0"])]
+    for i, (kernel, bias) in enumerate(zip(policy.kernels, policy.biases)):
+        inits += [f32(f"kernel_{i}", kernel), f32(f"bias_{i}", bias)]
+        nodes += [helper.make_node("Gemm", [f"x_{i}", f"kernel_{i}", f"bias_{i}"], [f"pre_{i}"]),
+                  helper.make_node("Tanh", [f"pre_{i}"], [f"x_{i + 1}"])]
+    nodes.append(helper.make_node("Clip", [f"x_{len(policy.kernels)}", "action_min", "action_max"], ["action"]))
+    graph = helper.make_graph(
+        nodes, "droneracing_policy",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", policy.obs_mean.shape[0]])],
+        [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["batch", policy.kernels[-1].shape[1]])], inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", ONNX_OPSET)],
+                              producer_name="droneracing", producer_version=str(metadata["droneracing_version"]),
+                              doc_string=__doc__.splitlines()[0])
+    model.ir_version = ONNX_IR_VERSION
+    helper.set_model_props(model, {k: json.dumps(v) for k, v in metadata.items()})
+    onnx.checker.check_model(model)
+    return model
+
+
+def npz_bytes(policy: ExportedPolicy, metadata: dict) -> bytes:
+    """The npz file: obs_mean, obs_std, obs_clip, num_layers, kernel_i, bias_i and metadata (JSON)."""
+    arrays = {"obs_mean": policy.obs_mean, "obs_std": policy.obs_std, "obs_clip": np.float32(policy.obs_clip),
+              "num_layers": np.int64(len(policy.kernels)), "metadata": np.array(json.dumps(metadata))}
+    for i, (kernel, bias) in enumerate(zip(policy.kernels, policy.biases)):
+        arrays[f"kernel_{i}"], arrays[f"bias_{i}"] = kernel, bias
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def export_run(run_dir: str | Path, fmt: str = "onnx", out: str | Path | None = None) -> Path:
+    """Write the run's deterministic policy as ``fmt`` to ``out`` (default RUN/policy.<fmt>); returns the path."""
+    if fmt not in FORMATS:
+        raise ValueError(f"--format: unknown format {fmt!r} (choose {' or '.join(FORMATS)})")
+    if fmt == "onnx":
+        try:
+            import onnx  # noqa: F401
+        except ImportError:
+            raise ValueError("--format onnx needs the onnx package: pip install 'droneracing[export]'") from None
+    trainer, net_params, stats, data, source = load_run_policy(run_dir)
+    policy = fold_policy(trainer.model, net_params, stats)
+    metadata = policy_metadata(trainer, data, source)
+    out = Path(out) if out is not None else Path(run_dir) / f"policy.{fmt}"
+    blob = onnx_model(policy, metadata).SerializeToString() if fmt == "onnx" else npz_bytes(policy, metadata)
+    atomic_write_bytes(out, blob)
+    return out
+
+
+def load_npz_policy(path: str | Path) -> Callable[[np.ndarray], np.ndarray]:
+    """``policy(obs (batch, obs) or (obs,)) -> action in [-1, 1]`` from an exported npz; numpy only."""
+    with np.load(path, allow_pickle=False) as f:
+        mean, std, clip = f["obs_mean"], f["obs_std"], f["obs_clip"]
+        layers = [(f[f"kernel_{i}"], f[f"bias_{i}"]) for i in range(int(f["num_layers"]))]
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        x = np.clip((np.asarray(obs, np.float32) - mean) / std, -clip, clip)
+        for kernel, bias in layers:
+            x = np.tanh(x @ kernel + bias)
+        return np.clip(x, np.float32(-1.0), np.float32(1.0))
+
+    return policy
+
+
+def read_metadata(path: str | Path) -> dict:
+    """The metadata dict of an exported .npz or .onnx file."""
+    path = Path(path)
+    if path.suffix == ".onnx":
+        import onnx
+        return {p.key: json.loads(p.value) for p in onnx.load(str(path)).metadata_props}
+    with np.load(path, allow_pickle=False) as f:
+        return json.loads(str(f["metadata"]))
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """``droneracing export``: write the file and say where."""
+    out = export_run(args.run_dir, args.format, args.out)
+    print(f"wrote {out}")
+    return 0
+
+
+def add_export_parser(subparsers) -> argparse.ArgumentParser:
+    """``export RUN [--format onnx|npz] [--out FILE]``."""
+    p = subparsers.add_parser("export", help="export a run's deterministic policy (ONNX or npz)")
+    p.add_argument("run_dir", help="a directory written by `train`")
+    # No argparse choices: a wrong format is reported in one line like every other bad input.
+    p.add_argument("--format", default="onnx", help="onnx (default) or npz")
+    p.add_argument("--out", default=None, help="file to write (default RUN/policy.onnx or RUN/policy.npz)")
+    p.set_defaults(func=cmd_export)
+    return p
