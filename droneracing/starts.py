@@ -2,8 +2,8 @@
 
 The paper's distributed initialization starts drones hovering around the path-segment centres and
 later from states of the policy's own rollouts. On a track where the policy's own line leads into
-a crash (AirSim's 97 m descent into G1, flown straight at G1 and 62 m/s), neither start teaches it
-a different line. Drawing some starts from the states of a good trajectory, such as the
+a crash (a long descent flown straight at the next gate, too fast to turn for it), neither start
+teaches it a different line. Drawing some starts from the states of a good trajectory, such as the
 time-optimal lap of :mod:`droneracing.planning.timeopt`, shows it states on that line, at speed,
 with the gate it is heading for: the policy still learns everything by reinforcement, from
 states it might never have reached by itself.

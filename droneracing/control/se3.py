@@ -122,8 +122,7 @@ def allocate(params: QuadParams, collective: Array, torque: Array) -> Array:
 
     Roll and pitch share the rotors with the collective; the yaw torque (kappa = 0.01 m makes it
     expensive) is scaled down to what still fits in [thrust_min, thrust_max], so a yaw error can
-    never take the thrust that holds the path (without this, the tracker fell out of the sky
-    turning the heading on the lead-in to Split-S).
+    never take the thrust that holds the path.
     """
     inv = jnp.linalg.inv(allocation_matrix(params))
     base = inv @ jnp.concatenate([collective[None], torque[:2], jnp.zeros(1)])

@@ -41,7 +41,7 @@ def add_plan_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--laps", type=int, default=4, help="laps flown closed loop from the start at rest")
     p.add_argument("--bounds-margin", type=float, default=10.0,
                    help="environment: crash beyond this margin (m) around the gates' box; planned paths swing "
-                        "wider than PPO's 2 m (time-optimal AlphaPilot: > 5 m)")
+                        "wider than the gates' box")
     p.add_argument("--seed", type=int, default=0, help="recorded only: planners and evaluation are deterministic")
     p.set_defaults(func=run_plan)
     return p

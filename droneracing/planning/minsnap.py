@@ -249,7 +249,7 @@ def lift_dips(points: np.ndarray, is_gate: np.ndarray, durations: np.ndarray, cl
     """Knots with one extra knot in every segment that dips below ``z_min``: at the lowest point, raised.
 
     Time scaling does not change the path's shape, so a spline through low gates can stay below
-    ground whatever its speed (Split-S: z = -0.25 m); an extra knot lifts it (Richter et al. add
+    ground whatever its speed; an extra knot lifts it (Richter et al. add
     knots the same way where a segment collides). The new knot splits its segment's time.
     """
     coef = solve_coefficients(points, durations, closed)
@@ -274,7 +274,7 @@ def lift_dips(points: np.ndarray, is_gate: np.ndarray, durations: np.ndarray, cl
 def align_gates(points: np.ndarray, is_gate: np.ndarray, durations: np.ndarray, closed: bool, normals: np.ndarray,
                 max_incidence_deg: float, offset: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Knots ``offset`` m before and after every gate the spline crosses more than ``max_incidence_deg``
-    off its normal (AlphaPilot's G1 and G11: 116 and 113 deg, i.e. backwards, never counted).
+    off its normal (beyond 90 deg the crossing is backwards, and the environment never counts it).
 
     ``normals`` (G, 3) in gate order. Each new knot takes the share of its segment's time that its
     distance takes of the segment's length.

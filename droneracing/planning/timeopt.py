@@ -1,14 +1,14 @@
 """Time-optimal planner (the paper's CPC baseline, Foehn et al. 2021) with CasADi + IPOPT.
 
-Faster transcription than CPC with the same optimum as nodes grow (see shared notes): each
+Faster transcription than CPC with the same optimum as nodes grow (docs/baselines.md): each
 segment between consecutive gates has a fixed number of RK4 shooting nodes (proportional to its
 length) and one free time step; a gate is met at the segment's last node, either within ``tol``
 of its centre (CPC's setting) or on its plane inside the opening with a margin. The model is
 :mod:`droneracing.planning.casadi_model`, the twin of the JAX simulator, with the quaternion
 renormalized after every RK4 step (otherwise IPOPT inflates |q| to get thrust for free).
 The shooting step is one SX function mapped over all nodes in an MX graph and not expanded:
-its derivatives are generated once on the SX step, so building takes ~0.5 s instead of ~13 s
-(expanded) on AlphaPilot at a similar solve time.
+its derivatives are generated once on the SX step, so the problem builds far faster than the
+expanded graph, at a similar solve time.
 Closed tracks: the periodic flying lap from gate 1 back to gate 1. Open tracks: from rest.
 """
 
@@ -35,14 +35,14 @@ class TimeOptConfig:
     gate_mode: str = "disc"
     """'disc': the node is on the gate plane within ``tol`` of the centre, so the path crosses the
     plane there; 'tolerance': CPC's |p - g| <= tol at the node only (the plane crossing between
-    nodes may lie farther out: 0.36-0.45 m on the built-in tracks); 'opening': on the plane,
+    nodes may lie farther out); 'opening': on the plane,
     inside the square with ``margin``."""
     tol: float = 0.3
     """Gate tolerance (m) in 'disc' and 'tolerance' modes (CPC's 0.3 m)."""
     max_incidence_deg: float = 60.0
     """'disc' and 'opening': largest angle (deg) between the velocity and the gate normal at the
-    crossing. Without it the plan skims along the plane of AlphaPilot's G11 (12.9 m/s along it,
-    0.1 m/s through it) and the environment never counts the gate."""
+    crossing. Without it a plan may skim along a gate's plane, barely moving through it, and the
+    environment never counts the gate."""
     margin: float = 0.3
     """Distance (m) kept from the border of the opening in 'opening' mode."""
     nodes_per_m: float = 1 / 0.3

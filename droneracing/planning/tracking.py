@@ -4,10 +4,10 @@
 closed laps at the crossings of gate 1. A closed plan is a periodic lap that begins at gate 1 in
 full flight, so the reference gets a lead-in: the minimum-time flight (same model, rotor bounds
 and CasADi transcription as the time-optimal planner) from the start at rest to the lap's full
-state at gate 1, attitude and body rates included. A polynomial lead-in was tried first and
-failed: the lap's heading at gate 1 is free in the time-optimal plan (on Split-S it differs from
-the start heading by 2.4 rad) and the weak yaw torque (kappa = 0.01 m) cannot turn it in a
-smooth polynomial without rotor thrusts far out of bounds. Time is shifted so that t = 0 is the
+state at gate 1, attitude and body rates included. A polynomial lead-in cannot do this: the
+lap's heading at gate 1 is free in the time-optimal plan and may differ from the start heading by
+radians, and the weak yaw torque (kappa = 0.01 m) cannot turn it in a smooth polynomial without
+rotor thrusts far out of bounds. Time is shifted so that t = 0 is the
 start; the lap repeats from the end of the lead-in, which is not timed (laps run from the first
 crossing of gate 1).
 
