@@ -276,6 +276,10 @@ def write_replay(dirs: list[Path], out: str | Path, title: str | None = None, tr
     """Write the replay page of ``dirs`` to ``out`` (plotly.js inlined: opens without a network)."""
     if num_frames < 2:
         raise ValueError(f"--frames must be at least 2, got {num_frames}")
+    try:
+        import plotly  # noqa: F401
+    except ImportError:
+        raise ValueError("the replay page needs plotly: pip install 'droneracing[replay]'") from None
     runs, track, meta = load_runs([Path(d) for d in dirs], tracked, track_arg)
     title = title or f"{meta.get('title', meta.get('name', 'track'))}: {', '.join(_lap_text(r) for r in runs)}"
     fig = build_figure(runs, track, title, num_frames)
