@@ -7,6 +7,8 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+import onnx  # the test extra installs onnx and onnxruntime: their absence is a failure, not a skip
+import onnxruntime as ort
 import pytest
 
 from droneracing import export
@@ -14,9 +16,6 @@ from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.networks import RunningStats, init_stats, make_policy
 from droneracing.ppo.train import make_train
-
-onnx = pytest.importorskip("onnx")
-ort = pytest.importorskip("onnxruntime")
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "fly_exported_policy.py"
 CFG = PPOConfig(num_envs=16, num_steps=16, eval_every=1, total_steps=512, eval_max_lap_s=2.0)
