@@ -29,13 +29,14 @@ class Run(NamedTuple):
     splits: list[float]  # gate-to-gate times (s) of one lap: G1->G2, ..., last gate->G1 (NaN: not flown)
     lap_note: str  # which lap the splits are of, e.g. "lap 1 of 4" or "planned lap"
     lap_time: float | None  # s, the summary's lap time
+    crashed: bool  # the summary says the flight ended in a crash
 
 
 def _track_candidates(summary: dict) -> list[str]:
     """Track arguments a summary records: its 'track', then the command-line argument of a plan or run."""
     config = summary.get("config") if isinstance(summary.get("config"), dict) else {}
-    found = [summary.get("track"), config.get("track_arg"), config.get("track")]
-    return [str(c) for c in dict.fromkeys(found) if c]
+    found = [str(c) for c in (summary.get("track"), config.get("track_arg"), config.get("track")) if c]
+    return list(dict.fromkeys(found))
 
 
 def resolve_track(summary: dict, where: Path) -> tuple[Track, dict]:
@@ -96,13 +97,32 @@ def _laps(passages: list[tuple[float, int]]) -> list[list[float]]:
     return laps + ([lap] if lap else [])
 
 
-def _pick_lap(laps: list[list[float]], num_gates: int) -> tuple[list[float], str]:
-    """The first complete lap's splits (NaN-padded to one per gate) and a note on which lap it is."""
-    full = [i for i, lap in enumerate(laps) if len(lap) == num_gates]
+def num_splits(track: Track) -> int:
+    """Gate-to-gate splits in a lap: back to gate 1 on a closed track, ending at the last gate on an open one."""
+    return track.num_gates if track.closed else track.num_gates - 1
+
+
+def _pick_lap(laps: list[list[float]], n: int) -> tuple[list[float], str]:
+    """The first complete lap's ``n`` splits (NaN-padded where short) and a note on which lap it is."""
+    full = [i for i, lap in enumerate(laps) if len(lap) == n]
     i = full[0] if full else 0
-    lap = [float(v) for v in laps[i]] if laps else []
+    lap = [float(v) for v in laps[i]][:n] if laps else []
     note = f"lap {i + 1} of {len(laps)}" if laps else "no gate passed"
-    return lap + [float("nan")] * (num_gates - len(lap)), note
+    return lap + [float("nan")] * (n - len(lap)), note
+
+
+def _read_path(csv: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """t (N,), pos (N, 3) and speed (N,) of a trajectory.csv; a ValueError naming the file if unusable."""
+    d = read_trajectory_csv(csv)
+    if len(d["t"]) < 2:
+        raise ValueError(f"{csv}: needs at least two rows, has {len(d['t'])}")
+    for name in ("t", "px", "py", "pz", "vx", "vy", "vz"):
+        if not np.all(np.isfinite(d[name])):
+            raise ValueError(f"{csv}: column '{name}' has non-finite values")
+    if np.any(np.diff(d["t"]) <= 0):
+        raise ValueError(f"{csv}: column 't' must increase row by row")
+    speed = np.linalg.norm(np.stack([d["vx"], d["vy"], d["vz"]], axis=1), axis=1)
+    return d["t"], np.stack([d["px"], d["py"], d["pz"]], axis=1), speed
 
 
 def load_run(directory: str | Path, tracked: bool = False, track: Track | None = None) -> tuple[Run, Track, dict]:
@@ -118,20 +138,19 @@ def load_run(directory: str | Path, tracked: bool = False, track: Track | None =
     csv = directory / ("tracked_trajectory.csv" if use_tracked else "trajectory.csv")
     if not csv.exists():
         raise ValueError(f"{directory}: no {csv.name} here (is it a run or plan directory?)")
-    d = read_trajectory_csv(csv)
-    t, pos = d["t"], np.stack([d["px"], d["py"], d["pz"]], axis=1)
-    speed = np.linalg.norm(np.stack([d["vx"], d["vy"], d["vz"]], axis=1), axis=1)
-    prefix = "tracked_" if use_tracked else ""
+    t, pos, speed = _read_path(csv)
+    prefix, n = ("tracked_" if use_tracked else ""), num_splits(track)
     if isinstance(summary.get(prefix + "split_times_s"), list):
-        splits, note = _pick_lap(summary[prefix + "split_times_s"], track.num_gates)
-    elif "planned_lap_time_s" in summary and summary.get("closed", True):
-        splits, note = _pick_lap(planned_lap_splits(track, t, pos), track.num_gates)
-        note = "planned lap"
+        splits, note = _pick_lap(summary[prefix + "split_times_s"], n)
+    elif "planned_lap_time_s" in summary:
+        laps = planned_lap_splits(track, t, pos) if track.closed else _laps(gate_passages(track, t, pos))
+        splits, note = _pick_lap(laps, n)[0], "planned lap"
     else:
-        splits, note = [float("nan")] * track.num_gates, "splits not recorded"
+        splits, note = [float("nan")] * n, "splits not recorded"
     label = str(summary["method"]) + (" (tracked)" if use_tracked else "")
     lap = summary.get(prefix + "lap_time_s")
-    run = Run(label, directory, t, pos, speed, splits, note, None if lap is None else float(lap))
+    run = Run(label, directory, t, pos, speed, splits, note, None if lap is None else float(lap),
+              bool(summary.get(prefix + "crashed", False)))
     return run, track, meta
 
 
@@ -187,15 +206,16 @@ def _gate_traces(track: Track) -> list[Any]:
 
 
 def _lap_text(run: Run) -> str:
-    return f"{run.label}: {run.lap_time:.2f} s" if run.lap_time is not None else f"{run.label}: no lap"
+    lap = "no lap" if run.lap_time is None else f"{run.lap_time:.2f} s"
+    return f"{run.label}: {lap}" + (" (crashed)" if run.crashed else "")
 
 
-def _run_traces(runs: list[Run], vmax: float) -> tuple[list[Any], list[Any]]:
-    """Per run: its path coloured by speed (one scale, one colour bar) and its drone marker at t = 0."""
+def _run_traces(runs: list[Run], vmax: float, right: float) -> tuple[list[Any], list[Any]]:
+    """Per run: its path coloured by speed (one scale, one colour bar at ``right``) and its drone marker at t = 0."""
     import plotly.graph_objects as go
     lines, markers = [], []
     for k, r in enumerate(runs):
-        colorbar = dict(title=dict(text="speed (m/s)", side="right"), x=0.745, xanchor="right", y=0.08,
+        colorbar = dict(title=dict(text="speed (m/s)", side="right"), x=right, xanchor="right", y=0.08,
                         yanchor="bottom", len=0.5, thickness=14)
         lines.append(go.Scatter3d(
             x=r.pos[:, 0], y=r.pos[:, 1], z=r.pos[:, 2], mode="lines", name=_lap_text(r), legendgroup=f"run{k}",
@@ -212,13 +232,14 @@ def _run_traces(runs: list[Run], vmax: float) -> tuple[list[Any], list[Any]]:
     return lines, markers
 
 
-def _split_table(runs: list[Run], num_gates: int) -> Any:
+def _split_table(runs: list[Run], track: Track) -> Any:
     """Gate-to-gate split times, one column per run."""
     import plotly.graph_objects as go
-    rows = [f"G{i + 1} → G{(i + 1) % num_gates + 1}" for i in range(num_gates)] + ["lap (sum)"]
+    g = track.num_gates
+    rows = [f"G{i + 1} → G{(i + 1) % g + 1}" for i in range(num_splits(track))] + ["lap (sum)"]
     fmt = lambda v: "-" if not np.isfinite(v) else f"{v:.3f}"
     cols = [[fmt(v) for v in r.splits] + [fmt(float(np.sum(r.splits)))] for r in runs]
-    head = ["split (s)"] + [f"{r.label}<br>({r.lap_note})" for r in runs]
+    head = ["split (s)"] + [f"{r.label.replace(' (', '<br>(').replace(' [', '<br>[')}<br>{r.lap_note}" for r in runs]
     fills = ["#e8e8e8"] + [MARKER_COLORS[k % len(MARKER_COLORS)] for k in range(len(runs))]
     return go.Table(columnwidth=[1.1] + [1.0] * len(runs),
                     header=dict(values=head, fill_color=fills, font=dict(color=["black"] + ["white"] * len(runs)),
@@ -240,13 +261,15 @@ def build_figure(runs: list[Run], track: Track, title: str, num_frames: int = 20
     """The replay figure: gates, speed-coloured paths, split table, and frames moving one marker per run."""
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
-    fig = make_subplots(rows=1, cols=2, column_widths=[0.75, 0.25], horizontal_spacing=0.01,
+    table = min(0.45, 0.1 + 0.08 * len(runs))  # share of the width: a column per run
+    right = 1.0 - table - 0.01
+    fig = make_subplots(rows=1, cols=2, column_widths=[1.0 - table, table], horizontal_spacing=0.01,
                         specs=[[{"type": "scene"}, {"type": "table"}]])
     vmax = max(float(np.max(r.speed)) for r in runs)
-    lines, markers = _run_traces(runs, vmax)
+    lines, markers = _run_traces(runs, vmax, right)
     for trace in _gate_traces(track) + lines + markers:
         fig.add_trace(trace, row=1, col=1)
-    fig.add_trace(_split_table(runs, track.num_gates), row=1, col=2)
+    fig.add_trace(_split_table(runs, track), row=1, col=2)
     first_marker = len(fig.data) - 1 - len(runs)
     idx = list(range(first_marker, first_marker + len(runs)))
     times = frame_times(runs, num_frames)
@@ -262,10 +285,10 @@ def build_figure(runs: list[Run], track: Track, title: str, num_frames: int = 20
     steps = [dict(label=f"{t:.2f}", **animate([str(f)], 0)) for f, t in enumerate(times)]
     fig.update_layout(
         title=dict(text=title, x=0.01), template="plotly_white", margin=dict(l=0, r=0, t=50, b=0),
-        scene=_scene(track, runs), legend=dict(x=0.74, xanchor="right", y=0.98, bgcolor="rgba(255,255,255,0.8)"),
+        scene=_scene(track, runs), legend=dict(x=right, xanchor="right", y=0.98, bgcolor="rgba(255,255,255,0.8)"),
         updatemenus=[dict(type="buttons", direction="left", showactive=False, buttons=[play, pause],
                           x=0.01, y=0.02, xanchor="left", yanchor="bottom")],
-        sliders=[dict(active=0, steps=steps, x=0.16, y=0.02, len=0.57, xanchor="left", yanchor="bottom",
+        sliders=[dict(active=0, steps=steps, x=0.16, y=0.02, len=right - 0.17, xanchor="left", yanchor="bottom",
                       currentvalue=dict(prefix="t = ", suffix=" s", xanchor="left"), ticklen=0, tickcolor="rgba(0,0,0,0)",
                       font=dict(color="rgba(0,0,0,0)"), pad=dict(t=0, b=0))])
     return fig
