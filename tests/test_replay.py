@@ -84,6 +84,34 @@ def test_splits_from_summary_and_from_a_planned_lap(runs):
     assert np.allclose([t for t, _ in passes][:3], [0.5, 2.5, 4.5], atol=1e-6)
 
 
+def test_open_track_splits_end_at_the_last_gate(five_gates, tmp_path):
+    from droneracing.track import make_track, track_to_yaml
+    track = make_track(np.asarray(five_gates.pos), rot=np.asarray(five_gates.rot), size=1.6, closed=False)
+    (tmp_path / "open.yaml").write_text(track_to_yaml(track, "open"))
+    t, pos = lap_path(track)
+    plan = make_dir(tmp_path / "plan", str(tmp_path / "open.yaml"), "min-snap", t, pos, np.ones((len(t), 3)),
+                    lap_time_s=12.0, planned_lap_time_s=12.0, closed=False)
+    (run,), track, _ = load_runs([plan])
+    assert np.allclose(run.splits, [SEGMENT_S] * 4, atol=1e-3)  # G1 -> G2, ..., G4 -> G5: no way back
+    table = build_figure([run], track, "open", num_frames=5).data[-1]
+    assert list(table.cells.values[0]) == ["G1 → G2", "G2 → G3", "G3 → G4", "G4 → G5", "lap (sum)"]
+    assert table.cells.values[1][-1] == "12.000"
+
+
+@pytest.mark.parametrize("rows, field", [(1, "at least two rows"), (3, "column 'pz'")])
+def test_unusable_trajectory_is_named(runs, rows, field):
+    _, plan, _ = runs
+    lines = (plan / "trajectory.csv").read_text().splitlines()[:rows + 1]
+    if rows > 1:
+        cells = lines[2].split(",")
+        cells[3] = "nan"
+        lines[2] = ",".join(cells)
+    (plan / "trajectory.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match=field) as err:
+        load_runs([plan])
+    assert "trajectory.csv" in str(err.value)
+
+
 def test_figure_data(runs):
     track, plan, rl = runs
     loaded, track, _ = load_runs([plan, rl])
