@@ -19,8 +19,9 @@ from droneracing.dynamics import QuadParams, QuadState, SimConfig, hover_state, 
 from droneracing.gates import gate_events
 from droneracing.math import quat_from_yaw
 from droneracing.observation import GATE_FRAME_OBS_SIZE, GATE_OBS_SIZE, QUAD_OBS_SIZE, observe
-from droneracing.rewards import (RewardParams, RewardTerms, approach_reward, body_rate_penalty, crash_reward,
-                                 gate_distances, progress_reward, reward_params, safety_reward, total_reward)
+from droneracing.rewards import (RewardParams, RewardTerms, approach_reward, body_rate_penalty, check_extra_names,
+                                 crash_reward, extra_values, gate_distances, progress_reward, reward_params,
+                                 safety_reward, total_reward)
 from droneracing.track import Track
 
 
@@ -53,6 +54,9 @@ class EnvConfig:
     """Margin (m) around the track's bounding box; leaving it is a crash, and so is z < 0."""
     miss_is_crash: bool = True
     """Crossing the next gate's plane outside its opening (flying past it) is a crash."""
+    extra_terms: tuple[tuple[str, Callable], ...] = ()
+    """A user's reward terms, (name, fn) with fn(params, state, new_state, action) -> () pure and for
+    one drone; each enters the reward times params.reward.extra[name] (droneracing.rewards)."""
 
     @property
     def obs_size(self) -> int:
@@ -214,6 +218,7 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
     """Build the environment's functions for a static config."""
     sim_step = make_step(cfg.sim)
     dt = cfg.sim.ctrl_dt
+    check_extra_names(tuple(name for name, _ in cfg.extra_terms))
     if cfg.init == "distributed":
         init_quad = lambda key, params: _distributed_quad(cfg, key, params)
     elif cfg.init == "start":
@@ -264,6 +269,7 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
             gates_passed=state.gates_passed + passed, laps=state.laps + lap_done,
             lap_start=jnp.where(passed & (gate == 0), t_cross, state.lap_start), last_lap_time=lap_time,
             time=(state.steps + 1) * dt, steps=state.steps + 1, from_trajectory=state.from_trajectory)
+        terms = terms.replace(extra=extra_values(cfg.extra_terms, params, state, new, action))
         return new, terms, (passed, lap_done, crashed, finished, event)
 
     def step(key: Array, params: EnvParams, state: EnvState, action: Array):

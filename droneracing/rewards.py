@@ -1,10 +1,20 @@
-"""Reward terms of the paper (section III-B); each term is unweighted, weights live in params."""
+"""Reward terms of the paper (section III-B); each term is unweighted, weights live in params.
+
+A user's own term is one function and one weight: ``fn(params, state, new_state, action) -> ()``
+(pure, for one drone, in :class:`droneracing.env.EnvConfig.extra_terms`) and its weight in
+``RewardParams.extra`` under the same name; it enters the reward as weight * fn(...).
+"""
 
 from __future__ import annotations
+
+from typing import Callable
 
 import jax.numpy as jnp
 from flax import struct
 from jax import Array
+
+BUILTIN_TERMS = ("progress", "approach", "safety", "body_rate", "crash", "crash_penalty", "crash_speed", "gate_bonus")
+"""Names of the built-in weighted terms (logged as reward/<name>); extra terms may not reuse them."""
 
 
 @struct.dataclass
@@ -21,15 +31,54 @@ class RewardParams:
     crash_speed: Array  # () s, times the speed at a crash: paid on every crash (not in the paper)
     gate_bonus: Array  # () constant earned on every gate passed (not in the paper)
     d_max: Array  # () m, distance to the gate plane below which the safety reward acts
+    extra: dict[str, Array] = struct.field(default_factory=dict)  # name -> () weight of a user's term
 
 
 def reward_params(progress=1.0, safety=0.0, body_rate=0.0, crash=1.0, d_max=2.5, approach=0.0, crash_penalty=0.0,
-                  gate_bonus=0.0, crash_speed=0.0) -> RewardParams:
-    """RewardParams from plain numbers (the defaults are the paper's reward without its optional terms)."""
+                  gate_bonus=0.0, crash_speed=0.0, extra: dict[str, float] | None = None) -> RewardParams:
+    """RewardParams from plain numbers (the defaults are the paper's reward without its optional terms);
+    ``extra``: the weights of user terms by name."""
     f = lambda v: jnp.asarray(v, jnp.float32)
     return RewardParams(progress=f(progress), approach=f(approach), safety=f(safety), body_rate=f(body_rate),
                         crash=f(crash), crash_penalty=f(crash_penalty), crash_speed=f(crash_speed),
-                        gate_bonus=f(gate_bonus), d_max=f(d_max))
+                        gate_bonus=f(gate_bonus), d_max=f(d_max), extra={k: f(v) for k, v in (extra or {}).items()})
+
+
+ExtraTerm = Callable[..., Array]
+"""fn(params: EnvParams, state: EnvState, new_state: EnvState, action: (4,) Array) -> () Array."""
+
+
+def check_extra_names(names: tuple[str, ...]) -> None:
+    """ValueError unless the user terms' names are distinct and none is a built-in term's (or 'total')."""
+    clash = sorted(set(names) & set(BUILTIN_TERMS + ("total",)))
+    if clash:
+        raise ValueError(f"extra reward term name(s) {', '.join(clash)} are taken by built-in terms")
+    if len(set(names)) != len(names):
+        raise ValueError(f"extra reward term names must be distinct, got {list(names)}")
+
+
+def extra_values(extra_terms: tuple[tuple[str, ExtraTerm], ...], *args) -> dict[str, Array]:
+    """{name: fn(*args)} for the user's terms, as float32 scalars (another shape is a ValueError)."""
+    out = {}
+    for name, fn in extra_terms:
+        value = jnp.asarray(fn(*args), jnp.float32)
+        if value.shape != ():
+            raise ValueError(f"extra reward term {name!r} must return a scalar (one drone), got shape {value.shape}")
+        out[name] = value
+    return out
+
+
+def split_extra_terms(extra_terms: dict[str, tuple[ExtraTerm, float]] | None
+                      ) -> tuple[tuple[tuple[str, ExtraTerm], ...], dict[str, Array]]:
+    """{name: (fn, weight)} -> (((name, fn), ...) for EnvConfig.extra_terms, {name: weight} for
+    RewardParams.extra); a name that is a built-in term's (or 'total') is a ValueError."""
+    items = dict(extra_terms or {})
+    check_extra_names(tuple(items))
+    for name, entry in items.items():
+        if not (isinstance(entry, tuple) and len(entry) == 2 and callable(entry[0])):
+            raise ValueError(f"extra reward term {name!r}: expected (fn, weight), got {entry!r}")
+    return (tuple((k, fn) for k, (fn, _) in items.items()),
+            {k: jnp.asarray(w, jnp.float32) for k, (_, w) in items.items()})
 
 
 @struct.dataclass
@@ -44,6 +93,7 @@ class RewardTerms:
     collision: Array  # -1 on a crash, else 0
     impact: Array  # -|v| (m/s) on a crash, else 0
     gate: Array  # 1 when the target gate was passed, else 0
+    extra: dict[str, Array] = struct.field(default_factory=dict)  # name -> () value of a user's term
 
 
 def path_progress(p: Array, g1: Array, g2: Array) -> Array:
@@ -102,15 +152,20 @@ def crash_reward(p: Array, centre: Array, gate_size: Array) -> Array:
 
 
 def weighted_terms(w: RewardParams, terms: RewardTerms) -> dict[str, Array]:
-    """Each term times its weight (and sign), keyed by the weight's name; they sum to the reward."""
+    """Each term times its weight (and sign), keyed by the weight's name, the user's terms last;
+    they sum to the reward. A user term without a weight (or a weight without a term) is a ValueError."""
+    if set(w.extra) != set(terms.extra):
+        raise ValueError(f"extra reward terms {sorted(terms.extra)} do not match their weights in "
+                         f"RewardParams.extra {sorted(w.extra)}")
     return {"progress": w.progress * terms.progress, "approach": w.approach * terms.approach,
             "safety": w.safety * terms.safety, "body_rate": -w.body_rate * terms.body_rate,
             "crash": w.crash * terms.crash, "crash_penalty": w.crash_penalty * terms.collision,
             "crash_speed": w.crash_speed * terms.impact,
-            "gate_bonus": w.gate_bonus * terms.gate}
+            "gate_bonus": w.gate_bonus * terms.gate,
+            **{name: w.extra[name] * value for name, value in terms.extra.items()}}
 
 
 def total_reward(w: RewardParams, terms: RewardTerms) -> Array:
     """r = w_p r_p + w_a r_a + a r_s - b |omega|^2 + w_c r_T + c (-1 on a crash) + c_v (-|v| on a crash)
-    + g (1 on a pass)."""
+    + g (1 on a pass) + the sum of w_k r_k over the user's terms."""
     return sum(weighted_terms(w, terms).values())

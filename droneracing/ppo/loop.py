@@ -56,8 +56,10 @@ def _progress(total: float, unit: str, quiet: bool):
 
 
 def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float | None = None,
-                 steps: int | None = None, resume: bool = False, quiet: bool = False) -> dict:
-    """Train until the wall-clock or step budget is spent (or Ctrl-C); returns the best evaluation."""
+                 steps: int | None = None, resume: bool = False, quiet: bool = False,
+                 extra_terms: dict | None = None) -> dict:
+    """Train until the wall-clock or step budget is spent (or Ctrl-C); returns the best evaluation.
+    ``extra_terms``: the user's reward terms, {name: (fn, weight)}, passed to make_train."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cfg = resolve_devices(cfg)
@@ -66,13 +68,13 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     if cfg.init_trajectory:
         track, quad = track_and_quad(cfg)
         path, prepare_s = starts.prepare(cfg.init_trajectory, out, track, quad, reuse=resuming)
-        trainer = make_train(cfg, track, quad, starts.trajectory_starts(path, track, quad))
+        trainer = make_train(cfg, track, quad, starts.trajectory_starts(path, track, quad), extra_terms=extra_terms)
         extra = {"init_trajectory_file": path.name, "init_trajectory_states": int(trainer.env_params.demo.count)}
         if not quiet:
             made = f", made in {prepare_s:.1f} s" if prepare_s else ""
             print(f"starts from {extra['init_trajectory_states']} states of {path}{made}")
     else:
-        trainer = make_train(cfg)
+        trainer = make_train(cfg, extra_terms=extra_terms)
     meta_path = out / "checkpoint.json"
     ts: TrainState = jax.jit(trainer.init)(jax.random.PRNGKey(seed))
     # Planning the starting trajectory is part of the run's wall-clock time.

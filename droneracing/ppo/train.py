@@ -30,7 +30,7 @@ from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.networks import (ActorCritic, RunningStats, gaussian_log_prob, init_stats, noise_basis, normalize,
                                      sample_action, update_stats)
 from droneracing.ppo.ppo import Batch, Transition, gae, update_epochs
-from droneracing.rewards import reward_params, weighted_terms
+from droneracing.rewards import ExtraTerm, reward_params, split_extra_terms, weighted_terms
 from droneracing.track import Track, get_track
 
 AXIS = "envs"
@@ -202,19 +202,22 @@ def track_and_quad(cfg: PPOConfig) -> tuple[Track, QuadParams]:
 
 
 def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | None = None,
-               starts: tuple | None = None) -> Trainer:
+               starts: tuple | None = None, extra_terms: dict[str, tuple[ExtraTerm, float]] | None = None) -> Trainer:
     """Build the trainer for a config (the track by name from cfg unless given); ``starts``: the
-    states of cfg.init_trajectory (:func:`droneracing.starts.trajectory_starts`), if any."""
+    states of cfg.init_trajectory (:func:`droneracing.starts.trajectory_starts`), if any;
+    ``extra_terms``: the user's reward terms, {name: (fn, weight)} (:mod:`droneracing.rewards`)."""
     if track is None:
         track, default_quad = track_and_quad(cfg)
         quad = quad or default_quad
     quad = quad or paper_quad()
-    env = make_env(env_config(cfg))
+    term_fns, term_weights = split_extra_terms(extra_terms)
+    env = make_env(dataclasses.replace(env_config(cfg), extra_terms=term_fns))
     hover = thrust_to_action(quad, quad.mass * quad.gravity / 4.0)
     shift = noise_shift(quad)
     model = ActorCritic(hidden=tuple(cfg.hidden), init_log_std=cfg.init_log_std + shift,
                          min_log_std=cfg.min_log_std + shift, action_bias=float(hover))
     env_params0 = build_env_params(cfg, track, quad, starts)
+    env_params0 = env_params0.replace(reward=env_params0.reward.replace(extra=term_weights))
     steps_per_update = cfg.num_epochs * cfg.num_minibatches
     lr = (optax.linear_schedule(cfg.lr, 0.1 * cfg.lr, cfg.num_updates * steps_per_update) if cfg.anneal_lr
           else cfg.lr)
