@@ -232,13 +232,16 @@ def _run_traces(runs: list[Run], vmax: float, right: float) -> tuple[list[Any], 
     return lines, markers
 
 
+def _seconds(v: float) -> str:
+    return "-" if not np.isfinite(v) else f"{v:.3f}"
+
+
 def _split_table(runs: list[Run], track: Track) -> Any:
     """Gate-to-gate split times, one column per run."""
     import plotly.graph_objects as go
     g = track.num_gates
     rows = [f"G{i + 1} → G{(i + 1) % g + 1}" for i in range(num_splits(track))] + ["lap (sum)"]
-    fmt = lambda v: "-" if not np.isfinite(v) else f"{v:.3f}"
-    cols = [[fmt(v) for v in r.splits] + [fmt(float(np.sum(r.splits)))] for r in runs]
+    cols = [[_seconds(v) for v in r.splits] + [_seconds(float(np.sum(r.splits)))] for r in runs]
     head = ["split (s)"] + [f"{r.label.replace(' (', '<br>(').replace(' [', '<br>[')}<br>{r.lap_note}" for r in runs]
     fills = ["#e8e8e8"] + [MARKER_COLORS[k % len(MARKER_COLORS)] for k in range(len(runs))]
     return go.Table(columnwidth=[1.1] + [1.0] * len(runs),
@@ -252,7 +255,8 @@ def _scene(track: Track, runs: list[Run]) -> dict:
     pts = np.concatenate([np.asarray(track.pos)] + [r.pos for r in runs])
     lo, hi = pts.min(axis=0) - 1.0, pts.max(axis=0) + 1.0
     lo[2], hi[2] = min(0.0, lo[2]), hi[2] + 0.5 * float(np.max(track.size))  # room for the gate labels
-    axis = lambda i, name: dict(title=name, range=[lo[i], hi[i]], backgroundcolor="#f4f4f4", gridcolor="#d0d0d0")
+    def axis(i, name):
+        return dict(title=name, range=[lo[i], hi[i]], backgroundcolor="#f4f4f4", gridcolor="#d0d0d0")
     return dict(xaxis=axis(0, "x (m)"), yaxis=axis(1, "y (m)"), zaxis=axis(2, "z (m)"), aspectmode="data",
                 camera=dict(eye=dict(x=0.5, y=-1.75, z=1.2), center=dict(x=0, y=0, z=-0.1), up=dict(x=0, y=0, z=1)))
 
@@ -278,8 +282,9 @@ def build_figure(runs: list[Run], track: Track, title: str, num_frames: int = 20
                                                                         z=p[f:f + 1, 2]) for p in paths])
                   for f in range(len(times))]
     step_ms = max(20, int(round(1000 * (times[1] - times[0]))))  # real time where the browser keeps up
-    animate = lambda frames, ms: dict(method="animate", args=[frames, dict(
-        mode="immediate", fromcurrent=True, frame=dict(duration=ms, redraw=True), transition=dict(duration=0))])
+    def animate(frames, ms):
+        return dict(method="animate", args=[frames, dict(
+            mode="immediate", fromcurrent=True, frame=dict(duration=ms, redraw=True), transition=dict(duration=0))])
     play = dict(label="▶ play", **animate(None, step_ms))
     pause = dict(label="❚❚ pause", **animate([None], 0))
     steps = [dict(label=f"{t:.2f}", **animate([str(f)], 0)) for f, t in enumerate(times)]

@@ -1,7 +1,6 @@
 """The replay page: figure data from run directories, clear errors, and the page drawn in headless Chromium."""
 
 import io
-import json
 import shutil
 import tempfile
 import time
@@ -12,8 +11,7 @@ import pytest
 
 from droneracing.cli import main
 from droneracing.io import write_json, write_trajectory_csv
-from droneracing.replay import (build_figure, gate_corners, gate_passages, load_runs, marker_positions,
-                                write_replay)
+from droneracing.replay import build_figure, gate_corners, gate_passages, load_runs, marker_positions, write_replay
 from droneracing.track import get_track
 
 SEGMENT_S = 3.0  # synthetic laps: each gate's entry point is 3 s after the previous one's
@@ -196,7 +194,8 @@ def test_page_draws_and_animates_in_chromium(runs, tmp_path):
                 "--window-size=1200,700"]:
         options.add_argument(arg)
     driver = webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=options)
-    shot = lambda: np.asarray(Image.open(io.BytesIO(driver.get_screenshot_as_png())).convert("RGB"))
+    def shot():
+        return np.asarray(Image.open(io.BytesIO(driver.get_screenshot_as_png())).convert("RGB"))
     marker = "var g = document.getElementById('replay'); var d = g._fullData[g._fullData.length - 3];" \
              "return [d.x[0], d.y[0], d.z[0]];"  # the plan's marker (traces: ..., markers, table)
     restyle = "var done = arguments[arguments.length - 1]; var g = document.getElementById('replay');" \
@@ -229,7 +228,8 @@ def test_page_draws_and_animates_in_chromium(runs, tmp_path):
         time.sleep(0.5)
         moved = driver.execute_script(marker)
         assert np.linalg.norm(np.subtract(moved, start)) > 1.0, "the slider did not move the marker"
-        red = lambda img: np.all(np.abs(img.astype(int) - (214, 39, 40)) <= 30, axis=-1)
+        def red(img):
+            return np.all(np.abs(img.astype(int) - (214, 39, 40)) <= 30, axis=-1)
         assert np.sum(red(frame0) ^ red(shot())) > 30, "the drawn marker did not move"
 
         buttons = driver.find_elements(By.CSS_SELECTOR, ".updatemenu-button")
