@@ -1,6 +1,7 @@
 """The replay page: figure data from run directories, clear errors, and the page drawn in headless Chromium."""
 
 import io
+import re
 import shutil
 import tempfile
 import time
@@ -155,7 +156,7 @@ def test_cli_writes_one_self_contained_page(runs, tmp_path):
     assert main(["replay", str(plan), str(rl), "--out", str(out), "--title", "Test race"]) == 0
     html = out.read_text()
     assert "Test race" in html and "Plotly.newPlot" in html
-    assert '<script src="http' not in html and "cdn" not in html.split("/*! For license information")[0][-2000:]
+    assert re.search(r"<script[^>]*\bsrc=", html) is None  # nothing loaded from elsewhere: plotly.js is inline
     assert 3e6 < len(html) < 8e6  # plotly.js inlined (a few MB), the runs themselves small
     assert "time-optimal" in html and "ppo" in html
 
