@@ -184,13 +184,12 @@ def compiled(track: str, init: str, max_episode_steps: int | None, reward: tuple
 
 def info_of(s: Summary, crashed: Any = False, finished: Any = False) -> dict[str, Any]:
     """The info dict of one drone (Python numbers) or of N drones (arrays), from host values."""
-    if np.ndim(s.gates_passed) == 0:
-        conv = lambda v, t: t(v)
-    else:
-        conv = lambda v, t: np.broadcast_to(np.asarray(v, dtype=t), np.shape(s.gates_passed)).copy()
-    return {"gates_passed": conv(s.gates_passed, int), "laps": conv(s.laps, int),
-            "lap_time": conv(s.lap_time, float), "time": conv(s.time, float),
-            "crashed": conv(crashed, bool), "finished": conv(finished, bool)}
+    values = {"gates_passed": (s.gates_passed, int), "laps": (s.laps, int), "lap_time": (s.lap_time, float),
+              "time": (s.time, float), "crashed": (crashed, bool), "finished": (finished, bool)}
+    shape = np.shape(s.gates_passed)
+    if shape == ():
+        return {k: kind(v) for k, (v, kind) in values.items()}
+    return {k: np.broadcast_to(np.asarray(v, dtype=kind), shape).copy() for k, (v, kind) in values.items()}
 
 
 def _items(reward: dict[str, float] | None) -> tuple:

@@ -24,6 +24,7 @@ def hover_action(env) -> np.ndarray:
     return np.full(4, float(thrust_to_action(quad, quad.mass * quad.gravity / 4.0)), np.float32)
 
 
+@pytest.mark.filterwarnings("ignore:.*Box observation space m")  # unbounded on purpose: speeds, rates
 def test_check_env_passes():
     env = gymnasium.make("DroneRacing-v0", track="split_s")
     check_env(env.unwrapped)  # also renders an rgb_array frame through env.spec.make(render_mode=...)
@@ -178,13 +179,18 @@ def test_vector_step_equals_single_envs():
     assert ends["terminated"] > 0 and ends["truncated"] > 0  # both kinds of end were compared
 
 
-def test_sb3_example_trains_and_predicts():
+@pytest.mark.slow
+def test_sb3_example_trains_and_predicts(capsys):
     pytest.importorskip("stable_baselines3")
     path = Path(__file__).resolve().parent.parent / "examples" / "sb3_ppo.py"
     spec = importlib.util.spec_from_file_location("sb3_ppo", path)
     example = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(example)
-    model = example.main(["--timesteps", "2048", "--n-steps", "512"])
+    for bad, named in ((["--timesteps", "0"], "--timesteps"), (["--track", "nowhere"], "nowhere")):
+        with pytest.raises(SystemExit) as stop:
+            example.main(bad)
+        assert stop.value.code == 2 and named in capsys.readouterr().err
+    model = example.main(["--timesteps", "2048", "--n-steps", "512", "--init", "start"])
     assert model.num_timesteps >= 2048
     env = gymnasium.make("DroneRacing-v0")
     obs, _ = env.reset(seed=0)
