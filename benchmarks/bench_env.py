@@ -14,7 +14,7 @@ import jax
 
 from droneracing.dynamics import paper_quad
 from droneracing.env import EnvConfig, make_env, make_params
-from droneracing.io import versions, write_json
+from droneracing.io import provenance, write_json
 from droneracing.track import get_track
 
 
@@ -66,7 +66,7 @@ def main() -> None:
         rows.append(row)
         print(f"{n:>6} {row['steps_per_s']:>12,.0f}")
     write_json(args.out, {"benchmark": "env_throughput", "track": args.track, "rows": rows,
-                          "versions": versions(), "cpu_count": __import__("os").cpu_count()})
+                          **provenance(config=vars(args)), "cpu_count": __import__("os").cpu_count()})
     print(f"wrote {args.out}")
 
 

@@ -19,10 +19,10 @@ import numpy as np
 
 from droneracing.dynamics import paper_quad
 from droneracing.generate import random_circuit
-from droneracing.io import versions, write_json
+from droneracing.io import provenance, write_json
 from droneracing.planning.minsnap import plan_min_snap
-from droneracing.plotting import save_figure
 from droneracing.planning.timeopt import plan_time_optimal
+from droneracing.plotting import save_figure
 from droneracing.track import track_length
 
 RESULTS = Path(__file__).parent / "results"
@@ -64,7 +64,10 @@ def plot(rows: list[dict], path: Path) -> None:
     ax.fill_between(pg, [PAPER_CPC_H[k][0] for k in pg], [PAPER_CPC_H[k][1] for k in pg], alpha=0.3, color="r")
     ax.semilogy(pg, [np.mean(PAPER_CPC_H[k]) for k in pg], "r^--", label="CPC (paper)")
     ax.axhline(2.4, color="gray", ls=":", label="RL training (paper, up to 2.4 h)")
-    ax.set_xlabel("number of gates"); ax.set_ylabel("computation time (h)"); ax.legend(); ax.grid(alpha=0.3)
+    ax.set_xlabel("number of gates")
+    ax.set_ylabel("computation time (h)")
+    ax.legend()
+    ax.grid(alpha=0.3)
     save_figure(fig, path)
 
 
@@ -77,7 +80,7 @@ def main() -> None:
     args = ap.parse_args()
     t0 = time.perf_counter()
     rows = run(args.gates, args.seed, args.twr)
-    out = {"rows": rows, "seed": args.seed, "twr": args.twr, "cpus": os.cpu_count(), "versions": versions(),
+    out = {"rows": rows, "seed": args.seed, "twr": args.twr, "cpus": os.cpu_count(), **provenance(args.seed, vars(args)),
            "wall_s": time.perf_counter() - t0}
     write_json(RESULTS / "planner_scaling.json", out)
     plot(rows, RESULTS / "planner_scaling.png")

@@ -17,7 +17,7 @@ from pathlib import Path
 from droneracing.dynamics import paper_quad
 from droneracing.env import EnvConfig
 from droneracing.evaluate import summarize
-from droneracing.io import versions, write_json
+from droneracing.io import provenance, write_json
 from droneracing.planning.commands import PAPER_TABLE
 from droneracing.planning.minsnap import plan_min_snap
 from droneracing.planning.timeopt import TimeOptConfig, plan_time_optimal
@@ -85,7 +85,7 @@ def main() -> None:
         rows.append(bench_track(name, args.margin))
         print({k: v for k, v in rows[-1].items() if not k.endswith("laps_s")}, flush=True)
     write_json(RESULTS / "planners_builtin.json", {"rows": rows, "laps": LAPS, "env": {"bounds_margin": ENV.bounds_margin},
-                                                   "cpus": os.cpu_count(), "versions": versions()})
+                                                   "cpus": os.cpu_count(), **provenance(config=vars(args))})
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ from pathlib import Path
 import jax
 
 from droneracing.devices import split_cpu
-from droneracing.io import versions, write_json
+from droneracing.io import provenance, write_json
 from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.train import make_chunk, make_train, place, resolve_devices
 
@@ -60,7 +60,7 @@ def main() -> None:
         print(f"devices={row['num_devices']} num_envs={row['num_envs']:5d} hidden={row['hidden']} "
               f"epochs={row['num_epochs']}: {row['steps_per_s']:,.0f} env steps/s (incl. PPO updates)")
     write_json(args.out, {"default": rows[0], "runs": rows, "target_steps_per_s": 100_000,
-                          "cpu_count": __import__("os").cpu_count(), "versions": versions()})
+                          "cpu_count": __import__("os").cpu_count(), **provenance(config=vars(args))})
     print(f"wrote {args.out}")
 
 

@@ -14,7 +14,8 @@ import os
 from pathlib import Path
 
 from droneracing.devices import split_cpu
-from droneracing.io import versions, write_json
+from droneracing.io import provenance, write_json
+from droneracing.ppo.checkpoint import load_meta
 from droneracing.ppo.config import track_config
 from droneracing.ppo.evaluation import evaluate_run
 from droneracing.ppo.loop import run_training
@@ -40,7 +41,8 @@ def training_tail(run_dir: Path, rows: int = 5) -> dict:
     """Training gate rate, crash ratio and throughput over the last few logged chunks of a run."""
     from droneracing.ppo.report import read_csv
     m = read_csv(run_dir / "metrics.csv")
-    tail = lambda k: float(m[k][-rows:].mean()) if k in m and len(m[k]) else None
+    def tail(k):
+        return float(m[k][-rows:].mean()) if k in m and len(m[k]) else None
     return {"train_gates_per_s": tail("episode/gates_per_s"), "train_crash_ratio": tail("episode/crash_ratio"),
             "train_steps_per_s": tail("steps_per_s"), "train_wall_s": float(m["wall_s"][-1]) if m else None}
 
@@ -59,7 +61,7 @@ def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, over
         saved = json.loads((out / "config.json").read_text())
         if saved["ppo"] != json.loads(json.dumps(dataclasses.asdict(cfg))) or saved["seed"] != seed:
             raise SystemExit(f"{out / 'config.json'}: the run to resume has another config or seed")
-        meta = json.loads((out / "checkpoint.json").read_text())
+        meta = load_meta(out)
         done_min = meta["wall_s"] / 60.0
     if minutes > done_min:
         meta = run_training(cfg, out, seed=seed, minutes=minutes - done_min, resume=resume)
@@ -76,7 +78,7 @@ def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, over
               "run_dir": str(out), "resumed_at_min": done_min if resume else None, **training_tail(out),
               "config": dataclasses.asdict(cfg), "seed": seed,
               "cpu_cores_used": len(os.sched_getaffinity(0)), "cpu_count": os.cpu_count(),
-              "versions": versions()}
+              **provenance(seed)}
     print(result)
     return result
 

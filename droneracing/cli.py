@@ -6,7 +6,7 @@ import argparse
 import importlib
 import sys
 
-from droneracing.track import TrackError
+from droneracing.validation import one_line
 
 
 def _tracks(args: argparse.Namespace) -> None:
@@ -47,9 +47,21 @@ _GROUPS = [
 ]
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line (the option, the value, what is wrong) and exit status 2;
+    sub-command parsers are of the same class."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)  # with ~50 options, a prefix is more likely a typo than a choice
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser."""
-    parser = argparse.ArgumentParser(prog="droneracing", description=__doc__)
+    parser = Parser(prog="droneracing", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_track_parsers(sub)
     for module, names in _GROUPS:
@@ -66,8 +78,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         code = args.func(args)
-    except (TrackError, ValueError, FileNotFoundError) as err:
-        print(f"droneracing {args.command}: error: {err}", file=sys.stderr)
+    except (ValueError, OSError) as err:  # InputError, TrackError; unreadable or unwritable files
+        print(f"droneracing {args.command}: error: {one_line(err)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"droneracing {args.command}: interrupted", file=sys.stderr)

@@ -148,6 +148,14 @@ def demo_pool(quad: QuadState, next_gate: Array, prob: float) -> StatePool:
                      prob=jnp.float32(prob))
 
 
+def start_shares(pool: StatePool, demo: StatePool) -> tuple[Array, Array]:
+    """(share of resets from ``demo``, share from ``pool``): demo.prob of them from the trajectory
+    states, pool.prob of the rest from the pool; a source without valid states has share 0."""
+    p_demo = jnp.where(demo.count > 0, demo.prob, 0.0)
+    p_pool = jnp.where(pool.count > 0, (1.0 - p_demo) * pool.prob, 0.0)
+    return p_demo, p_pool
+
+
 def action_to_thrust(quad: QuadParams, action: Array) -> Array:
     """Map actions in [-1, 1] to rotor thrusts in [thrust_min, thrust_max] (N)."""
     a = jnp.clip(action, -1.0, 1.0)
@@ -199,9 +207,10 @@ def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams) -> tuple[Qu
     hover = hover_state(params.quad, pos, quat_from_yaw(yaw))
     pick = jax.random.randint(k_pick, (), 0, jnp.maximum(pool.count, 1))
     pick_demo = jax.random.randint(jax.random.fold_in(k_pick, 1), (), 0, jnp.maximum(demo.count, 1))
+    p_demo, p_pool = start_shares(pool, demo)
     u = jax.random.uniform(k_use)
-    use_demo = (u < demo.prob) & (demo.count > 0)
-    use_pool = ~use_demo & (u < demo.prob + (1.0 - demo.prob) * pool.prob) & (pool.count > 0)
+    use_demo = u < p_demo
+    use_pool = ~use_demo & (u < p_demo + p_pool)
     pooled = jax.tree.map(lambda x: x[pick], pool.quad)
     shown = jax.tree.map(lambda x: x[pick_demo], demo.quad)
     quad = jax.tree.map(lambda a, b, c: jnp.where(use_demo, a, jnp.where(use_pool, b, c)), shown, pooled, hover)

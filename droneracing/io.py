@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import json
 import os
 import platform
+import subprocess
 import tempfile
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -13,14 +17,17 @@ import numpy as np
 
 TRAJECTORY_COLUMNS = ["t", "px", "py", "pz", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz",
                       "f1", "f2", "f3", "f4"]
+TMP_SUFFIX = ".tmp"
+"""Suffix of the temporary files behind atomic writes."""
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write to a temporary file beside ``path`` and rename it over, so no reader sees half a file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TMP_SUFFIX)
     try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the mode open() would
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -31,22 +38,63 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
         raise
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def remove_stale_temporaries(directory: str | Path) -> list[Path]:
+    """Delete the temporary files a killed writer left in ``directory``; returns them."""
+    stale = sorted(Path(directory).glob(f".*{TMP_SUFFIX}"))
+    for path in stale:
+        path.unlink(missing_ok=True)
+    return stale
+
+
 def atomic_write_text(path: str | Path, text: str) -> None:
     """Text version of :func:`atomic_write_bytes`."""
     atomic_write_bytes(path, text.encode())
 
 
 def versions() -> dict[str, str]:
-    """Versions of the packages behind a result."""
-    import casadi
-    import flax
-    import jax
-    import optax
-
+    """Versions of the packages behind a result (read from the installed metadata: nothing is imported)."""
     from droneracing import __version__
-    return {"droneracing": __version__, "python": platform.python_version(), "jax": jax.__version__,
-            "flax": flax.__version__, "optax": optax.__version__, "numpy": np.__version__,
-            "casadi": casadi.__version__, "device": str(jax.devices()[0].platform)}
+    out = {"droneracing": __version__, "python": platform.python_version()}
+    for name in ("jax", "jaxlib", "flax", "optax", "numpy", "scipy", "casadi"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+@functools.lru_cache(maxsize=None)
+def git_state() -> dict[str, Any]:
+    """{"commit", "dirty"} of the git checkout the package runs from (None for both when it is not
+    one, as for an installed wheel); "dirty": tracked files differ from the commit."""
+    root = Path(__file__).resolve().parent.parent
+    def git(*args: str) -> str | None:
+        try:
+            done = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return done.stdout.strip() if done.returncode == 0 else None
+    commit = git("rev-parse", "HEAD") if (root / ".git").exists() else None
+    status = git("status", "--porcelain", "--untracked-files=no") if commit else None
+    return {"commit": commit, "dirty": None if status is None else bool(status)}
+
+
+def provenance(seed: int | None = None, config: Any = None) -> dict[str, Any]:
+    """What a result came from: package versions, git commit (and whether the tree was dirty), JAX
+    backend and device count, the seed and the resolved config (a dataclass or a mapping; left out
+    when None)."""
+    import jax
+    if dataclasses.is_dataclass(config):
+        config = dataclasses.asdict(config)
+    out = {"versions": versions(), "git": git_state(), "backend": jax.default_backend(),
+           "device_count": jax.local_device_count(), "seed": seed}
+    return out if config is None else {**out, "config": config}
 
 
 def _jsonable(x: Any) -> Any:
@@ -92,8 +140,11 @@ def read_summary(path: str | Path) -> dict:
     """A summary.json, or a clear error naming the file."""
     path = Path(path)
     try:
-        return json.loads(path.read_text())
+        data = json.loads(path.read_text())
     except FileNotFoundError:
         raise ValueError(f"{path}: no summary.json here (is it a run or plan directory?)") from None
-    except json.JSONDecodeError as err:
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise ValueError(f"{path}: not valid JSON: {err}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: must hold a JSON object (a summary), got {type(data).__name__}")
+    return data

@@ -16,11 +16,15 @@ import yaml
 from flax import struct
 from jax import Array
 
+from droneracing.validation import InputError, short
+
 TRACK_DIR = Path(__file__).parent / "track_data"
 DEFAULT_GATE_SIZE = 1.6  # m, square inner opening (see track_data/*.yaml)
+MAX_COORD = 1e5  # m, largest gate or start coordinate accepted (float32 still resolves 1 cm there)
+MAX_GATE_SIZE = 100.0  # m, largest gate side accepted
 
 
-class TrackError(ValueError):
+class TrackError(InputError):
     """A track file or track definition is invalid; the message names file, gate and field."""
 
 
@@ -73,12 +77,14 @@ def make_track(pos, yaw=None, *, rot=None, size=DEFAULT_GATE_SIZE, start_pos=Non
     rot = np.asarray(rot, float)
     size = np.broadcast_to(np.asarray(size, float), (g,)).copy()
     for i in range(g):
-        if not np.all(np.isfinite(pos[i])):
-            raise TrackError(f"{source}: gate {i + 1} field 'position' is not finite: {pos[i].tolist()}")
+        if not np.all(np.abs(pos[i]) <= MAX_COORD):
+            raise TrackError(f"{source}: gate {i + 1} field 'position' must be finite and within "
+                             f"{MAX_COORD:g} m of the origin, got {short(pos[i].tolist())}")
         if not np.all(np.isfinite(rot[i])):
             raise TrackError(f"{source}: gate {i + 1} orientation is not finite")
-        if not (np.isfinite(size[i]) and size[i] > 0):
-            raise TrackError(f"{source}: gate {i + 1} field 'size' must be a positive number, got {size[i]}")
+        if not 0 < size[i] <= MAX_GATE_SIZE:
+            raise TrackError(f"{source}: gate {i + 1} field 'size' must be a number in (0, {MAX_GATE_SIZE:g}] m, "
+                             f"got {size[i]}")
     for i in range(g):
         for j in range(i + 1, g):
             d = float(np.linalg.norm(pos[i] - pos[j]))
@@ -89,8 +95,9 @@ def make_track(pos, yaw=None, *, rot=None, size=DEFAULT_GATE_SIZE, start_pos=Non
     if start_pos is None:
         start_pos = pos[-1] if closed else pos[0] - 2.0 * rot[0][:, 0]
     start_pos = np.asarray(start_pos, float)
-    if start_pos.shape != (3,) or not np.all(np.isfinite(start_pos)):
-        raise TrackError(f"{source}: field 'start.position' must be three finite numbers, got {start_pos.tolist()}")
+    if start_pos.shape != (3,) or not np.all(np.abs(start_pos) <= MAX_COORD):
+        raise TrackError(f"{source}: field 'start.position' must be three numbers within {MAX_COORD:g} m of the "
+                         f"origin, got {short(start_pos.tolist())}")
     if start_yaw is None:
         d = pos[0] - start_pos
         start_yaw = math.atan2(d[1], d[0]) if np.linalg.norm(d[:2]) > 1e-6 else 0.0
@@ -101,23 +108,35 @@ def make_track(pos, yaw=None, *, rot=None, size=DEFAULT_GATE_SIZE, start_pos=Non
 
 def _vector(value: Any, n: int, where: str) -> list[float]:
     if not isinstance(value, (list, tuple)) or len(value) != n:
-        raise TrackError(f"{where} must be a list of {n} numbers, got {value!r}")
+        raise TrackError(f"{where} must be a list of {n} numbers, got {short(value)}")
     try:
+        if any(isinstance(v, bool) for v in value):
+            raise TypeError
         out = [float(v) for v in value]
-    except (TypeError, ValueError):
-        raise TrackError(f"{where} must be a list of {n} numbers, got {value!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise TrackError(f"{where} must be a list of {n} numbers, got {short(value)}") from None
     if not all(math.isfinite(v) for v in out):
-        raise TrackError(f"{where} is not finite: {value!r}")
+        raise TrackError(f"{where} is not finite: {short(value)}")
     return out
 
 
+def _quaternion(value: Any, where: str) -> list[float]:
+    q = _vector(value, 4, where)
+    scale = max(abs(v) for v in q)
+    if not scale > 1e-9:
+        raise TrackError(f"{where} must be a non-zero quaternion [w, x, y, z], got {short(value)}")
+    return [v / scale for v in q]  # so that the norm cannot overflow
+
+
 def _number(value: Any, where: str) -> float:
+    if isinstance(value, bool):
+        raise TrackError(f"{where} must be a number, got {short(value)}")
     try:
         out = float(value)
-    except (TypeError, ValueError):
-        raise TrackError(f"{where} must be a number, got {value!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise TrackError(f"{where} must be a number, got {short(value)}") from None
     if not math.isfinite(out):
-        raise TrackError(f"{where} is not finite: {value!r}")
+        raise TrackError(f"{where} is not finite: {short(value)}")
     return out
 
 
@@ -125,7 +144,8 @@ def parse_track(data: dict, source: str = "track", traversal_axis: str = "-x") -
     """Track and its metadata from a parsed YAML mapping, in our format or Flightmare's."""
     if not isinstance(data, dict):
         raise TrackError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
-    if "start_pos" in data or any(str(k).startswith("Gate") for k in data.get("gates", {}) or {}):
+    if "start_pos" in data or (isinstance(data.get("gates"), dict)
+                               and any(str(k).startswith("Gate") for k in data["gates"])):
         return _parse_flightmare(data, source, traversal_axis)
     if "gates" not in data:
         raise TrackError(f"{source}: missing field 'gates'")
@@ -135,25 +155,37 @@ def parse_track(data: dict, source: str = "track", traversal_axis: str = "-x") -
     default_size = _number(data.get("gate_size", DEFAULT_GATE_SIZE), f"{source}: field 'gate_size'")
     pos, rot, size = [], [], []
     for i, gate in enumerate(gates):
-        where = f"{source}: gate {i + 1}" + (f" ({gate.get('name')})" if isinstance(gate, dict) and "name" in gate else "")
+        where = f"{source}: gate {i + 1}" + (f" ({' '.join(str(gate['name']).split())[:30]})" if isinstance(gate, dict) and "name" in gate
+                                             else "")
         if not isinstance(gate, dict):
-            raise TrackError(f"{where} must be a mapping, got {gate!r}")
+            raise TrackError(f"{where} must be a mapping, got {short(gate)}")
         if "position" not in gate:
             raise TrackError(f"{where}: missing field 'position'")
         pos.append(_vector(gate["position"], 3, f"{where}: field 'position'"))
         if "quaternion" in gate:
-            rot.append(_quat_rot(_vector(gate["quaternion"], 4, f"{where}: field 'quaternion'")))
+            rot.append(_quat_rot(_quaternion(gate["quaternion"], f"{where}: field 'quaternion'")))
         elif "yaw_deg" in gate:
             rot.append(_yaw_rot(math.radians(_number(gate["yaw_deg"], f"{where}: field 'yaw_deg'"))))
         else:
             raise TrackError(f"{where}: missing field 'yaw_deg' (or 'quaternion')")
         size.append(_number(gate.get("size", default_size), f"{where}: field 'size'"))
     start = data.get("start", {}) or {}
+    if not isinstance(start, dict):
+        raise TrackError(f"{source}: field 'start' must be a mapping with 'position' and/or 'yaw_deg', got {short(start)}")
+    closed = data.get("closed", True)
+    if not isinstance(closed, bool):
+        raise TrackError(f"{source}: field 'closed' must be true or false, got {short(closed)}")
+    meta = {k: v for k, v in data.items() if k not in ("gates", "start")}
+    if "thrust_to_weight" in meta:
+        twr = _number(meta["thrust_to_weight"], f"{source}: field 'thrust_to_weight'")
+        if not twr > 1.0:
+            raise TrackError(f"{source}: field 'thrust_to_weight' must be a number > 1 (the quadrotor must be "
+                             f"able to hover), got {short(meta['thrust_to_weight'])}")
+        meta["thrust_to_weight"] = twr
     start_pos = _vector(start["position"], 3, f"{source}: field 'start.position'") if "position" in start else None
     start_yaw = math.radians(_number(start["yaw_deg"], f"{source}: field 'start.yaw_deg'")) if "yaw_deg" in start else None
     track = make_track(pos, rot=np.array(rot) if rot else None, size=size, start_pos=start_pos,
-                       start_yaw=start_yaw, closed=bool(data.get("closed", True)), source=source)
-    meta = {k: v for k, v in data.items() if k not in ("gates", "start")}
+                       start_yaw=start_yaw, closed=closed, source=source)
     return track, meta
 
 
@@ -177,7 +209,7 @@ def _parse_flightmare(data: dict, source: str, traversal_axis: str) -> tuple[Tra
         pos.append(_vector(gate["position"], 3, f"{where}: field 'position'"))
         if "rotation" not in gate:
             raise TrackError(f"{where}: missing field 'rotation'")
-        r = _quat_rot(_vector(gate["rotation"], 4, f"{where}: field 'rotation'"))
+        r = _quat_rot(_quaternion(gate["rotation"], f"{where}: field 'rotation'"))
         normal = sign * r[:, axis]
         yaw = math.atan2(normal[1], normal[0])
         # Re-derive an upright-consistent frame from the traversal direction and the gate's up axis.

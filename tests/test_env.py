@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from droneracing.dynamics import GRAVITY, SimConfig, paper_quad, to_vector
-from droneracing.env import EnvConfig, action_to_thrust, make_env, make_params, thrust_to_action
+from droneracing.env import (EnvConfig, action_to_thrust, demo_pool, make_env, make_params, start_shares,
+                             thrust_to_action)
 from droneracing.evaluate import Rollout, evaluate, split_times, summarize
 from droneracing.math import quat_from_yaw
 from droneracing.rewards import reward_params
@@ -163,6 +164,25 @@ def test_pool_states_are_used_with_their_probability():
     from_pool = np.asarray(states.quad.vel[:, 0]) == 4.0
     assert 0.4 < from_pool.mean() < 0.6
     assert np.all(np.asarray(states.next_gate)[from_pool] == 3)
+
+
+def test_start_shares_are_what_the_probabilities_say():
+    # pool.prob 0.5 with a trajectory share set but no trajectory states: half the resets from the pool
+    # (drawing from it whenever u < 0.25 + 0.75 * 0.5 gave 62.5%); with 10 trajectory states, a quarter
+    # from them and 0.75 * 0.5 = 37.5% from the pool.
+    env = make_env(EnvConfig(init="distributed"))
+    pool, keys = SPLIT_S.pool, jax.random.split(jax.random.PRNGKey(1), 20_000)
+    pooled = pool.replace(quad=pool.quad.replace(vel=jnp.array([[4.0, 0.0, 0.0]])), count=jnp.int32(1),
+                          prob=jnp.float32(0.5))
+    shown = jax.tree.map(lambda x: jnp.repeat(x, 10, axis=0), pool.quad).replace(vel=jnp.tile(jnp.array([[0.0, 7.0, 0.0]]), (10, 1)))
+    for demo, want_demo, want_pool in [(SPLIT_S.demo.replace(prob=jnp.float32(0.25)), 0.0, 0.5),
+                                       (demo_pool(shown, jnp.zeros(10, jnp.int32), 0.25), 0.25, 0.375)]:
+        params = SPLIT_S.replace(pool=pooled, demo=demo)
+        states, _ = jax.vmap(env.reset, (0, None))(keys, params)
+        vel = np.asarray(states.quad.vel)
+        assert abs((vel[:, 0] == 4.0).mean() - want_pool) < 0.012  # 3.4 standard errors at n = 20,000
+        assert abs((vel[:, 1] == 7.0).mean() - want_demo) < 0.012
+        np.testing.assert_allclose(start_shares(params.pool, params.demo), (want_demo, want_pool))
 
 
 def test_evaluate_a_straight_open_course():

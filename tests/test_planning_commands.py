@@ -8,6 +8,7 @@ import pytest
 
 from droneracing.io import TRAJECTORY_COLUMNS, read_trajectory_csv, write_json, write_trajectory_csv
 from droneracing.cli import main
+from droneracing.track import TrackError
 from droneracing.planning.commands import add_compare_parser, add_plan_parser, compare_runs, plan_and_fly
 from droneracing.track import make_track, track_to_yaml
 
@@ -80,7 +81,7 @@ def test_plan_flies_closed_loop_and_compare_reads_plans_and_ppo(tmp_path):
 
 
 def test_bad_inputs_exit_with_message(tmp_path):
-    with pytest.raises(SystemExit, match="unknown track"):
+    with pytest.raises(TrackError, match="unknown track"):
         _run("plan", "--method", "min-snap", "--track", "nowhere", "--out", str(tmp_path))
     with pytest.raises(ValueError, match="no summary.json"):
         _run("compare", str(tmp_path / "missing"))

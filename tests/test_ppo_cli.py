@@ -31,6 +31,10 @@ def test_train_and_evaluate_write_every_file(tmp_path):
                 "config", "versions", "seed"):
         assert key in s, key
     assert s["method"] == "ppo" and s["track"] == "split_s"
+    config = json.loads((run / "config.json").read_text())
+    for record in (s, config):  # provenance: versions, commit, devices, seed
+        assert {"versions", "git", "device_count", "seed"} <= set(record) and "commit" in record["git"]
+    assert config["ppo"]["num_devices"] >= 1 and s["config"] == config["ppo"]
     steps = json.loads((run / "checkpoint.json").read_text())["steps"]
     r = _cli("train", "--out", str(run), "--resume", "--steps", "256", "--quiet", "--no-evaluate")
     assert r.returncode == 0, r.stderr
@@ -58,7 +62,8 @@ def test_track_settings_apply_under_the_options():
 
     sub = argparse.ArgumentParser().add_subparsers()
     parser = add_train_parser(sub)
-    parse = lambda *a: parser.parse_args(["--out", "x", "--quiet", *a])
+    def parse(*a):
+        return parser.parse_args(["--out", "x", "--quiet", *a])
     assert TRACK_SETTINGS["alphapilot"]["gamma"] != PPOConfig.gamma
     assert _config(parse("--track", "alphapilot")).gamma == TRACK_SETTINGS["alphapilot"]["gamma"]
     assert _config(parse("--track", "alphapilot", "--gamma", "0.97")).gamma == 0.97

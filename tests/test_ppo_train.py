@@ -153,3 +153,14 @@ def test_checkpoint_without_a_newer_field_resumes_with_the_configs_value(trained
     assert float(restored.env_params.reward.crash_speed) == 0.25
     np.testing.assert_array_equal(restored.env_params.reward.approach, ts.env_params.reward.approach)
     np.testing.assert_array_equal(restored.env_state.quad.pos, ts.env_state.quad.pos)
+
+
+def test_an_update_takes_the_weights_of_its_own_config(trained):
+    # A state trained with one config and updated by a trainer of another (as on --resume with changed
+    # options) rolls out with the new weights, not with those carried in the state.
+    _, ts, _ = trained
+    changed = dataclasses.replace(TINY, approach=3.0, crash_penalty=7.0, safety=0.5, bounds_margin=6.0)
+    new, metrics = jax.jit(make_train(changed).update)(ts)
+    assert float(metrics["weights/crash_penalty"]) == 7.0
+    assert float(new.env_params.reward.approach) == 3.0 and float(new.env_params.reward.safety) == 0.5
+    np.testing.assert_array_equal(new.env_params.pool.quad.pos.shape, ts.env_params.pool.quad.pos.shape)

@@ -13,6 +13,7 @@ from droneracing.dynamics import paper_quad
 from droneracing.io import read_summary, read_trajectory_csv, write_json, write_trajectory_csv, atomic_write_text
 from droneracing.plotting import plot_trajectory, save_figure
 from droneracing.track import TrackError, get_track
+from droneracing.validation import SEED, InputError, Rule, at_least, check, option, positive
 
 # Table I of the paper, lap time (s).
 PAPER_TABLE = {"min-snap": {"alphapilot": 12.23, "split_s": 15.13, "airsim": 23.82},
@@ -51,12 +52,9 @@ def _plan(method: str, track: Any, params: Any, cfg: Any, like: Any = None) -> A
     """Plan with ``cfg``; ``like``: a plan of the same method to re-time (min-snap) for new bounds."""
     from droneracing.planning.minsnap import plan_min_snap
     from droneracing.planning.timeopt import plan_time_optimal
-    try:
-        if method == "time-optimal":
-            return plan_time_optimal(track, params, cfg)
-        return plan_min_snap(track, params, cfg, warm=like)
-    except ValueError as err:
-        raise SystemExit(f"droneracing plan: {err}") from None
+    if method == "time-optimal":
+        return plan_time_optimal(track, params, cfg)
+    return plan_min_snap(track, params, cfg, warm=like)
 
 
 def run_plan(args: argparse.Namespace) -> int:
@@ -79,18 +77,19 @@ def plan_and_fly(args: argparse.Namespace) -> dict[str, Any]:
     from droneracing.planning.tracking import fly, reduce_thrust
     from droneracing.planning.trajectory import attach_resim
 
-    try:
-        track, meta = get_track(args.track)
-    except TrackError as err:
-        raise SystemExit(f"droneracing plan: {err}") from None
+    track, meta = get_track(args.track)
     twr = args.twr if args.twr is not None else float(meta.get("thrust_to_weight", 3.3))
-    if not twr > 1.0:
-        raise SystemExit(f"droneracing plan: --twr must exceed 1 (hover), got {twr}")
-    if args.tol <= 0 or args.nodes_per_m <= 0 or args.laps < 1:
-        raise SystemExit("droneracing plan: --tol, --nodes-per-m and --laps must be positive")
-    if not 0.0 <= args.track_margin < 1.0 - 1.0 / twr:
-        raise SystemExit(f"droneracing plan: --track-margin must be in [0, {1 - 1 / twr:.2f}) (hover), "
-                         f"got {args.track_margin}")
+    check(twr, Rule(float, lo=1, lo_open=True), "option --twr (the quadrotor must hover)")
+    for name in ("tol", "nodes_per_m", "bounds_margin"):
+        check(getattr(args, name), positive(), option(name))
+    check(args.margin, at_least(0, float), option("margin"))
+    check(args.laps, at_least(1), option("laps"))
+    check(args.seed, SEED, option("seed"))
+    if args.max_body_rate is not None:
+        check(args.max_body_rate, positive(), option("max_body_rate"))
+    check(args.track_margin, Rule(float, lo=0, hi=1 - 1 / twr, hi_open=True), f"{option('track_margin')} (hover)")
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise InputError(f"{args.out}: exists and is not a directory (the output directory)")
     params = paper_quad(twr)
     if args.method == "time-optimal":
         cfg: Any = TimeOptConfig(gate_mode=args.gate_mode, tol=args.tol, margin=args.margin,
@@ -102,10 +101,7 @@ def plan_and_fly(args: argparse.Namespace) -> dict[str, Any]:
     ref_params = reduce_thrust(params, args.track_margin)
     ref_plan = plan if args.track_margin == 0 else _plan(args.method, track, ref_params, cfg, like=plan)
     env_cfg = EnvConfig(bounds_margin=args.bounds_margin)
-    try:
-        rollout = fly(ref_plan, track, params, args.laps, env_cfg, reference_params=ref_params)
-    except ValueError as err:
-        raise SystemExit(f"droneracing plan: {err}") from None
+    rollout = fly(ref_plan, track, params, args.laps, env_cfg, reference_params=ref_params)
     name = str(meta.get("name", Path(args.track).stem))
     config = {"planner": dataclasses.asdict(cfg), "thrust_to_weight": twr, "mass_kg": float(params.mass),
               "track_arg": args.track, "track_margin": args.track_margin, "laps": args.laps,
@@ -151,6 +147,9 @@ def load_summaries(dirs: list[Path]) -> list[dict[str, Any]]:
         missing = [k for k in ("track", "method", "lap_time_s") if k not in s]
         if missing:
             raise ValueError(f"{Path(d) / 'summary.json'}: lacks field(s) {', '.join(missing)}")
+        for key in ("lap_time_s", "tracked_lap_time_s"):
+            if s.get(key) is not None:
+                check(s[key], positive(), f"{Path(d) / 'summary.json'}: field '{key}'")
         out.append({**s, "track": _track_name(str(s["track"])), "dir": str(d)})
     return out
 

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from droneracing.io import versions
+from droneracing.io import provenance
 from droneracing.planning.trajectory import Plan, gate_margin
 from droneracing.track import Track
 
@@ -26,7 +26,7 @@ def plan_summary(plan: Plan, track: Track, track_name: str, config: dict[str, An
         "max_gate_error_m": plan.max_gate_error,
         "planned_gate_error_m": [float(v) for v in plan.gate_error],
         "resim_gate_error_m": None if plan.resim_gate_error is None else [float(v) for v in plan.resim_gate_error],
-        "closed": plan.closed, "config": config, "versions": versions(), "seed": seed,
+        "closed": plan.closed, **provenance(seed, config),
     }
 
 

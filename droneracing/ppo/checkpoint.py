@@ -6,10 +6,13 @@ import dataclasses
 import json
 from pathlib import Path
 
+import jax
+import numpy as np
 from flax import serialization
 
-from droneracing.io import atomic_write_bytes, write_json
+from droneracing.io import atomic_write_bytes, provenance, write_json
 from droneracing.ppo.config import PPOConfig, config_from_dict
+from droneracing.validation import InputError
 from droneracing.ppo.networks import RunningStats
 
 CHECKPOINT = "checkpoint.msgpack"
@@ -17,9 +20,24 @@ BEST = "best.msgpack"
 CONFIG = "config.json"
 
 
-def save_state(run_dir: str | Path, state) -> None:
-    """Write the TrainState to run_dir/checkpoint.msgpack (atomically)."""
-    atomic_write_bytes(Path(run_dir) / CHECKPOINT, serialization.to_bytes(state))
+def save_state(run_dir: str | Path, state, meta: dict | None = None) -> None:
+    """Write the TrainState and the loop's bookkeeping ``meta`` (wall time, best lap, ...) to
+    run_dir/checkpoint.msgpack in one atomic write, so that a kill at any moment leaves the previous
+    checkpoint or this one, never a state from one update with the bookkeeping of another."""
+    tree = {"state": serialization.to_state_dict(state), "meta": json.dumps(meta or {})}
+    atomic_write_bytes(Path(run_dir) / CHECKPOINT, serialization.msgpack_serialize(tree))
+
+
+def load_meta(run_dir: str | Path) -> dict:
+    """The ``meta`` saved with the checkpoint (checkpoint.json for checkpoints written without it)."""
+    saved = _read(Path(run_dir) / CHECKPOINT)
+    if isinstance(saved, dict) and isinstance(saved.get("meta"), str):
+        return json.loads(saved["meta"])
+    path = Path(run_dir) / "checkpoint.json"
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"{path}: unreadable ({err}); the checkpoint beside it has no bookkeeping of its own") from None
 
 
 def load_state(run_dir: str | Path, template):
@@ -30,12 +48,38 @@ def load_state(run_dir: str | Path, template):
     template's structure is a ValueError naming the file.
     """
     path = Path(run_dir) / CHECKPOINT
-    saved = serialization.msgpack_restore(path.read_bytes())
-    merged = _fill_missing(saved, serialization.to_state_dict(template))
+    saved = _read(path)
+    if isinstance(saved, dict) and "state" in saved and "meta" in saved:
+        saved = saved["state"]
+    if not isinstance(saved, dict):
+        raise ValueError(f"{path}: not a training checkpoint")
+    return _restore(path, template, _fill_missing(saved, serialization.to_state_dict(template)))
+
+
+def _read(path: Path):
+    """The msgpack tree in ``path``, or a ValueError naming the file (missing, truncated, not msgpack)."""
     try:
-        return serialization.from_state_dict(template, merged)
-    except (ValueError, KeyError) as err:
+        return serialization.msgpack_restore(path.read_bytes())
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such file") from None
+    except Exception as err:  # msgpack raises several types for truncated or foreign data
+        raise ValueError(f"{path}: unreadable (truncated or not a droneracing checkpoint): "
+                         f"{type(err).__name__}") from None
+
+
+def _restore(path: Path, template, saved):
+    """``saved`` (a state dict) in the structure of ``template``; every array must have the
+    template's shape, else a ValueError naming the file (a policy of other network sizes, say)."""
+    try:
+        restored = serialization.from_state_dict(template, saved)
+    except (ValueError, KeyError, TypeError) as err:
         raise ValueError(f"{path}: does not fit this run's config: {err}") from None
+    want, got = jax.tree.leaves(template), jax.tree.leaves(restored)
+    for w, g in zip(want, got):
+        if np.shape(w) != np.shape(g):
+            raise ValueError(f"{path}: does not fit this run's config: an array of shape {np.shape(g)} where "
+                             f"the config makes {np.shape(w)} (other network sizes or num_envs?)")
+    return restored
 
 
 def _fill_missing(saved, template):
@@ -52,13 +96,19 @@ def save_policy(path: str | Path, net_params, stats: RunningStats) -> None:
 
 def load_policy(path: str | Path, net_params, stats: RunningStats):
     """(net_params, stats) restored into the structure of the given templates."""
-    out = serialization.from_bytes({"net_params": net_params, "stats": stats}, Path(path).read_bytes())
+    template = {"net_params": net_params, "stats": stats}
+    saved = _read(Path(path))
+    if not isinstance(saved, dict):
+        raise ValueError(f"{path}: not a policy file")
+    out = _restore(Path(path), template, saved)
     return out["net_params"], out["stats"]
 
 
 def save_config(run_dir: str | Path, cfg: PPOConfig, extra: dict | None = None) -> None:
-    """run_dir/config.json: the PPO config (plus run facts such as the seed)."""
-    write_json(Path(run_dir) / CONFIG, {"ppo": dataclasses.asdict(cfg), **(extra or {})})
+    """run_dir/config.json: the resolved PPO config, its provenance (versions, git commit, devices)
+    and run facts such as the seed in ``extra``."""
+    extra = extra or {}
+    write_json(Path(run_dir) / CONFIG, {"ppo": dataclasses.asdict(cfg), **provenance(extra.get("seed")), **extra})
 
 
 def load_config(run_dir: str | Path) -> tuple[PPOConfig, dict]:
@@ -68,6 +118,8 @@ def load_config(run_dir: str | Path) -> tuple[PPOConfig, dict]:
         raise ValueError(f"{run_dir}: not a training run directory (no {CONFIG})")
     try:
         data = json.loads(path.read_text())
-        return config_from_dict(data["ppo"]), data
-    except (json.JSONDecodeError, KeyError, TypeError) as err:
-        raise ValueError(f"{path}: not a valid PPO config: {err}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise InputError(f"{path}: not valid JSON: {err}") from None
+    if not isinstance(data, dict) or "ppo" not in data:
+        raise InputError(f"{path}: missing field 'ppo' (the PPO config)")
+    return config_from_dict(data["ppo"], str(path)), data

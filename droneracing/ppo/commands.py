@@ -6,8 +6,10 @@ import argparse
 import dataclasses
 import sys
 from pathlib import Path
+from typing import Callable
 
-from droneracing.ppo.config import TRACK_SETTINGS, PPOConfig, track_config
+from droneracing.ppo.config import TRACK_SETTINGS, PPOConfig, check_config, track_config
+from droneracing.validation import SEED, at_least, check, option, positive
 
 _SKIP = {"track"}
 
@@ -20,6 +22,13 @@ def _parse_bool(text: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true/false, got {text!r}")
 
 
+def _int_list(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected integers separated by commas (64,64), got {text!r}") from None
+
+
 def _add_config_options(parser: argparse.ArgumentParser) -> None:
     """One --option per PPOConfig field, its help taken from the field's docstring."""
     docs = _field_docs()
@@ -28,7 +37,7 @@ def _add_config_options(parser: argparse.ArgumentParser) -> None:
         if f.name in _SKIP:
             continue
         default = f.default
-        kind = {bool: _parse_bool, tuple: lambda s: tuple(int(x) for x in s.split(","))}.get(type(default), type(default))
+        kind = {bool: _parse_bool, tuple: _int_list}.get(type(default), type(default))
         shown = ",".join(map(str, default)) if isinstance(default, tuple) else default
         group.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, type=kind, default=None,
                            metavar=type(default).__name__.upper(), help=f"{docs.get(f.name, '')} [{shown}]")
@@ -71,41 +80,50 @@ def _track_settings_applied(args: argparse.Namespace) -> dict:
     return {k: v for k, v in TRACK_SETTINGS.get(args.track or PPOConfig.track, {}).items() if k not in overrides}
 
 
-def _check_track(name: str) -> None:
-    from droneracing.track import get_track
-    get_track(name)  # raises a ValueError (TrackError) with a clear message
+def _where(args: argparse.Namespace, base_file: Path | None) -> Callable[[str], str]:
+    """Names a config field in messages: as the option given, else as a field of the resumed run's
+    config.json, else as a field of the track's settings."""
+    given = _overrides(args)
+    return lambda name: (option(name) if name in given else f"{base_file}: field '{name}'" if base_file
+                         else f"track settings field '{name}'")
 
 
-def _fail(err: Exception) -> int:
-    """One line on stderr and exit status 2, whichever dispatcher called us."""
-    print(f"droneracing: error: {err}", file=sys.stderr)
-    raise SystemExit(2)
+def check_train_args(args: argparse.Namespace) -> PPOConfig:
+    """The resolved config of ``train``, once every option, the resumed config and the track are valid;
+    InputError (or TrackError) otherwise. Nothing is written before this passes."""
+    from droneracing.ppo import checkpoint as ckpt
+    from droneracing.ppo.train import track_and_quad
+    for name, rule in (("minutes", positive()), ("steps", at_least(1)), ("seed", SEED)):
+        if getattr(args, name) is not None:
+            check(getattr(args, name), rule, option(name))
+    out = Path(args.out)
+    base_file = out / ckpt.CONFIG if args.resume and (out / ckpt.CONFIG).exists() else None
+    base = ckpt.load_config(out)[0] if base_file else None
+    cfg = _config(args, base)
+    if args.steps and args.total_steps is None and base is None:
+        cfg = dataclasses.replace(cfg, total_steps=args.steps)
+    check_config(cfg, _where(args, base_file))
+    track_and_quad(cfg)  # the track: TrackError naming the file and field
+    return cfg
 
 
 def cmd_train(args: argparse.Namespace) -> int:
     """Train (or resume) a run and evaluate its best policy."""
-    from droneracing.ppo import checkpoint as ckpt
     from droneracing.ppo.loop import run_training
-    try:
-        base = ckpt.load_config(args.out)[0] if args.resume and (Path(args.out) / ckpt.CONFIG).exists() else None
-        cfg = _config(args, base)
-        applied = {} if base is not None else _track_settings_applied(args)
-        if applied and not args.quiet:
-            print(f"{cfg.track}: the track's training settings {', '.join(f'{k}={v}' for k, v in applied.items())} "
-                  "(options override them)")
-        _check_track(cfg.track)
-        if args.steps and args.total_steps is None and base is None:
-            cfg = dataclasses.replace(cfg, total_steps=args.steps)
-        meta = run_training(cfg, args.out, seed=args.seed, minutes=args.minutes, steps=args.steps,
-                            resume=args.resume, quiet=args.quiet)
-        best = meta.get("best_lap_time_s")
-        print(f"trained {args.out}: best nominal lap {best:.3f} s" if best else f"trained {args.out}: no crash-free "
-              f"{cfg.eval_laps}-lap evaluation yet")
-        if not args.no_evaluate:
-            return _evaluate(Path(args.out), cfg.eval_laps)
-        return 0
-    except ValueError as err:
-        return _fail(err)
+    cfg = check_train_args(args)
+    resumed = args.resume and (Path(args.out) / "config.json").exists()
+    applied = {} if resumed else _track_settings_applied(args)
+    if applied and not args.quiet:
+        print(f"{cfg.track}: the track's training settings {', '.join(f'{k}={v}' for k, v in applied.items())} "
+              "(options override them)")
+    meta = run_training(cfg, args.out, seed=args.seed, minutes=args.minutes, steps=args.steps,
+                        resume=args.resume, quiet=args.quiet)
+    best = meta.get("best_lap_time_s")
+    print(f"trained {args.out}: best nominal lap {best:.3f} s" if best else f"trained {args.out}: no crash-free "
+          f"{cfg.eval_laps}-lap evaluation yet")
+    if not args.no_evaluate:
+        return _evaluate(Path(args.out), cfg.eval_laps)
+    return 0
 
 
 def _evaluate(run_dir: Path, laps: int) -> int:
@@ -121,15 +139,15 @@ def _evaluate(run_dir: Path, laps: int) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Evaluate a run's best policy for K laps and write its result files and plots."""
-    try:
-        return _evaluate(Path(args.run_dir), args.laps)
-    except ValueError as err:
-        return _fail(err)
+    check(args.laps, at_least(1), "option --laps")
+    return _evaluate(Path(args.run_dir), args.laps)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """Train on Split-S with the built-in defaults for a few minutes, then evaluate."""
     args.track, args.steps, args.resume, args.no_evaluate = "split_s", None, False, False
+    if (Path(args.out) / "checkpoint.msgpack").exists():
+        args.resume = True  # a second demo continues the first rather than refusing its directory
     for f in dataclasses.fields(PPOConfig):
         setattr(args, f.name, None)
     return cmd_train(args)
@@ -137,14 +155,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def add_train_parser(subparsers) -> argparse.ArgumentParser:
     """``train --track NAME --out DIR [--minutes M | --steps N] [--seed S] [--resume] [config options]``."""
-    p = subparsers.add_parser("train", help="train a PPO racing policy",
-                              formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = subparsers.add_parser("train", help="train a PPO racing policy")
     p.add_argument("--track", default=None, help="built-in track (split_s, alphapilot, airsim) or YAML path "
                                                  "[split_s, or the run's own on --resume]")
     p.add_argument("--out", required=True, help="run directory for checkpoints, logs and results")
-    p.add_argument("--minutes", type=float, default=None, help="wall-clock training budget")
-    p.add_argument("--steps", type=int, default=None, help="environment-step budget")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--minutes", type=float, default=None,
+                   help="wall-clock training budget (default: none; with no budget, train for --total-steps)")
+    p.add_argument("--steps", type=int, default=None,
+                   help="environment-step budget (default: none); a new run also plans its schedule for it")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run [0]")
     p.add_argument("--resume", action="store_true", help="continue from the run directory's checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--no-evaluate", action="store_true", help="skip the final evaluation")
@@ -157,7 +176,7 @@ def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
     """``evaluate RUN_DIR [--laps K]``."""
     p = subparsers.add_parser("evaluate", help="evaluate a trained PPO run")
     p.add_argument("run_dir", help="a directory written by `train`")
-    p.add_argument("--laps", type=int, default=4, help="laps flown from the start at rest")
+    p.add_argument("--laps", type=int, default=4, help="laps flown from the start at rest [4]")
     p.set_defaults(func=cmd_evaluate)
     return p
 
@@ -166,24 +185,18 @@ def add_demo_parser(subparsers) -> argparse.ArgumentParser:
     """``demo [--minutes M] [--out DIR]``."""
     p = subparsers.add_parser("demo", help="train on Split-S for a few minutes and evaluate")
     p.add_argument("--minutes", type=float, default=8.0,
-                   help="training budget (default 8: about 74 M steps on 2 cores; seed 0 flies 6.74 s laps)")
-    p.add_argument("--out", default="runs/demo")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--quiet", action="store_true")
+                   help="training budget in minutes [8]")
+    p.add_argument("--out", default="runs/demo", help="run directory [runs/demo]; a second demo there resumes it")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run [0]")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_demo)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry point (``python -m droneracing.ppo.commands``) with just these commands."""
-    from droneracing.devices import split_cpu
-    split_cpu()
-    parser = argparse.ArgumentParser(prog="droneracing")
-    sub = parser.add_subparsers(dest="command", required=True)
-    for add in (add_train_parser, add_evaluate_parser, add_demo_parser):
-        add(sub)
-    args = parser.parse_args(argv)
-    return args.func(args) or 0
+    """``python -m droneracing.ppo.commands``: the ``droneracing`` command."""
+    from droneracing.cli import main as cli_main
+    return cli_main(argv)
 
 
 if __name__ == "__main__":

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Any, Callable
+
+from droneracing.validation import InputError, Rule, at_least, check_fields, positive, short, unit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -12,14 +15,12 @@ class PPOConfig:
     track: str = "split_s"
     """Built-in track name or path to a track YAML file."""
     num_envs: int = 512
-    """Parallel environments (vmapped). 512 envs x 64 steps with 5 epochs of 8 minibatches learned
-    fastest per wall-clock second of the settings tried on a 2-core CPU."""
+    """Parallel environments (vmapped)."""
     num_devices: int = 0
     """Devices the environments are split over (data-parallel PPO: each device steps num_envs /
     num_devices of them and the gradients are averaged over devices); 0: every local device, at
-    most as many as divide num_envs. The ``droneracing`` command makes one CPU device per core, so
-    on a 2-core CPU 0 means 2 (176,000 instead of 107,000 steps/s). Results depend on the number
-    (each device draws its own noise), so a run records the number it used."""
+    most as many as divide num_envs. The ``droneracing`` command makes one CPU device per core.
+    Results depend on the number (each device draws its own noise), so a run records it."""
     num_steps: int = 64
     """Control steps per environment in one rollout (batch = num_envs * num_steps)."""
     num_epochs: int = 5
@@ -27,10 +28,7 @@ class PPOConfig:
     num_minibatches: int = 8
     """Minibatches per epoch."""
     gamma: float = 0.98
-    """Discount factor (horizon ~50 control steps = 1 s, about one gate at racing speed). Best
-    Split-S lap after 12 min on one core (128x128 networks): 7.07 s at 0.98, 7.84 s at 0.97,
-    8.70 s at 0.99, 10.05 s at 0.995. On the faster AlphaPilot and AirSim (thrust-to-weight 6.4)
-    use 0.99: on AlphaPilot 0.98 learned no lap in 30 min, 0.99 a crash-free 10.33 s."""
+    """Discount factor (0.98: a horizon of ~50 control steps = 1 s, about one gate at racing speed)."""
     gamma_final: float = 0.0
     """If above 0, the discount moves linearly from gamma to this value between gamma_start_steps and
     gamma_end_steps environment steps (a short horizon learns the gates fast, a longer one then
@@ -54,25 +52,21 @@ class PPOConfig:
     max_grad_norm: float = 0.5
     """Global gradient-norm clip."""
     hidden: tuple[int, ...] = (64, 64)
-    """Hidden layer widths of both actor and critic MLPs. 64x64 trains 2x faster than 128x128 on a
-    CPU (94,000 vs 48,000 steps/s on one core) and flew Split-S in 6.59 s after 12 min on one core,
-    where 128x128 reached 7.19 s."""
+    """Hidden layer widths of both actor and critic MLPs."""
     init_log_std: float = -2.0
     """Initial log standard deviation of the Gaussian policy (actions in [-1, 1]; -2: std 0.14,
-    about 0.4 N at thrust-to-weight 3.3). Larger noise tumbles the drone: at -1 (std 0.37, 1.1 N
-    per rotor) every episode crashed within a second and learning stalled. Both stds are for
-    thrust-to-weight 3.3 and scaled by 3.3 / TWR on other quadrotors (the same noise in newtons)."""
+    about 0.4 N at thrust-to-weight 3.3). Both stds are for thrust-to-weight 3.3 and scaled by
+    3.3 / TWR on other quadrotors (the same noise in newtons)."""
     rotor_modes_noise: bool = True
     """Draw exploration noise independently in the collective, roll, pitch and yaw modes of the
     rotor thrusts (one std each) instead of per rotor; the actions are rotor thrusts either way."""
     min_log_std: float = -3.0
-    """Floor of the policy's log standard deviation (-3: std >= 0.05; -20: none); without one the
-    noise collapses within 20 M steps and with it the exploration that finds the harder gates."""
+    """Floor of the policy's log standard deviation (-3: std >= 0.05; -20: none), so that exploration
+    never collapses."""
     reward_scale: float = 0.1
     """Multiplier on the reward before GAE."""
     total_steps: int = 200_000_000
-    """Environment steps the schedule (learning rate, stages) is planned for (about 35 min on one
-    core with the defaults)."""
+    """Environment steps the schedule (learning rate, stages) is planned for."""
     max_episode_steps: int = 500
     """Episode length in control steps before truncation (500 = 10 s at 50 Hz)."""
     gate_frame_obs: bool = True
@@ -82,9 +76,7 @@ class PPOConfig:
     init: str = "distributed"
     """Initial states: 'distributed' (segment centres, then the state pool) or 'start'."""
     bounds_margin: float = 5.0
-    """Margin (m) around the track's bounding box beyond which the drone has crashed (time-optimal
-    paths swing outside the gates' box: 2.2 m on Split-S, 1.9 m on AirSim, 5.4 m on AlphaPilot,
-    whose track setting is 8)."""
+    """Margin (m) around the box of the gates and the start beyond which the drone has crashed."""
     progress: float = 0.0
     """Weight of the paper's path-progress reward (projection onto the segment between gates)."""
     approach: float = 1.0
@@ -104,16 +96,12 @@ class PPOConfig:
     d_max: float = 2.5
     """Safety-reward threshold d_max (m)."""
     crash: float = 0.0
-    """Weight of the paper's terminal crash reward -min((d_g / w_g)^2, 20). Off by default: a crash
-    already costs the episode's future reward, and the term, large far from the gate, taught
-    policies to stay high over low gates rather than risk the ground (at weight 1, 3x slower
-    early learning on Split-S)."""
+    """Weight of the paper's terminal crash reward -min((d_g / w_g)^2, 20) (off by default: a crash
+    already costs the episode's future reward)."""
     crash_penalty: float = 5.0
     """Constant paid on every crash (not in the paper). Without it, crashing costs only the reward
-    still to come, and where that is negative, right after a gate that is followed by a sharp turn
-    (Split-S G2, G4 and G7: the distance to the next gate grows first), clipping the frame scores
-    better than passing: every Split-S episode ended in a crash. At 5 the first crash-free 4-lap
-    evaluation came after 5 min (one core); at 2 the crash ratio was still 0.7 after 12 min."""
+    still to come, and where that is negative (right after a gate followed by a sharp turn, where
+    the distance to the next gate grows first) clipping the frame scores better than passing."""
     crash_penalty_final: float = -1.0
     """If 0 or above, the crash penalty moves linearly from crash_penalty to this value between
     crash_penalty_start_steps and crash_penalty_end_steps environment steps (a large penalty gets
@@ -140,10 +128,7 @@ class PPOConfig:
     pool_prob: float = 0.5
     """Probability that a reset draws from the pool of states of earlier rollouts, once enabled."""
     pool_crash_threshold: float = 0.5
-    """The pool is enabled while the running fraction of episodes ending in a crash is below this.
-    Earlier and more pool starts did not help on average: best Split-S lap after 12 min on one core,
-    seeds 0-3, at threshold 0.5 / share 0.5: 6.50 / 8.04 / 7.99 / 8.22 s; at 0.8 / 0.75: 7.67 / 6.91
-    / 7.17 / 8.61 s."""
+    """The pool is enabled while the running fraction of episodes ending in a crash is below this."""
     pool_success_threshold: float = 1.0
     """... or while the fraction of gate encounters that are passes (passes / (passes + crashes))
     is above this (1: never). With hover starts nearly every episode ends in a crash, so the crash
@@ -172,15 +157,8 @@ TRACK_SETTINGS: dict[str, dict] = {
                    "total_steps": 300_000_000},
     "airsim": {"gamma": 0.99},
 }
-"""Settings of the built-in tracks that differ from PPOConfig's defaults, measured in the README's
-training tables: the fast thrust-to-weight-6.4 tracks learn their laps at a discount of 0.99, and
-AlphaPilot's time-optimal lap swings 5.4 m outside its gates' box (a crash at a 5 m margin); its
-crash penalty starts at 10 (at 5 policies dive under G2, out of the 36 m/s straight, and seed 1
-raced not at all in 20 min) and falls to 5 over 60-100 M steps (a constant 10 keeps them
-cautious): 12.75 / 12.04 s after 30 min for seeds 0 / 1 (constant 5: 10.57 s / no race). Its
-learning rate is annealed over 300 M steps instead of 200 M (a 30-min run takes 170-230 M steps and
-was still improving): seed 0 reached 13.09 s at 120 M steps instead of 14.65, and 9.59 s after
-30 min (227 M steps) where the 200 M schedule had stopped at 12.75 s (178 M)."""
+"""Settings of the built-in tracks that differ from PPOConfig's defaults (the measurements behind
+them are in docs/experiments.md)."""
 
 
 def track_config(track: str, **overrides) -> PPOConfig:
@@ -188,10 +166,55 @@ def track_config(track: str, **overrides) -> PPOConfig:
     return PPOConfig(**{"track": track, **TRACK_SETTINGS.get(track, {}), **overrides})
 
 
-def config_from_dict(data: dict) -> PPOConfig:
-    """PPOConfig from a JSON-loaded dict (lists become tuples; unknown keys are an error)."""
-    names = {f.name for f in dataclasses.fields(PPOConfig)}
-    unknown = set(data) - names
+_STEPS, _WEIGHT = at_least(0), at_least(0, float)
+RULES: dict[str, Rule] = {
+    "track": Rule(str), "num_envs": at_least(1), "num_devices": at_least(0), "num_steps": at_least(1),
+    "num_epochs": at_least(1), "num_minibatches": at_least(1), "gamma": unit(lo_open=True, hi_open=True),
+    "gamma_final": unit(hi_open=True), "gamma_start_steps": _STEPS, "gamma_end_steps": _STEPS,
+    "gae_lambda": unit(), "clip_eps": positive(), "vf_coef": _WEIGHT, "ent_coef": _WEIGHT, "lr": positive(),
+    "anneal_lr": Rule(bool), "max_grad_norm": positive(), "hidden": Rule(tuple), "init_log_std": Rule(float),
+    "rotor_modes_noise": Rule(bool), "min_log_std": Rule(float), "reward_scale": positive(),
+    "total_steps": at_least(1), "max_episode_steps": at_least(1), "gate_frame_obs": Rule(bool),
+    "num_gates_observed": at_least(1), "init": Rule(str, choices=("distributed", "start")),
+    "bounds_margin": positive(), "progress": _WEIGHT, "approach": _WEIGHT, "body_rate": _WEIGHT,
+    "body_rate_steps": _STEPS, "gate_scale_start": positive(), "gate_scale_steps": _STEPS, "safety": _WEIGHT,
+    "d_max": _WEIGHT, "crash": _WEIGHT, "crash_penalty": _WEIGHT, "crash_penalty_final": Rule(float),
+    "crash_penalty_start_steps": _STEPS, "crash_penalty_end_steps": _STEPS, "crash_speed": _WEIGHT,
+    "gate_bonus": _WEIGHT, "init_trajectory": Rule(str), "init_trajectory_prob": unit(), "pool_prob": unit(),
+    "pool_crash_threshold": Rule(float), "pool_success_threshold": Rule(float), "eval_every": at_least(1),
+    "eval_laps": at_least(1), "eval_max_lap_s": positive(),
+}
+"""What each PPOConfig field may hold (every field has a rule)."""
+
+
+def check_config(cfg: PPOConfig, where: Callable[[str], str] = lambda name: f"config field '{name}'") -> PPOConfig:
+    """``cfg`` if every field and every relation between fields is valid, else an InputError naming
+    the field (``where(name)``: as an option, or a file's field), its value and what is allowed."""
+    check_fields(dataclasses.asdict(cfg), RULES, where)
+    for a, b, on in (("gamma_start_steps", "gamma_end_steps", cfg.gamma_final > 0),
+                     ("crash_penalty_start_steps", "crash_penalty_end_steps", cfg.crash_penalty_final >= 0)):
+        if on and getattr(cfg, b) < getattr(cfg, a):
+            raise InputError(f"{where(b)} must be >= {a} ({getattr(cfg, a)}), got {getattr(cfg, b)}")
+    if cfg.min_log_std > cfg.init_log_std:
+        raise InputError(f"{where('min_log_std')} must be <= init_log_std ({cfg.init_log_std}), got {cfg.min_log_std}")
+    if cfg.num_minibatches > cfg.batch_size:
+        raise InputError(f"{where('num_minibatches')} must be at most the batch, num_envs x num_steps = "
+                         f"{cfg.batch_size}, got {cfg.num_minibatches}")
+    return cfg
+
+
+def config_from_dict(data: Any, source: str = "config") -> PPOConfig:
+    """PPOConfig from a JSON- or YAML-loaded mapping (lists become tuples), checked by
+    :func:`check_config`; unknown fields, wrong types and values out of range are InputErrors naming
+    ``source`` and the field."""
+    if not isinstance(data, dict):
+        raise InputError(f"{source} must be a mapping of PPO config fields, got {short(data)}")
+    names = [f.name for f in dataclasses.fields(PPOConfig)]
+    unknown = sorted(str(k) for k in data if k not in names)
     if unknown:
-        raise ValueError(f"unknown PPO config fields: {', '.join(sorted(unknown))}")
-    return PPOConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+        raise InputError(f"{source}: unknown PPO config field(s) {short(', '.join(unknown))} (the fields "
+                         "are the config options of `droneracing train --help`)")
+    where = lambda name: f"{source}: field '{name}'"
+    check_fields(data, RULES, where)
+    cfg = PPOConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+    return check_config(cfg, where)

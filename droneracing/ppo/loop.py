@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import csv
-import json
+import io
 import math
 import time
 from pathlib import Path
@@ -11,9 +11,10 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from droneracing.io import write_json
+from droneracing.io import atomic_write_text, remove_stale_temporaries, write_json
 from droneracing.ppo import checkpoint as ckpt
-from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.config import PPOConfig, check_config
+from droneracing.validation import SEED, InputError, at_least, check, positive
 from droneracing.ppo.report import is_nominal, make_evaluator
 from droneracing import starts
 from droneracing.ppo.train import TrainState, make_chunk, make_train, place, resolve_devices, track_and_quad
@@ -25,10 +26,29 @@ class CsvLog:
     """Append-only CSV with a header fixed by the first row written."""
 
     def __init__(self, path: Path, fields: list[str] | None = None):
-        self.path, self.fields = path, fields
+        self.path, self.fields, self.given = path, fields, fields
         if path.exists() and path.stat().st_size:
             with open(path, newline="") as f:
                 self.fields = next(csv.reader(f))
+
+    def keep_until(self, steps: int) -> None:
+        """Drop the rows logged after ``steps`` environment steps, and a last line cut short by a kill."""
+        if not self.path.exists():
+            return
+        text = self.path.read_text()
+        whole = text[: text.rfind("\n") + 1]  # a line without its newline was cut short
+        lines = whole.splitlines()
+        if not lines:  # not even the header is whole
+            self.path.unlink()
+            self.fields = self.given
+            return
+        col = self.fields.index("steps")
+        rows = [r for r in csv.reader(lines[1:]) if len(r) == len(self.fields)]
+        keep = [r for r in rows if _is_int(r[col]) and int(r[col]) <= steps]
+        if whole != text or len(keep) < len(lines) - 1:
+            out = io.StringIO()
+            csv.writer(out).writerows([self.fields, *keep])
+            atomic_write_text(self.path, out.getvalue())
 
     def write(self, row: dict) -> None:
         new = self.fields is None or not self.path.exists()
@@ -38,6 +58,14 @@ class CsvLog:
             if new:
                 w.writeheader()
             w.writerow({k: "" if row.get(k) is None else row[k] for k in self.fields})
+
+
+def _is_int(text: str) -> bool:
+    try:
+        int(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _chunk_means(metrics: dict) -> dict[str, float]:
@@ -61,12 +89,13 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     """Train until the wall-clock or step budget is spent (or Ctrl-C); returns the best evaluation.
     ``extra_terms``: the user's reward terms, {name: (fn, weight)}, passed to make_train."""
     out = Path(out)
+    cfg = check_run(cfg, out, seed, minutes, steps, resume)
+    track, quad = track_and_quad(cfg)
     out.mkdir(parents=True, exist_ok=True)
-    cfg = resolve_devices(cfg)
+    remove_stale_temporaries(out)  # left by a writer killed mid-write; the files they were for are whole
     resuming = resume and (out / ckpt.CHECKPOINT).exists()
     extra, prepare_s = {}, 0.0
     if cfg.init_trajectory:
-        track, quad = track_and_quad(cfg)
         path, prepare_s = starts.prepare(cfg.init_trajectory, out, track, quad, reuse=resuming)
         trainer = make_train(cfg, track, quad, starts.trajectory_starts(path, track, quad), extra_terms=extra_terms)
         extra = {"init_trajectory_file": path.name, "init_trajectory_states": int(trainer.env_params.demo.count)}
@@ -74,23 +103,24 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
             made = f", made in {prepare_s:.1f} s" if prepare_s else ""
             print(f"starts from {extra['init_trajectory_states']} states of {path}{made}")
     else:
-        trainer = make_train(cfg, extra_terms=extra_terms)
-    meta_path = out / "checkpoint.json"
+        trainer = make_train(cfg, track, quad, extra_terms=extra_terms)
     ts: TrainState = jax.jit(trainer.init)(jax.random.PRNGKey(seed))
     # Planning the starting trajectory is part of the run's wall-clock time.
     meta = {"wall_s": prepare_s, "best_lap_time_s": None, "best_steps": None, "seed": seed}
     if resuming:
-        ts = ckpt.load_state(out, ts)
-        meta = json.loads(meta_path.read_text())
+        ts, meta = ckpt.load_state(out, ts), ckpt.load_meta(out)
     ts = place(trainer, ts)
     ckpt.save_config(out, cfg, {"seed": meta["seed"], "observation_normalization": "running",
                                 "devices": [str(d) for d in jax.local_devices()[:cfg.num_devices]], **extra})
     chunk = jax.jit(make_chunk(trainer, cfg.eval_every))
     evaluate_policy = make_evaluator(trainer, cfg.eval_laps)
-    metrics_log, evals_log = CsvLog(out / "metrics.csv"), CsvLog(out / "evals.csv", EVAL_FIELDS)
-    from tensorboardX import SummaryWriter
-    tb = SummaryWriter(str(out / "tb"))
     start_steps, wall0 = int(ts.steps), meta["wall_s"]
+    # Rows logged after the checkpoint (by a run killed before its next one) are dropped: they are redone.
+    metrics_log, evals_log = CsvLog(out / "metrics.csv"), CsvLog(out / "evals.csv", EVAL_FIELDS)
+    metrics_log.keep_until(start_steps)
+    evals_log.keep_until(start_steps)
+    from tensorboardX import SummaryWriter
+    tb = SummaryWriter(str(out / "tb"), purge_step=start_steps + 1 if resuming else None)
     budget_steps = start_steps + steps if steps else None
     budget_s = wall0 - prepare_s + minutes * 60 if minutes else None
     bar = _progress(budget_s - wall0 if budget_s else (steps or cfg.total_steps), "s" if budget_s else "steps", quiet)
@@ -144,5 +174,28 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
 
 
 def _save(out: Path, ts: TrainState, meta: dict) -> None:
-    ckpt.save_state(out, ts)
-    write_json(out / "checkpoint.json", {**meta, "steps": int(ts.steps), "updates": int(ts.update)})
+    """The checkpoint (state and bookkeeping in one atomic file), then checkpoint.json, a readable copy
+    of the bookkeeping."""
+    meta = {**meta, "steps": int(ts.steps), "updates": int(ts.update)}
+    ckpt.save_state(out, ts, meta)
+    write_json(out / "checkpoint.json", meta)
+
+
+def check_run(cfg: PPOConfig, out: Path, seed: int, minutes: float | None, steps: int | None,
+              resume: bool) -> PPOConfig:
+    """The config with its devices resolved, once the config, the budgets and the run directory are
+    valid (InputError otherwise): nothing is written before this passes."""
+    check_config(cfg)
+    check(seed, SEED, "seed")
+    if minutes is not None:
+        check(minutes, positive(), "minutes")
+    if steps is not None:
+        check(steps, at_least(1), "steps")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: exists and is not a directory (the run directory to write)")
+    if not resume and (out / ckpt.CHECKPOINT).exists():
+        raise InputError(f"{out}: holds a training run already ({ckpt.CHECKPOINT}); resume it, or train into "
+                         "another directory")
+    if resume and (out / ckpt.CHECKPOINT).exists():
+        ckpt.load_meta(out)  # a checkpoint that cannot be read is named now, not after the trainer is built
+    return resolve_devices(cfg)

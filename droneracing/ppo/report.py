@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import dataclasses
 import math
 from pathlib import Path
 from typing import Callable
@@ -12,7 +11,7 @@ import jax
 import numpy as np
 
 from droneracing.evaluate import Rollout, evaluate, make_rollout, summarize
-from droneracing.io import versions, write_json, write_trajectory_csv
+from droneracing.io import provenance, write_json, write_trajectory_csv
 from droneracing.plotting import plot_trajectory
 from droneracing.ppo.networks import make_policy
 from droneracing.ppo.train import Trainer
@@ -49,9 +48,8 @@ def write_results(out: str | Path, trainer: Trainer, rollout: Rollout, summary: 
     """trajectory.csv, summary.json and trajectory.png in ``out``; returns the summary written."""
     out = Path(out)
     write_trajectory_csv(out / "trajectory.csv", rollout.t, rollout.states, rollout.thrusts)
-    full = {"track": trainer.cfg.track, "method": "ppo", **summary, "seed": seed,
-            "config": dataclasses.asdict(trainer.cfg), "observation_normalization": "running mean/var (training)",
-            "versions": versions(), **(extra or {})}
+    full = {"track": trainer.cfg.track, "method": "ppo", **summary, **provenance(seed, trainer.cfg),
+            "observation_normalization": "running mean/var (training)", **(extra or {})}
     write_json(out / "summary.json", full)
     lap = f"{summary['lap_time_s']:.2f} s" if summary["lap_time_s"] else "no lap"
     plot_trajectory(trainer.env_params.track, rollout.states[:, :3], rollout.states[:, 7:10], out / "trajectory.png",

@@ -25,7 +25,8 @@ from flax import struct
 from jax import Array
 
 from droneracing.dynamics import QuadParams, paper_quad
-from droneracing.env import Env, EnvConfig, EnvParams, EnvState, demo_pool, make_env, make_params, thrust_to_action
+from droneracing.env import (Env, EnvConfig, EnvParams, EnvState, demo_pool, make_env, make_params, start_shares,
+                             thrust_to_action)
 from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.networks import (ActorCritic, RunningStats, gaussian_log_prob, init_stats, noise_basis, normalize,
                                      sample_action, update_stats)
@@ -146,7 +147,7 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
     m["weights/body_rate"] = env_params.reward.body_rate
     m["weights/crash_penalty"] = env_params.reward.crash_penalty
     m["weights/gate_size_m"] = env_params.track.size.mean()
-    m["pool/prob"] = env_params.pool.prob
+    m["pool/trajectory_prob"], m["pool/prob"] = start_shares(env_params.pool, env_params.demo)  # as drawn
     return m
 
 
@@ -240,11 +241,13 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
             shard = jax.lax.axis_index(axis_name)
             k_roll, k_sgd = jax.random.fold_in(k_roll, shard), jax.random.fold_in(k_sgd, shard)
             gather = lambda x: jax.tree.map(lambda a: jax.lax.all_gather(a, axis_name, axis=1, tiled=True), x)
+        # What the config decides comes from it at every update, never from the carried state, so that
+        # a resumed run trains with the weights its (possibly changed) config says; only the pools carry.
         body_rate = jnp.where(ts.steps < cfg.body_rate_steps, cfg.body_rate, 0.0).astype(jnp.float32)
-        scale = gate_scale(cfg, ts.steps)
         ts = ts.replace(env_params=ts.env_params.replace(
-            reward=ts.env_params.reward.replace(body_rate=body_rate, crash_penalty=crash_penalty(cfg, ts.steps)),
-            track=ts.env_params.track.replace(size=env_params0.track.size * scale)))
+            quad=env_params0.quad,
+            reward=env_params0.reward.replace(body_rate=body_rate, crash_penalty=crash_penalty(cfg, ts.steps)),
+            track=env_params0.track.replace(size=env_params0.track.size * gate_scale(cfg, ts.steps))))
         env_state, obs, tr, raw_obs, logged, pooled = rollout(k_roll, env, model, ts, cfg)
         raw_obs, logged, pooled = gather((raw_obs, logged, pooled))  # (num_steps, num_envs, ...)
         last_value = model.apply(ts.net_params, normalize(ts.stats, obs))[2]

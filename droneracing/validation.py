@@ -1,0 +1,105 @@
+"""Checks of user input (config values, options, budgets) that name the source, field, value and what is allowed.
+
+Every value a user can type or edit goes through :func:`check` before anything is created on disk;
+a failure is an :class:`InputError`, which the ``droneracing`` command prints as one line with exit
+status 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Callable
+
+
+class InputError(ValueError):
+    """Bad user input; the message names the file or option, the field, the value and what is allowed."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Rule:
+    """What a value may be: its kind, an interval and/or a set of choices."""
+
+    kind: type  # int, float, bool, str or tuple (a tuple of ints)
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False  # lo itself is not allowed
+    hi_open: bool = False
+    choices: tuple = ()
+
+    def allowed(self) -> str:
+        """What is allowed, in words: 'an integer >= 1', 'a number in (0, 1)', ..."""
+        if self.choices:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        noun = {int: "an integer", float: "a number", bool: "true or false", str: "a string",
+                tuple: "a list of integers >= 1"}[self.kind]
+        if self.lo is not None and self.hi is not None:
+            return f"{noun} in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
+        if self.lo is not None:
+            return f"{noun} {'>' if self.lo_open else '>='} {self.lo:g}"
+        if self.hi is not None:
+            return f"{noun} {'<' if self.hi_open else '<='} {self.hi:g}"
+        return noun
+
+    def accepts(self, value: Any) -> bool:
+        """Whether ``value`` (as parsed from JSON, YAML or an option) satisfies the rule."""
+        if self.choices:
+            return isinstance(value, type(self.choices[0])) and value in self.choices
+        if self.kind is bool or self.kind is str:
+            return isinstance(value, self.kind)
+        if self.kind is tuple:
+            return (isinstance(value, (list, tuple)) and len(value) > 0
+                    and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in value))
+        kinds = (int,) if self.kind is int else (int, float)
+        if isinstance(value, bool) or not isinstance(value, kinds) or not math.isfinite(value):
+            return False
+        if self.lo is not None and (value < self.lo or (self.lo_open and value == self.lo)):
+            return False
+        return not (self.hi is not None and (value > self.hi or (self.hi_open and value == self.hi)))
+
+
+def positive(kind: type = float) -> Rule:
+    return Rule(kind, lo=0, lo_open=True)
+
+
+def at_least(lo: float, kind: type = int) -> Rule:
+    return Rule(kind, lo=lo)
+
+
+def unit(lo_open: bool = False, hi_open: bool = False) -> Rule:
+    """A number in [0, 1] (ends excluded as asked)."""
+    return Rule(float, lo=0, hi=1, lo_open=lo_open, hi_open=hi_open)
+
+
+SEED = Rule(int, lo=0, hi=2**32 - 1)
+"""A seed: JAX PRNG keys take 32-bit unsigned integers."""
+
+
+def check(value: Any, rule: Rule, where: str) -> Any:
+    """``value`` if ``rule`` accepts it, else an InputError '<where> must be <allowed>, got <value>'."""
+    if not rule.accepts(value):
+        raise InputError(f"{where} must be {rule.allowed()}, got {short(value)}")
+    return value
+
+
+def check_fields(values: dict[str, Any], rules: dict[str, Rule], where: Callable[[str], str]) -> None:
+    """Check every entry of ``values`` that has a rule; ``where(name)`` names the field in messages."""
+    for name, value in values.items():
+        if name in rules:
+            check(value, rules[name], where(name))
+
+
+def short(value: Any, limit: int = 60) -> str:
+    """repr of a value on one line, cut to ``limit`` characters."""
+    text = " ".join(repr(value).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def one_line(err: BaseException) -> str:
+    """An error's message on one line."""
+    return " ".join(str(err).split()) or type(err).__name__
+
+
+def option(name: str) -> str:
+    """The command-line option of a config field: num_envs -> option --num-envs."""
+    return f"option --{name.replace('_', '-')}"

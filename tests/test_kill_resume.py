@@ -1,0 +1,86 @@
+"""A training run killed with SIGKILL at random moments resumes, loses at most the work since its last
+checkpoint, and ends exactly where an uninterrupted run ends."""
+
+import csv
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from droneracing.ppo import checkpoint as ckpt
+from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.train import make_train
+
+OPTIONS = {"num_envs": 16, "num_steps": 8, "num_minibatches": 2, "num_epochs": 1, "hidden": (16, 16),
+           "eval_every": 1, "eval_laps": 1, "eval_max_lap_s": 1.0, "num_devices": 1}
+TOTAL = 16 * 8 * 30  # 30 updates, a checkpoint after each
+CACHE = str(Path(__file__).resolve().parent.parent / ".jax_cache")
+
+
+def _argv(out: Path) -> list[str]:
+    opts = [x for k, v in OPTIONS.items() for x in (f"--{k.replace('_', '-')}", ",".join(map(str, v))
+                                                      if isinstance(v, tuple) else str(v))]
+    return [sys.executable, "-m", "droneracing.cli", "train", "--track", "split_s", "--out", str(out), "--quiet",
+            "--no-evaluate", "--total-steps", str(TOTAL), "--resume", *opts]
+
+
+def _start(out: Path) -> subprocess.Popen:
+    env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": CACHE, "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0.5"}
+    return subprocess.Popen(_argv(out), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, text=True)
+
+
+def _state(out: Path):
+    template = jax.eval_shape(make_train(PPOConfig(**OPTIONS, total_steps=TOTAL)).init, jax.random.PRNGKey(0))
+    template = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), template)
+    return ckpt.load_state(out, template), ckpt.load_meta(out)
+
+
+def _steps_column(path: Path) -> list[int]:
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert all(None not in r.values() and None not in r for r in rows), "a row cut short"
+    return [int(r["steps"]) for r in rows]
+
+
+@pytest.mark.slow
+def test_sigkill_at_random_moments_then_resume(tmp_path):
+    rng = random.Random(0)
+    straight, killed = tmp_path / "straight", tmp_path / "killed"
+    done = _start(straight)
+    assert done.wait(timeout=600) == 0, done.stderr.read()
+
+    last = 0
+    for attempt in range(5):
+        proc = _start(killed)
+        if attempt == 0:  # once during start-up, before any checkpoint
+            time.sleep(rng.uniform(0.5, 3.0))
+        else:  # else while it checkpoints after every update
+            t0 = time.time()
+            while not (killed / ckpt.CHECKPOINT).exists() and time.time() - t0 < 300 and proc.poll() is None:
+                time.sleep(0.05)
+            time.sleep(rng.uniform(0.0, 1.5))
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        if (killed / ckpt.CHECKPOINT).exists():
+            state, meta = _state(killed)  # whole, and state and bookkeeping from the same update
+            assert int(state.steps) == meta["steps"] >= last
+            last = int(state.steps)
+    assert last > 0, "no kill landed after a checkpoint"
+
+    proc = _start(killed)
+    assert proc.wait(timeout=600) == 0, proc.stderr.read()
+    (a, meta_a), (b, meta_b) = _state(straight), _state(killed)
+    assert int(b.steps) == int(a.steps) == TOTAL
+    for x, y in zip(jax.tree.leaves(a.net_params), jax.tree.leaves(b.net_params)):
+        np.testing.assert_array_equal(x, y)  # resumed exactly: the kills cost time, not results
+    for name in ("metrics.csv", "evals.csv"):
+        steps = _steps_column(killed / name)
+        assert steps == _steps_column(straight / name) == list(range(16 * 8, TOTAL + 1, 16 * 8)), name
+    assert not list(killed.glob(".*.tmp")), "temporary files left behind"
