@@ -38,7 +38,8 @@ def reward_params(progress=1.0, safety=0.0, body_rate=0.0, crash=1.0, d_max=2.5,
                   gate_bonus=0.0, crash_speed=0.0, extra: dict[str, float] | None = None) -> RewardParams:
     """RewardParams from plain numbers (the defaults are the paper's reward without its optional terms);
     ``extra``: the weights of user terms by name."""
-    f = lambda v: jnp.asarray(v, jnp.float32)
+    def f(v):
+        return jnp.asarray(v, jnp.float32)
     return RewardParams(progress=f(progress), approach=f(approach), safety=f(safety), body_rate=f(body_rate),
                         crash=f(crash), crash_penalty=f(crash_penalty), crash_speed=f(crash_speed),
                         gate_bonus=f(gate_bonus), d_max=f(d_max), extra={k: f(v) for k, v in (extra or {}).items()})
