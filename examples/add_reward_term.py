@@ -17,7 +17,7 @@ import numpy as np
 from droneracing.ppo.config import track_config
 from droneracing.ppo.loop import run_training
 from droneracing.ppo.report import read_csv
-from droneracing.track import TrackError, get_track
+from droneracing.validation import InputError, one_line
 
 
 def low_altitude(params, state, new_state, action):
@@ -35,11 +35,6 @@ def main(argv=None) -> None:
     p.add_argument("--num-envs", type=int, default=512, help="parallel environments")
     p.add_argument("--num-steps", type=int, default=64, help="steps per environment and update")
     args = p.parse_args(argv)
-    try:
-        get_track(args.track)
-    except TrackError as err:  # the message names the file, gate and field
-        print(f"add_reward_term: error: {err}", file=sys.stderr)
-        sys.exit(2)
     cfg = track_config(args.track, num_envs=args.num_envs, num_steps=args.num_steps, eval_laps=1)
     minutes = args.minutes if args.minutes or args.steps else 5.0
     run_training(cfg, args.out, minutes=minutes, steps=args.steps,
@@ -51,4 +46,8 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except InputError as err:  # a bad option or file: one line naming it, exit status 2
+        print(f"add_reward_term: error: {one_line(err)}", file=sys.stderr)
+        sys.exit(2)

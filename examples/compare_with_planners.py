@@ -18,7 +18,8 @@ from droneracing.planning.commands import compare_runs, plan_and_fly
 from droneracing.ppo.config import track_config
 from droneracing.ppo.evaluation import evaluate_run
 from droneracing.ppo.loop import run_training
-from droneracing.track import TrackError, get_track
+from droneracing.track import get_track
+from droneracing.validation import InputError, one_line
 
 
 def main(argv=None) -> None:
@@ -32,11 +33,7 @@ def main(argv=None) -> None:
     p.add_argument("--num-envs", type=int, default=512, help="parallel environments when training")
     p.add_argument("--num-steps", type=int, default=64, help="steps per environment and update when training")
     args = p.parse_args(argv)
-    try:
-        get_track(args.track)
-    except TrackError as err:  # the message names the file, gate and field
-        print(f"compare_with_planners: error: {err}", file=sys.stderr)
-        sys.exit(2)
+    get_track(args.track)  # a bad track file fails here, before the planners run
     cli = build_parser()
     dirs = []
     for method in ("time-optimal", "min-snap"):
@@ -53,4 +50,8 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except InputError as err:  # a bad option or file: one line naming it, exit status 2
+        print(f"compare_with_planners: error: {one_line(err)}", file=sys.stderr)
+        sys.exit(2)

@@ -15,7 +15,7 @@ from pathlib import Path
 from droneracing.ppo.config import track_config
 from droneracing.ppo.evaluation import evaluate_run
 from droneracing.ppo.loop import run_training
-from droneracing.track import TrackError, get_track
+from droneracing.validation import InputError, one_line
 
 # Gate centres in metres (world frame, z up); yaw_deg is the heading of the traversal direction
 # (0 = +x, 90 = +y); thrust_to_weight sets the quadrotor trained for this track.
@@ -50,11 +50,6 @@ def main(argv=None) -> None:
         args.out.mkdir(parents=True, exist_ok=True)
         track = args.out / "own_track.yaml"
         track.write_text(TRACK_YAML)
-    try:
-        get_track(str(track))
-    except TrackError as err:  # the message names the file, gate and field
-        print(f"train_own_track: error: {err}", file=sys.stderr)
-        sys.exit(2)
     cfg = track_config(str(track), num_envs=args.num_envs, num_steps=args.num_steps, eval_laps=args.eval_laps)
     minutes = args.minutes if args.minutes or args.steps else 10.0
     best = run_training(cfg, args.out, minutes=minutes, steps=args.steps)
@@ -67,4 +62,8 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except InputError as err:  # a bad option or file: one line naming it, exit status 2
+        print(f"train_own_track: error: {one_line(err)}", file=sys.stderr)
+        sys.exit(2)
