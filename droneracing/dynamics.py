@@ -12,7 +12,6 @@ import dataclasses
 import math
 from typing import Callable
 
-import jax
 import jax.numpy as jnp
 from flax import struct
 from jax import Array
@@ -41,7 +40,8 @@ class QuadParams:
 def paper_quad(thrust_to_weight: float = 3.3, mass: float = 0.73) -> QuadParams:
     """The paper's quadrotor: J, kappa and l from the paper, mass from Flightmare's default."""
     f_max = thrust_to_weight * mass * GRAVITY / 4.0
-    f32 = lambda v: jnp.asarray(v, jnp.float32)
+    def f32(v):
+        return jnp.asarray(v, jnp.float32)
     return QuadParams(
         mass=f32(mass), inertia=f32([0.003, 0.003, 0.005]), arm_length=f32(0.17),
         kappa=f32(0.01), thrust_min=f32(0.0), thrust_max=f32(f_max), motor_tau=f32(0.033),
@@ -81,11 +81,11 @@ class SimConfig:
 def mix(params: QuadParams, thrust: Array) -> tuple[Array, Array]:
     """Mass-normalized collective thrust c (m/s^2) and body torque eta (N m), as the paper."""
     f1, f2, f3, f4 = thrust
-    l = params.arm_length / SQRT2
+    arm = params.arm_length / SQRT2
     c = (f1 + f2 + f3 + f4) / params.mass
     eta = jnp.array([
-        l * (f1 - f2 - f3 + f4),
-        l * (-f1 - f2 + f3 + f4),
+        arm * (f1 - f2 - f3 + f4),
+        arm * (-f1 - f2 + f3 + f4),
         params.kappa * (f1 - f2 + f3 - f4),
     ])
     return c, eta
@@ -93,10 +93,10 @@ def mix(params: QuadParams, thrust: Array) -> tuple[Array, Array]:
 
 def allocation_matrix(params: QuadParams) -> Array:
     """(4, 4) matrix A with [m c, eta] = A f; its inverse gives rotor thrusts from a wrench."""
-    l = params.arm_length / SQRT2
+    arm = params.arm_length / SQRT2
     k = params.kappa
-    one = jnp.ones_like(l)
-    return jnp.array([[one, one, one, one], [l, -l, -l, l], [-l, -l, l, l], [k, -k, k, -k]])
+    one = jnp.ones_like(arm)
+    return jnp.array([[one, one, one, one], [arm, -arm, -arm, arm], [-arm, -arm, arm, arm], [k, -k, k, -k]])
 
 
 def _linear_acc(params: QuadParams, quat: Array, vel: Array, thrust: Array, drag: bool) -> Array:

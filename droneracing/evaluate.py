@@ -11,7 +11,6 @@ import math
 from typing import Callable
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
@@ -127,7 +126,8 @@ def summarize(rollout: Rollout, laps: int) -> dict:
     """Figures of a rollout: lap times, crash, gates passed, safety margins."""
     centre = np.linalg.norm(rollout.gate_offsets, axis=1) if len(rollout.gate_offsets) else np.zeros(0)
     margin = 0.5 * rollout.gate_sizes - np.max(np.abs(rollout.gate_offsets), axis=1) if len(centre) else np.zeros(0)
-    stat = lambda v: {"mean": float(v.mean()), "std": float(v.std()), "min": float(v.min())} if len(v) else None
+    def stat(v):
+        return {"mean": float(v.mean()), "std": float(v.std()), "min": float(v.min())} if len(v) else None
     return {
         "lap_time_s": float(np.mean(rollout.lap_times)) if rollout.lap_times else None,
         "lap_times_s": [float(x) for x in rollout.lap_times],

@@ -41,7 +41,8 @@ def random_track(key: Array, num_gates: int, level: Array | float = 1.0,
     """
     k_d, k_turn, k_climb, k_yaw, k_h0 = jax.random.split(key, 5)
     level = jnp.asarray(level, jnp.float32)
-    u = lambda k, n: jax.random.uniform(k, (n,), minval=-1.0, maxval=1.0)
+    def u(k, n):
+        return jax.random.uniform(k, (n,), minval=-1.0, maxval=1.0)
     dist = jax.random.uniform(k_d, (num_gates - 1,), minval=bounds.distance[0], maxval=bounds.distance[1])
     heading = jnp.concatenate([jnp.zeros(1), jnp.cumsum(level * bounds.turn * u(k_turn, num_gates - 1))])
     climb = level * bounds.climb * u(k_climb, num_gates - 1)

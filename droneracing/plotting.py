@@ -81,8 +81,9 @@ def _equal_3d(fig) -> None:
 
 def save_figure(fig, out: str | Path) -> None:
     """Write a figure atomically (format from the suffix of ``out``) and close it."""
-    from droneracing.io import atomic_write_bytes
     import io
+
+    from droneracing.io import atomic_write_bytes
     _equal_3d(fig)
     buf = io.BytesIO()
     fig.tight_layout()

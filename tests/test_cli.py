@@ -13,9 +13,9 @@ def test_tracks_lists_the_builtins():
     out = run("tracks")
     assert out.returncode == 0
     lines = out.stdout.splitlines()
-    assert any(l.split()[:2] == ["alphapilot", "11"] for l in lines)
-    assert any(l.split()[:2] == ["split_s", "7"] for l in lines)
-    assert any(l.split()[:2] == ["airsim", "21"] for l in lines)
+    assert any(line.split()[:2] == ["alphapilot", "11"] for line in lines)
+    assert any(line.split()[:2] == ["split_s", "7"] for line in lines)
+    assert any(line.split()[:2] == ["airsim", "21"] for line in lines)
 
 
 def test_show_track_writes_a_png(tmp_path):

@@ -6,8 +6,18 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from droneracing.dynamics import (GRAVITY, QuadState, SimConfig, allocation_matrix, make_derivative, make_step,
-                                  mix, paper_quad, to_vector, hover_state)
+from droneracing.dynamics import (
+    GRAVITY,
+    QuadState,
+    SimConfig,
+    allocation_matrix,
+    hover_state,
+    make_derivative,
+    make_step,
+    mix,
+    paper_quad,
+    to_vector,
+)
 from droneracing.math import quat_from_yaw, quat_mul, quat_to_rot, rotate
 
 PARAMS = paper_quad(3.3)
@@ -45,9 +55,9 @@ def test_single_rotor_torque_signs_follow_the_mixing(rotor, signs):
     df = 0.1
     thrust = jnp.full(4, 1.0).at[rotor].add(df)
     c, eta = mix(PARAMS, thrust)
-    l = 0.17 / np.sqrt(2.0)
+    arm = 0.17 / np.sqrt(2.0)
     np.testing.assert_allclose(c, (4.0 + df) / 0.73, rtol=1e-6)
-    np.testing.assert_allclose(eta, np.array(signs) * np.array([l, l, 0.01]) * df, rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(eta, np.array(signs) * np.array([arm, arm, 0.01]) * df, rtol=1e-5, atol=1e-9)
     # and the simulated body rates turn the same way
     s = fly(level(), jnp.full(4, float(PARAMS.mass) * GRAVITY / 4).at[rotor].add(df), 1)
     np.testing.assert_array_equal(np.sign(s.ang_vel), signs)
@@ -72,7 +82,8 @@ def test_rk4_matches_a_high_accuracy_ode_solution():
     state = _random_state(jax.random.PRNGKey(3))
     thrust = jnp.array([2.0, 3.0, 2.5, 1.5])
     f = make_derivative()
-    rhs = lambda t, x: np.asarray(f(PARAMS, jnp.asarray(x, jnp.float32), thrust), float)
+    def rhs(t, x):
+        return np.asarray(f(PARAMS, jnp.asarray(x, jnp.float32), thrust), float)
     ref = solve_ivp(rhs, (0.0, 0.2), np.asarray(to_vector(state), float), rtol=1e-10, atol=1e-10).y[:, -1]
     s = state
     for _ in range(10):  # 10 control periods of 20 ms, 4 RK4 sub-steps each
@@ -88,7 +99,8 @@ def test_rk4_converges_at_fourth_order():
         p = jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), PARAMS)
         s = jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), _random_state(jax.random.PRNGKey(5)))
         thrust = jnp.array([2.0, 3.0, 2.5, 1.5], jnp.float64)
-        end = lambda h: to_vector(make_step(SimConfig(ctrl_dt=0.1, max_substep=h))(p, s, thrust))
+        def end(h):
+            return to_vector(make_step(SimConfig(ctrl_dt=0.1, max_substep=h))(p, s, thrust))
         ref = end(0.1 / 256)
         errors = [float(jnp.linalg.norm(end(0.1 / n) - ref)) for n in (4, 8, 16)]
     ratios = np.array(errors[:-1]) / np.array(errors[1:])

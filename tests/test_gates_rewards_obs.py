@@ -10,7 +10,14 @@ from droneracing.dynamics import QuadState
 from droneracing.gates import gate_events
 from droneracing.math import quat_from_yaw
 from droneracing.observation import observe, observe_gates, spherical
-from droneracing.rewards import approach_reward, crash_reward, gate_distances, path_progress, progress_reward, safety_reward
+from droneracing.rewards import (
+    approach_reward,
+    crash_reward,
+    gate_distances,
+    path_progress,
+    progress_reward,
+    safety_reward,
+)
 from droneracing.track import make_track
 
 # Gate 0 at (0, 0, 2) traversed along +x; gate 1 at (10, 0, 2) traversed along +y. Opening 1.6 m.

@@ -1,20 +1,26 @@
 """GAE, the PPO loss and the running statistics, on hand-computed cases."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
-
-from droneracing.ppo.config import PPOConfig
-import jax
 
 from droneracing.dynamics import mix, paper_quad
-from droneracing.ppo.networks import (ROTOR_MODES, gaussian_log_prob, init_stats, noise_basis, normalize,
-                                      sample_action, update_stats)
+from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.networks import (
+    ROTOR_MODES,
+    gaussian_log_prob,
+    init_stats,
+    noise_basis,
+    normalize,
+    sample_action,
+    update_stats,
+)
 from droneracing.ppo.ppo import Batch, Transition, gae, ppo_loss
 
 
 def _tr(reward, value, terminated, truncated, final_value):
-    a = lambda v, dt=jnp.float32: jnp.asarray(v, dt)[:, None]  # (T, 1 env)
+    def a(v, dt=jnp.float32):
+        return jnp.asarray(v, dt)[:, None]  # (T, 1 env)
     z = jnp.zeros((len(reward), 1))
     return Transition(obs=z, action=z, log_prob=z[:, 0:1], value=a(value), reward=a(reward),
                       terminated=a(terminated, bool), truncated=a(truncated, bool), final_value=a(final_value))

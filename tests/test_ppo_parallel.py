@@ -45,7 +45,8 @@ def test_a_minibatch_split_over_devices_takes_the_single_device_step():
     tx = optax.chain(optax.clip_by_global_norm(0.5), optax.adam(1e-2))
     carry = (params, tx.init(params))
     (want, _), want_stats = update_minibatch(carry, batch, model.apply, tx, TINY)
-    step = lambda c, b: update_minibatch(c, b, model.apply, tx, TINY, AXIS)
+    def step(c, b):
+        return update_minibatch(c, b, model.apply, tx, TINY, AXIS)
     sharded = jax.shard_map(step, mesh=_mesh(TINY), in_specs=(P(), P(AXIS)), out_specs=P(), check_vma=False)
     (got, _), got_stats = jax.jit(sharded)(carry, batch)
     for a, b in zip(jax.tree.leaves(want), jax.tree.leaves(got)):

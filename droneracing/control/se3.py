@@ -66,7 +66,8 @@ def reference_from_plan(plan: Any, params: QuadParams, dt: float = 0.002) -> Ref
     for k in range(1, len(quat)):  # one sign along the trajectory so interpolation is smooth
         if quat[k] @ quat[k - 1] < 0:
             quat[k] = -quat[k]
-    col = lambda v: np.stack([np.interp(grid, t, v[:, i]) for i in range(v.shape[1])], axis=1)
+    def col(v):
+        return np.stack([np.interp(grid, t, v[:, i]) for i in range(v.shape[1])], axis=1)
     thrust = np.asarray(plan.thrusts)[np.clip(np.searchsorted(t, grid, "right") - 1, 0, len(t) - 1)]
     q = col(quat)
     q /= np.linalg.norm(q, axis=1, keepdims=True)
@@ -74,7 +75,8 @@ def reference_from_plan(plan: Any, params: QuadParams, dt: float = 0.002) -> Ref
     z_b = np.asarray(jax.vmap(quat_to_rot)(jnp.asarray(q)))[:, :, 2]
     acc = z_b * thrust.sum(1, keepdims=True) / float(params.mass) - np.array([0.0, 0.0, float(params.gravity)])
     loop_start = float(plan.loop_start)
-    f32 = lambda v: jnp.asarray(v, jnp.float32)
+    def f32(v):
+        return jnp.asarray(v, jnp.float32)
     return Reference(dt=f32(grid[1] - grid[0]), period=f32(t[-1] - loop_start if plan.closed else 0.0),
                      loop_start=f32(loop_start), pos=f32(col(plan.states[:, 0:3])), vel=f32(col(plan.states[:, 7:10])),
                      acc=f32(acc), quat=f32(q), ang_vel=f32(ang_vel),
@@ -89,7 +91,8 @@ def sample(ref: Reference, t: Array) -> Reference:
     s = jnp.clip(t / ref.dt, 0.0, last)
     i = jnp.minimum(jnp.floor(s).astype(jnp.int32), last - 1)
     w = s - i
-    lerp = lambda v: (1 - w) * v[i] + w * v[i + 1]
+    def lerp(v):
+        return (1 - w) * v[i] + w * v[i + 1]
     return Reference(ref.dt, ref.period, ref.loop_start, *(lerp(v) for v in ref[3:]))
 
 

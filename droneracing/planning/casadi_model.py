@@ -27,11 +27,11 @@ def derivative_sx(params: QuadParams) -> ca.Function:
     x, u = ca.SX.sym("x", 13), ca.SX.sym("u", 4)
     mass, g = float(params.mass), float(params.gravity)
     jx, jy, jz = (float(v) for v in params.inertia)
-    l = float(params.arm_length) / math.sqrt(2.0)
+    arm = float(params.arm_length) / math.sqrt(2.0)
     k = float(params.kappa)
     q, v, w = x[3:7], x[7:10], x[10:13]
     c = (u[0] + u[1] + u[2] + u[3]) / mass
-    eta = ca.vertcat(l * (u[0] - u[1] - u[2] + u[3]), l * (-u[0] - u[1] + u[2] + u[3]),
+    eta = ca.vertcat(arm * (u[0] - u[1] - u[2] + u[3]), arm * (-u[0] - u[1] + u[2] + u[3]),
                      k * (u[0] - u[1] + u[2] - u[3]))
     qw, qx, qy, qz = q[0], q[1], q[2], q[3]
     wx, wy, wz = w[0], w[1], w[2]

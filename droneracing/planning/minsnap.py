@@ -87,22 +87,31 @@ def solve_coefficients(points: np.ndarray, durations: np.ndarray, closed: bool) 
     row = 0
 
     def put(seg: int, r: int, tau: float, scale: float) -> None:
-        rows.extend([row] * NC); cols.extend(range(NC * seg, NC * seg + NC))
+        rows.extend([row] * NC)
+        cols.extend(range(NC * seg, NC * seg + NC))
         vals.extend(scale * _DERIV[r, int(tau)])
 
     for i in range(m):
-        put(i, 0, 0.0, 1.0); b[row] = points[i]; row += 1
-        put(i, 0, 1.0, 1.0); b[row] = points[(i + 1) % len(points)]; row += 1
+        put(i, 0, 0.0, 1.0)
+        b[row] = points[i]
+        row += 1
+        put(i, 0, 1.0, 1.0)
+        b[row] = points[(i + 1) % len(points)]
+        row += 1
     knots = range(m) if closed else range(m - 1)
     for i in knots:
         j = (i + 1) % m
         for r in range(1, 7):  # C^6, rows scaled by T_i^r for conditioning
-            put(i, r, 1.0, 1.0); put(j, r, 0.0, -(durations[i] / durations[j]) ** r); row += 1
+            put(i, r, 1.0, 1.0)
+            put(j, r, 0.0, -(durations[i] / durations[j]) ** r)
+            row += 1
     if not closed:
         for r in (1, 2, 3):
-            put(0, r, 0.0, 1.0); row += 1
+            put(0, r, 0.0, 1.0)
+            row += 1
         for r in (4, 5, 6):
-            put(m - 1, r, 1.0, 1.0); row += 1
+            put(m - 1, r, 1.0, 1.0)
+            row += 1
     # Sparse LU: the system is banded, and dense LAPACK threads crawl on a loaded machine.
     a = sp.csc_matrix((vals, (rows, cols)), shape=(NC * m, NC * m))
     return spla.splu(a).solve(b).reshape(m, NC, 3)
@@ -111,10 +120,10 @@ def solve_coefficients(points: np.ndarray, durations: np.ndarray, closed: bool) 
 def _snap_gram() -> np.ndarray:
     q = np.zeros((NC, NC))
     for k in range(4, NC):
-        for l in range(4, NC):
+        for j in range(4, NC):
             ck = math.factorial(k) / math.factorial(k - 4)
-            cl = math.factorial(l) / math.factorial(l - 4)
-            q[k, l] = ck * cl / (k + l - 7)
+            cj = math.factorial(j) / math.factorial(j - 4)
+            q[k, j] = ck * cj / (k + j - 7)
     return q
 
 

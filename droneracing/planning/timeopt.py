@@ -113,24 +113,33 @@ def build_nlp(params: QuadParams, track: Track, cfg: TimeOptConfig, nodes: np.nd
     for i in range(g_num):
         p = X[0:3, int(cross[i])]
         if cfg.gate_mode in ("disc", "tolerance"):
-            cons.append(ca.sumsqr(p - centres[i])); lbg.append([0.0]); ubg.append([cfg.tol ** 2])
+            cons.append(ca.sumsqr(p - centres[i]))
+            lbg.append([0.0])
+            ubg.append([cfg.tol ** 2])
         if cfg.gate_mode in ("disc", "opening"):  # through the plane, forwards (not skimming along it)
             v = X[7:10, int(cross[i])]
             cos_max = math.cos(math.radians(cfg.max_incidence_deg))
             cons.append(ca.dot(ca.DM(rots[i][:, 0]), v) - cos_max * ca.sqrt(ca.sumsqr(v) + 1e-6))
-            lbg.append([0.0]); ubg.append([np.inf])
+            lbg.append([0.0])
+            ubg.append([np.inf])
         if cfg.gate_mode == "disc":  # on the plane, so the crossing itself is within tol
-            cons.append(ca.dot(ca.DM(rots[i][:, 0]), p - centres[i])); lbg.append([0.0]); ubg.append([0.0])
+            cons.append(ca.dot(ca.DM(rots[i][:, 0]), p - centres[i]))
+            lbg.append([0.0])
+            ubg.append([0.0])
         elif cfg.gate_mode == "opening":
             half = sizes[i] / 2 - cfg.margin
             if half <= 0:
                 raise ValueError(f"margin {cfg.margin} m leaves no opening in gate {i + 1} of size {sizes[i]} m")
             local = ca.mtimes(rots[i].T, p - centres[i])
-            cons.append(local); lbg.append([0.0, -half, -half]); ubg.append([0.0, half, half])
+            cons.append(local)
+            lbg.append([0.0, -half, -half])
+            ubg.append([0.0, half, half])
         elif cfg.gate_mode != "tolerance":
             raise ValueError(f"unknown gate_mode {cfg.gate_mode!r}: use 'disc', 'tolerance' or 'opening'")
     if track.closed:
-        cons.append(X[:, n] - X[:, 0]); lbg.append(np.zeros(13)); ubg.append(np.zeros(13))
+        cons.append(X[:, n] - X[:, 0])
+        lbg.append(np.zeros(13))
+        ubg.append(np.zeros(13))
     w = ca.vertcat(ca.vec(X), ca.vec(U), DT)
     nlp = {"x": w, "f": ca.dot(DT, ca.DM(nodes.astype(float))), "g": ca.vertcat(*cons)}
     return nlp, np.concatenate(lbg), np.concatenate(ubg), cross

@@ -18,6 +18,7 @@ for a weaker quadrotor (``thrust_max`` times ``1 - margin``) and flown on the re
 from __future__ import annotations
 
 import dataclasses
+
 import jax
 import numpy as np
 
