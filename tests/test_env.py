@@ -1,18 +1,23 @@
 """The racing environment's contract: auto-reset, flags, lap timing, reproducibility, batching."""
 
 import dataclasses
-import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from droneracing.dynamics import GRAVITY, SimConfig, paper_quad, to_vector
-from droneracing.env import (EnvConfig, action_to_thrust, demo_pool, make_env, make_params, start_shares,
-                             thrust_to_action)
+from droneracing.dynamics import GRAVITY, paper_quad, to_vector
+from droneracing.env import (
+    EnvConfig,
+    action_to_thrust,
+    demo_pool,
+    make_env,
+    make_params,
+    start_shares,
+    thrust_to_action,
+)
 from droneracing.evaluate import Rollout, evaluate, split_times, summarize
-from droneracing.math import quat_from_yaw
 from droneracing.rewards import reward_params
 from droneracing.track import get_track, make_track
 

@@ -6,11 +6,10 @@ import json
 import numpy as np
 import pytest
 
-from droneracing.io import TRAJECTORY_COLUMNS, read_trajectory_csv, write_json, write_trajectory_csv
 from droneracing.cli import main
-from droneracing.track import TrackError
+from droneracing.io import TRAJECTORY_COLUMNS, read_trajectory_csv, write_json, write_trajectory_csv
 from droneracing.planning.commands import add_compare_parser, add_plan_parser, compare_runs, plan_and_fly
-from droneracing.track import make_track, track_to_yaml
+from droneracing.track import TrackError, make_track, track_to_yaml
 
 
 def _parser():

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from droneracing.dynamics import paper_quad
-from droneracing.io import read_summary, read_trajectory_csv, write_json, write_trajectory_csv, atomic_write_text
+from droneracing.io import atomic_write_text, read_summary, read_trajectory_csv, write_json, write_trajectory_csv
 from droneracing.plotting import plot_trajectory, save_figure
 from droneracing.track import TrackError, get_track
 from droneracing.validation import SEED, InputError, Rule, at_least, check, option, positive
@@ -196,7 +196,8 @@ def to_markdown(table: dict[str, Any]) -> str:
     tracks = sorted(table)
     methods = [m for m in METHOD_ORDER if any(m in table[t] for t in tracks)]
     methods += sorted({m for t in tracks for m in table[t]} - set(methods))
-    fmt = lambda v, r: "-" if v is None else (f"{v:.2f}" + (f" ({r:.3f})" if r else ""))
+    def fmt(v, r):
+        return "-" if v is None else (f"{v:.2f}" + (f" ({r:.3f})" if r else ""))
     head = "| method | " + " | ".join(f"{t} ours | {t} paper" for t in tracks) + " |"
     lines = [head, "|" + "---|" * (1 + 2 * len(tracks))]
     for m in methods:
@@ -232,7 +233,9 @@ def plot_overlay(path: Path, summaries: list[dict[str, Any]]) -> None:
             ax.plot(gates[:, 0], gates[:, 1], "rs", ms=6, label="gates")
         except TrackError:
             pass
-        ax.set_title(track); ax.set_aspect("equal"); ax.legend(fontsize=8)
+        ax.set_title(track)
+        ax.set_aspect("equal")
+        ax.legend(fontsize=8)
     save_figure(fig, path)
 
 
