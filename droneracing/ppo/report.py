@@ -12,7 +12,6 @@ import numpy as np
 
 from droneracing.evaluate import Rollout, evaluate, make_rollout, summarize
 from droneracing.io import provenance, write_json, write_trajectory_csv
-from droneracing.plotting import plot_trajectory
 from droneracing.ppo.networks import make_policy
 from droneracing.ppo.train import Trainer
 
@@ -46,6 +45,7 @@ def is_nominal(summary: dict, closed: bool) -> bool:
 def write_results(out: str | Path, trainer: Trainer, rollout: Rollout, summary: dict, seed: int,
                   extra: dict | None = None) -> dict:
     """trajectory.csv, summary.json and trajectory.png in ``out``; returns the summary written."""
+    from droneracing.plotting import plot_trajectory  # matplotlib only when a result is written
     out = Path(out)
     write_trajectory_csv(out / "trajectory.csv", rollout.t, rollout.states, rollout.thrusts)
     full = {"track": trainer.cfg.track, "method": "ppo", **summary, **provenance(seed, trainer.cfg),
