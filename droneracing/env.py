@@ -19,9 +19,20 @@ from droneracing.dynamics import QuadParams, QuadState, SimConfig, hover_state, 
 from droneracing.gates import gate_events
 from droneracing.math import quat_from_yaw
 from droneracing.observation import GATE_FRAME_OBS_SIZE, GATE_OBS_SIZE, QUAD_OBS_SIZE, observe
-from droneracing.rewards import (RewardParams, RewardTerms, approach_reward, body_rate_penalty, check_extra_names,
-                                 crash_reward, extra_values, gate_distances, progress_reward, reward_params,
-                                 safety_reward, total_reward)
+from droneracing.rewards import (
+    RewardParams,
+    RewardTerms,
+    approach_reward,
+    body_rate_penalty,
+    check_extra_names,
+    crash_reward,
+    extra_values,
+    gate_distances,
+    progress_reward,
+    reward_params,
+    safety_reward,
+    total_reward,
+)
 from droneracing.track import Track
 
 
@@ -229,7 +240,8 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
     dt = cfg.sim.ctrl_dt
     check_extra_names(tuple(name for name, _ in cfg.extra_terms))
     if cfg.init == "distributed":
-        init_quad = lambda key, params: _distributed_quad(cfg, key, params)
+        def init_quad(key, params):
+            return _distributed_quad(cfg, key, params)
     elif cfg.init == "start":
         init_quad = _start_quad
     else:

@@ -101,7 +101,8 @@ def make_track(pos, yaw=None, *, rot=None, size=DEFAULT_GATE_SIZE, start_pos=Non
     if start_yaw is None:
         d = pos[0] - start_pos
         start_yaw = math.atan2(d[1], d[0]) if np.linalg.norm(d[:2]) > 1e-6 else 0.0
-    f32 = lambda v: jnp.asarray(v, jnp.float32)
+    def f32(v):
+        return jnp.asarray(v, jnp.float32)
     return Track(pos=f32(pos), rot=f32(rot), size=f32(size), start_pos=f32(start_pos),
                  start_yaw=f32(start_yaw), closed=bool(closed))
 

@@ -3,7 +3,6 @@
 from pathlib import Path
 
 import pytest
-
 from bad_inputs import CASES, run_case
 
 

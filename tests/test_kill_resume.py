@@ -77,7 +77,7 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
     proc = _start(killed)
     assert proc.wait(timeout=600) == 0, proc.stderr.read()
     (a, meta_a), (b, meta_b) = _state(straight), _state(killed)
-    assert int(b.steps) == int(a.steps) == TOTAL
+    assert int(b.steps) == int(a.steps) == meta_a["steps"] == meta_b["steps"] == TOTAL
     for x, y in zip(jax.tree.leaves(a.net_params), jax.tree.leaves(b.net_params)):
         np.testing.assert_array_equal(x, y)  # resumed exactly: the kills cost time, not results
     for name in ("metrics.csv", "evals.csv"):

@@ -1,6 +1,6 @@
 """PPO for drone racing, compiled end to end in JAX (rollout, GAE, minibatch SGD in one jitted update)."""
 
 from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.train import TrainState, Trainer, make_train
+from droneracing.ppo.train import Trainer, TrainState, make_train
 
 __all__ = ["PPOConfig", "TrainState", "Trainer", "make_train"]

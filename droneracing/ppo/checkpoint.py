@@ -12,8 +12,8 @@ from flax import serialization
 
 from droneracing.io import atomic_write_bytes, provenance, write_json
 from droneracing.ppo.config import PPOConfig, config_from_dict
-from droneracing.validation import InputError
 from droneracing.ppo.networks import RunningStats
+from droneracing.validation import InputError
 
 CHECKPOINT = "checkpoint.msgpack"
 BEST = "best.msgpack"

@@ -214,7 +214,8 @@ def config_from_dict(data: Any, source: str = "config") -> PPOConfig:
     if unknown:
         raise InputError(f"{source}: unknown PPO config field(s) {short(', '.join(unknown))} (the fields "
                          "are the config options of `droneracing train --help`)")
-    where = lambda name: f"{source}: field '{name}'"
+    def where(name):
+        return f"{source}: field '{name}'"
     check_fields(data, RULES, where)
     cfg = PPOConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
     return check_config(cfg, where)

@@ -11,13 +11,13 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from droneracing import starts
 from droneracing.io import atomic_write_text, remove_stale_temporaries, write_json
 from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig, check_config
-from droneracing.validation import SEED, InputError, at_least, check, positive
 from droneracing.ppo.report import is_nominal, make_evaluator
-from droneracing import starts
 from droneracing.ppo.train import TrainState, make_chunk, make_train, place, resolve_devices, track_and_quad
+from droneracing.validation import SEED, InputError, at_least, check, positive
 
 EVAL_FIELDS = ["wall_s", "steps", "lap_time_s", "crashed", "gates_passed", "laps_completed", "best_lap_time_s"]
 

@@ -25,11 +25,28 @@ from flax import struct
 from jax import Array
 
 from droneracing.dynamics import QuadParams, paper_quad
-from droneracing.env import (Env, EnvConfig, EnvParams, EnvState, demo_pool, make_env, make_params, start_shares,
-                             thrust_to_action)
+from droneracing.env import (
+    Env,
+    EnvConfig,
+    EnvParams,
+    EnvState,
+    demo_pool,
+    make_env,
+    make_params,
+    start_shares,
+    thrust_to_action,
+)
 from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.networks import (ActorCritic, RunningStats, gaussian_log_prob, init_stats, noise_basis, normalize,
-                                     sample_action, update_stats)
+from droneracing.ppo.networks import (
+    ActorCritic,
+    RunningStats,
+    gaussian_log_prob,
+    init_stats,
+    noise_basis,
+    normalize,
+    sample_action,
+    update_stats,
+)
 from droneracing.ppo.ppo import Batch, Transition, gae, update_epochs
 from droneracing.rewards import ExtraTerm, reward_params, split_extra_terms, weighted_terms
 from droneracing.track import Track, get_track
@@ -236,11 +253,13 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         """One PPO update; under shard_map (``axis_name`` given) ts.env_state and ts.obs are this
         device's share of the envs and everything else is replicated."""
         key, k_roll, k_sgd, k_pool = jax.random.split(ts.key, 4)
-        gather = lambda x: x
+        def gather(x):
+            return x
         if axis_name is not None:
             shard = jax.lax.axis_index(axis_name)
             k_roll, k_sgd = jax.random.fold_in(k_roll, shard), jax.random.fold_in(k_sgd, shard)
-            gather = lambda x: jax.tree.map(lambda a: jax.lax.all_gather(a, axis_name, axis=1, tiled=True), x)
+            def gather(x):
+                return jax.tree.map(lambda a: jax.lax.all_gather(a, axis_name, axis=1, tiled=True), x)
         # What the config decides comes from it at every update, never from the carried state, so that
         # a resumed run trains with the weights its (possibly changed) config says; only the pools carry.
         body_rate = jnp.where(ts.steps < cfg.body_rate_steps, cfg.body_rate, 0.0).astype(jnp.float32)
@@ -318,7 +337,8 @@ def make_chunk(trainer: Trainer, num_updates: int) -> Callable[[TrainState], tup
     (give it a state from :func:`place`); the metrics are the same global figures either way.
     """
     axis = AXIS if trainer.cfg.num_devices > 1 else None
-    chunk = lambda ts: jax.lax.scan(lambda s, _: trainer.update(s, axis), ts, None, length=num_updates)
+    def chunk(ts):
+        return jax.lax.scan(lambda s, _: trainer.update(s, axis), ts, None, length=num_updates)
     if axis is None:
         return chunk
     from jax.sharding import PartitionSpec as P
