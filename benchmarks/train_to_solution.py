@@ -57,7 +57,7 @@ def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, over
     cfg = track_config(track, **overrides)  # the track's own settings (ppo.config.TRACK_SETTINGS), then --set
     cfg = resolve_devices(cfg)  # the number of devices is part of the config a resumed run must match
     meta, done_min = {}, 0.0
-    if resume and (out / "checkpoint.json").exists():
+    if resume and (out / "checkpoint.msgpack").exists():
         saved = json.loads((out / "config.json").read_text())
         if saved["ppo"] != json.loads(json.dumps(dataclasses.asdict(cfg))) or saved["seed"] != seed:
             raise SystemExit(f"{out / 'config.json'}: the run to resume has another config or seed")

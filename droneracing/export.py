@@ -54,26 +54,6 @@ def fold_policy(model, net_params, stats) -> ExportedPolicy:
                           obs_clip=clip, kernels=tuple(kernels), biases=tuple(biases))
 
 
-def load_run_policy(run_dir: str | Path):
-    """(trainer, net_params, stats, config.json dict, policy file name) of a run's best policy."""
-    import jax
-
-    from droneracing.ppo import checkpoint as ckpt
-    from droneracing.ppo.train import make_train
-
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise ValueError(f"{run_dir}: no such run directory")
-    cfg, data = ckpt.load_config(run_dir)
-    source = ckpt.BEST if (run_dir / ckpt.BEST).exists() else "last.msgpack"
-    if not (run_dir / source).exists():
-        raise ValueError(f"{run_dir}: no trained policy yet (neither {ckpt.BEST} nor last.msgpack)")
-    trainer = make_train(cfg)
-    template = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
-    net_params, stats = ckpt.load_policy(run_dir / source, template.net_params, template.stats)
-    return trainer, net_params, stats, data, source
-
-
 def obs_layout(env_cfg) -> list[dict]:
     """The observation's segments in order: name, start index, size and what the values are."""
     from droneracing.observation import GATE_FRAME_OBS_SIZE, GATE_OBS_SIZE, QUAD_OBS_SIZE
@@ -186,6 +166,7 @@ def export_run(run_dir: str | Path, fmt: str = "onnx", out: str | Path | None = 
             import onnx  # noqa: F401
         except ImportError:
             raise ValueError("--format onnx needs the onnx package: pip install 'droneracing[export]'") from None
+    from droneracing.ppo.evaluation import load_run_policy
     trainer, net_params, stats, data, source = load_run_policy(run_dir)
     policy = fold_policy(trainer.model, net_params, stats)
     metadata = policy_metadata(trainer, data, source)

@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from typing import Any, Callable
+
+import numpy as np
 
 
 class InputError(ValueError):
@@ -33,12 +36,13 @@ class Rule:
             return "one of " + ", ".join(repr(c) for c in self.choices)
         noun = {int: "an integer", float: "a number", bool: "true or false", str: "a string",
                 tuple: "a list of integers >= 1"}[self.kind]
-        if self.lo is not None and self.hi is not None:
-            return f"{noun} in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
-        if self.lo is not None:
-            return f"{noun} {'>' if self.lo_open else '>='} {self.lo:g}"
-        if self.hi is not None:
-            return f"{noun} {'<' if self.hi_open else '<='} {self.hi:g}"
+        lo, hi = (None if v is None else f"{v:d}" if isinstance(v, int) else f"{v:g}" for v in (self.lo, self.hi))
+        if lo is not None and hi is not None:
+            return f"{noun} in {'(' if self.lo_open else '['}{lo}, {hi}{')' if self.hi_open else ']'}"
+        if lo is not None:
+            return f"{noun} {'>' if self.lo_open else '>='} {lo}"
+        if hi is not None:
+            return f"{noun} {'<' if self.hi_open else '<='} {hi}"
         return noun
 
     def accepts(self, value: Any) -> bool:
@@ -50,12 +54,16 @@ class Rule:
         if self.kind is tuple:
             return (isinstance(value, (list, tuple)) and len(value) > 0
                     and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in value))
-        kinds = (int,) if self.kind is int else (int, float)
-        if isinstance(value, bool) or not isinstance(value, kinds) or not math.isfinite(value):
+        kinds = numbers.Integral if self.kind is int else numbers.Real  # numpy scalars too
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, kinds) or not math.isfinite(value):
             return False
         if self.lo is not None and (value < self.lo or (self.lo_open and value == self.lo)):
             return False
         return not (self.hi is not None and (value > self.hi or (self.hi_open and value == self.hi)))
+
+
+MAX_STEPS = 2**31 - 1
+"""Largest environment-step count: the trainer counts steps in int32."""
 
 
 def positive(kind: type = float) -> Rule:
@@ -64,6 +72,11 @@ def positive(kind: type = float) -> Rule:
 
 def at_least(lo: float, kind: type = int) -> Rule:
     return Rule(kind, lo=lo)
+
+
+def steps(lo: int = 0) -> Rule:
+    """A number of environment steps (int32, as the trainer counts them)."""
+    return Rule(int, lo=lo, hi=MAX_STEPS)
 
 
 def unit(lo_open: bool = False, hi_open: bool = False) -> Rule:

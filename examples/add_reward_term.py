@@ -17,7 +17,7 @@ import numpy as np
 from droneracing.ppo.config import track_config
 from droneracing.ppo.loop import run_training
 from droneracing.ppo.report import read_csv
-from droneracing.validation import InputError, one_line
+from droneracing.validation import one_line
 
 
 def low_altitude(params, state, new_state, action):
@@ -36,7 +36,7 @@ def main(argv=None) -> None:
     p.add_argument("--num-steps", type=int, default=64, help="steps per environment and update")
     args = p.parse_args(argv)
     cfg = track_config(args.track, num_envs=args.num_envs, num_steps=args.num_steps, eval_laps=1)
-    minutes = args.minutes if args.minutes or args.steps else 5.0
+    minutes = args.minutes if args.minutes is not None or args.steps is not None else 5.0
     run_training(cfg, args.out, minutes=minutes, steps=args.steps,
                  extra_terms={"low_altitude": (low_altitude, args.weight)})
     metrics = read_csv(args.out / "metrics.csv")
@@ -48,6 +48,6 @@ def main(argv=None) -> None:
 if __name__ == "__main__":
     try:
         main()
-    except InputError as err:  # a bad option or file: one line naming it, exit status 2
+    except (ValueError, OSError) as err:  # a bad option or file: one line naming it, exit status 2
         print(f"add_reward_term: error: {one_line(err)}", file=sys.stderr)
         sys.exit(2)

@@ -19,7 +19,7 @@ from droneracing.ppo.config import track_config
 from droneracing.ppo.evaluation import evaluate_run
 from droneracing.ppo.loop import run_training
 from droneracing.track import get_track
-from droneracing.validation import InputError, one_line
+from droneracing.validation import one_line
 
 
 def main(argv=None) -> None:
@@ -44,7 +44,7 @@ def main(argv=None) -> None:
     if run is None:
         run = args.out / "ppo"
         cfg = track_config(args.track, num_envs=args.num_envs, num_steps=args.num_steps, eval_laps=args.laps)
-        run_training(cfg, run, minutes=args.minutes if args.minutes or args.steps else 10.0, steps=args.steps)
+        run_training(cfg, run, minutes=args.minutes if args.minutes is not None or args.steps is not None else 10.0, steps=args.steps)
     evaluate_run(run, laps=args.laps)  # writes the run's summary.json
     compare_runs(cli.parse_args(["compare", *map(str, dirs + [run]), "--out", str(args.out)]))
 
@@ -52,6 +52,6 @@ def main(argv=None) -> None:
 if __name__ == "__main__":
     try:
         main()
-    except InputError as err:  # a bad option or file: one line naming it, exit status 2
+    except (ValueError, OSError) as err:  # a bad option or file: one line naming it, exit status 2
         print(f"compare_with_planners: error: {one_line(err)}", file=sys.stderr)
         sys.exit(2)

@@ -15,7 +15,7 @@ from pathlib import Path
 from droneracing.ppo.config import track_config
 from droneracing.ppo.evaluation import evaluate_run
 from droneracing.ppo.loop import run_training
-from droneracing.validation import InputError, one_line
+from droneracing.validation import one_line
 
 # Gate centres in metres (world frame, z up); yaw_deg is the heading of the traversal direction
 # (0 = +x, 90 = +y); thrust_to_weight sets the quadrotor trained for this track.
@@ -51,7 +51,7 @@ def main(argv=None) -> None:
         track = args.out / "own_track.yaml"
         track.write_text(TRACK_YAML)
     cfg = track_config(str(track), num_envs=args.num_envs, num_steps=args.num_steps, eval_laps=args.eval_laps)
-    minutes = args.minutes if args.minutes or args.steps else 10.0
+    minutes = args.minutes if args.minutes is not None or args.steps is not None else 10.0
     best = run_training(cfg, args.out, minutes=minutes, steps=args.steps)
     lap = best["best_lap_time_s"]
     print(f"trained on {track}: " + ("no crash-free evaluation yet" if lap is None else f"best evaluation lap {lap:.2f} s"))
@@ -64,6 +64,6 @@ def main(argv=None) -> None:
 if __name__ == "__main__":
     try:
         main()
-    except InputError as err:  # a bad option or file: one line naming it, exit status 2
+    except (ValueError, OSError) as err:  # a bad option or file: one line naming it, exit status 2
         print(f"train_own_track: error: {one_line(err)}", file=sys.stderr)
         sys.exit(2)

@@ -5,6 +5,8 @@ from pathlib import Path
 import pytest
 from bad_inputs import CASES, run_case
 
+DOC = (Path(__file__).resolve().parent.parent / "docs" / "bad_inputs.md").read_text()
+
 
 @pytest.mark.parametrize("case", CASES, ids=[f"{c.group}: {c.what}" for c in CASES])
 def test_bad_input_is_one_line_and_exit_2(case, tmp_path):
@@ -15,10 +17,9 @@ def test_bad_input_is_one_line_and_exit_2(case, tmp_path):
     assert case.needle in lines[0], lines[0]
     if case.creates_nothing:
         assert not Path(case.creates_nothing.replace("{d}", str(tmp_path))).exists()
+    printed = lines[0].replace(str(tmp_path), "D").replace("|", "/")
+    assert f"| {case.what} |" in DOC and f"| {printed} | 2 |" in DOC, "docs/bad_inputs.md is out of date"
 
 
-def test_the_table_in_the_docs_lists_every_case():
-    doc = (Path(__file__).resolve().parent.parent / "docs" / "bad_inputs.md").read_text()
-    assert len(CASES) >= 30
-    for case in CASES:
-        assert f"| {case.what} |" in doc, case.what
+def test_the_docs_table_has_every_case():
+    assert len(CASES) >= 30 and DOC.count("\n| ") - 1 == len(CASES)

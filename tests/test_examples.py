@@ -84,4 +84,4 @@ def test_a_bad_track_file_is_one_line_and_exit_status_2(tmp_path):
     assert not (tmp_path / "run" / "metrics.csv").exists()
     proc = run_example("add_reward_term.py", "--steps", "0", "--out", str(tmp_path / "run2"), cwd=tmp_path)
     lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2 and len(lines) == 1 and "steps" in lines[0] and "0" in lines[0], lines
+    assert proc.returncode == 2 and len(lines) == 1 and "steps must be an integer in [1, " in lines[0], lines

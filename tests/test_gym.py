@@ -3,17 +3,15 @@
 import importlib.util
 from pathlib import Path
 
+import gymnasium  # the test extra installs it: its absence fails, not skips
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-gymnasium = pytest.importorskip("gymnasium")
-
-from gymnasium.utils.env_checker import check_env  # noqa: E402
-from gymnasium.vector import AutoresetMode, SyncVectorEnv  # noqa: E402
-
-from droneracing.dynamics import paper_quad  # noqa: E402
-from droneracing.env import thrust_to_action  # noqa: E402
-from droneracing.gym import DroneRacingEnv, DroneRacingVectorEnv  # noqa: E402
+from droneracing.dynamics import paper_quad
+from droneracing.env import thrust_to_action
+from droneracing.gym import DroneRacingEnv, DroneRacingVectorEnv
 
 FALL = -np.ones(4, np.float32)  # zero thrust
 DISTRIBUTED = dict(init="distributed", max_episode_steps=30)  # few settings: each one compiles its step

@@ -2,6 +2,7 @@
 checkpoint, and ends exactly where an uninterrupted run ends."""
 
 import csv
+import json
 import os
 import random
 import signal
@@ -42,6 +43,14 @@ def _state(out: Path):
     return ckpt.load_state(out, template), ckpt.load_meta(out)
 
 
+def _checkpointed(out: Path) -> int:
+    """Steps of the last checkpoint, from its readable copy (0 before the first)."""
+    try:
+        return json.loads((out / "checkpoint.json").read_text())["steps"]
+    except (OSError, ValueError, KeyError):
+        return 0
+
+
 def _steps_column(path: Path) -> list[int]:
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
@@ -57,22 +66,22 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
     assert done.wait(timeout=600) == 0, done.stderr.read()
 
     last = 0
-    for attempt in range(5):
+    for attempt, sig in enumerate([signal.SIGKILL] * 3 + [signal.SIGINT] + [signal.SIGKILL] * 2):
         proc = _start(killed)
         if attempt == 0:  # once during start-up, before any checkpoint
             time.sleep(rng.uniform(0.5, 3.0))
-        else:  # else while it checkpoints after every update
+        else:  # else once it has checkpointed beyond the last kill, at a random moment of an update
             t0 = time.time()
-            while not (killed / ckpt.CHECKPOINT).exists() and time.time() - t0 < 300 and proc.poll() is None:
-                time.sleep(0.05)
-            time.sleep(rng.uniform(0.0, 1.5))
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
+            while _checkpointed(killed) <= last and time.time() - t0 < 300 and proc.poll() is None:
+                time.sleep(0.02)
+            time.sleep(rng.uniform(0.0, 0.3))
+        proc.send_signal(sig)
+        assert proc.wait() in (-signal.SIGKILL, 0, 130), proc.stderr.read()
         if (killed / ckpt.CHECKPOINT).exists():
             state, meta = _state(killed)  # whole, and state and bookkeeping from the same update
             assert int(state.steps) == meta["steps"] >= last
             last = int(state.steps)
-    assert last > 0, "no kill landed after a checkpoint"
+    assert last > 16 * 8, "the kills did not land after several checkpoints"
 
     proc = _start(killed)
     assert proc.wait(timeout=600) == 0, proc.stderr.read()

@@ -159,8 +159,8 @@ def test_an_update_takes_the_weights_of_its_own_config(trained):
     # A state trained with one config and updated by a trainer of another (as on --resume with changed
     # options) rolls out with the new weights, not with those carried in the state.
     _, ts, _ = trained
-    changed = dataclasses.replace(TINY, approach=3.0, crash_penalty=7.0, safety=0.5, bounds_margin=6.0)
+    changed = dataclasses.replace(TINY, approach=3.0, crash_penalty=7.0, safety=0.5)
     new, metrics = jax.jit(make_train(changed).update)(ts)
+    assert float(ts.env_params.reward.approach) == TINY.approach != 3.0
     assert float(metrics["weights/crash_penalty"]) == 7.0
     assert float(new.env_params.reward.approach) == 3.0 and float(new.env_params.reward.safety) == 0.5
-    np.testing.assert_array_equal(new.env_params.pool.quad.pos.shape, ts.env_params.pool.quad.pos.shape)

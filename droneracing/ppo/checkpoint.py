@@ -20,12 +20,25 @@ BEST = "best.msgpack"
 CONFIG = "config.json"
 
 
-def save_state(run_dir: str | Path, state, meta: dict | None = None) -> None:
-    """Write the TrainState and the loop's bookkeeping ``meta`` (wall time, best lap, ...) to
-    run_dir/checkpoint.msgpack in one atomic write, so that a kill at any moment leaves the previous
-    checkpoint or this one, never a state from one update with the bookkeeping of another."""
+def save_state(run_dir: str | Path, state, meta: dict | None = None, best: tuple | None = None) -> None:
+    """Write the TrainState, the loop's bookkeeping ``meta`` (wall time, best lap, ...) and the best
+    policy so far, ``best`` = (net_params, stats), to run_dir/checkpoint.msgpack in one atomic write,
+    so that a kill at any moment leaves the previous checkpoint or this one, never a state from one
+    update with the bookkeeping or best policy of another."""
     tree = {"state": serialization.to_state_dict(state), "meta": json.dumps(meta or {})}
+    if best is not None:
+        tree["best"] = serialization.to_state_dict({"net_params": best[0], "stats": best[1]})
     atomic_write_bytes(Path(run_dir) / CHECKPOINT, serialization.msgpack_serialize(tree))
+
+
+def load_best(run_dir: str | Path, net_params, stats) -> tuple | None:
+    """The best policy saved with the checkpoint, (net_params, stats) in the templates' structure, or None."""
+    path = Path(run_dir) / CHECKPOINT
+    saved = _read(path)
+    if not (isinstance(saved, dict) and isinstance(saved.get("best"), dict)):
+        return None
+    out = _restore(path, {"net_params": net_params, "stats": stats}, saved["best"])
+    return out["net_params"], out["stats"]
 
 
 def load_meta(run_dir: str | Path) -> dict:

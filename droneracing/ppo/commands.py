@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Callable
 
 from droneracing.ppo.config import TRACK_SETTINGS, PPOConfig, check_config, track_config
-from droneracing.validation import SEED, at_least, check, option, positive
+from droneracing.validation import SEED, at_least, check, option, positive, steps
 
 _SKIP = {"track"}
 
@@ -83,9 +83,9 @@ def _track_settings_applied(args: argparse.Namespace) -> dict:
 def _where(args: argparse.Namespace, base_file: Path | None) -> Callable[[str], str]:
     """Names a config field in messages: as the option given, else as a field of the resumed run's
     config.json, else as a field of the track's settings."""
-    given = _overrides(args)
+    given, track = _overrides(args), TRACK_SETTINGS.get(args.track or PPOConfig.track, {})
     return lambda name: (option(name) if name in given else f"{base_file}: field '{name}'" if base_file
-                         else f"track settings field '{name}'")
+                         else f"the track's setting '{name}'" if name in track else f"the default of {option(name)}")
 
 
 def check_train_args(args: argparse.Namespace) -> PPOConfig:
@@ -93,7 +93,7 @@ def check_train_args(args: argparse.Namespace) -> PPOConfig:
     InputError (or TrackError) otherwise. Nothing is written before this passes."""
     from droneracing.ppo import checkpoint as ckpt
     from droneracing.ppo.train import track_and_quad
-    for name, rule in (("minutes", positive()), ("steps", at_least(1)), ("seed", SEED)):
+    for name, rule in (("minutes", positive()), ("steps", steps(1)), ("seed", SEED)):
         if getattr(args, name) is not None:
             check(getattr(args, name), rule, option(name))
     out = Path(args.out)
@@ -109,9 +109,10 @@ def check_train_args(args: argparse.Namespace) -> PPOConfig:
 
 def cmd_train(args: argparse.Namespace) -> int:
     """Train (or resume) a run and evaluate its best policy."""
+    from droneracing.ppo import checkpoint as ckpt
     from droneracing.ppo.loop import run_training
     cfg = check_train_args(args)
-    resumed = args.resume and (Path(args.out) / "config.json").exists()
+    resumed = args.resume and (Path(args.out) / ckpt.CONFIG).exists()
     applied = {} if resumed else _track_settings_applied(args)
     if applied and not args.quiet:
         print(f"{cfg.track}: the track's training settings {', '.join(f'{k}={v}' for k, v in applied.items())} "
@@ -146,7 +147,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     """Train on Split-S with the built-in defaults for a few minutes, then evaluate."""
     args.track, args.steps, args.resume, args.no_evaluate = "split_s", None, False, False
-    if (Path(args.out) / "checkpoint.msgpack").exists():
+    from droneracing.ppo import checkpoint as ckpt
+    if (Path(args.out) / ckpt.CHECKPOINT).exists():
         args.resume = True  # a second demo continues the first rather than refusing its directory
     for f in dataclasses.fields(PPOConfig):
         setattr(args, f.name, None)

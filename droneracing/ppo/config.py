@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Callable
 
-from droneracing.validation import InputError, Rule, at_least, check_fields, positive, short, unit
+from droneracing.validation import MAX_STEPS, InputError, Rule, at_least, check_fields, positive, short, steps, unit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -166,7 +166,7 @@ def track_config(track: str, **overrides) -> PPOConfig:
     return PPOConfig(**{"track": track, **TRACK_SETTINGS.get(track, {}), **overrides})
 
 
-_STEPS, _WEIGHT = at_least(0), at_least(0, float)
+_STEPS, _WEIGHT = steps(), at_least(0, float)
 RULES: dict[str, Rule] = {
     "track": Rule(str), "num_envs": at_least(1), "num_devices": at_least(0), "num_steps": at_least(1),
     "num_epochs": at_least(1), "num_minibatches": at_least(1), "gamma": unit(lo_open=True, hi_open=True),
@@ -174,7 +174,7 @@ RULES: dict[str, Rule] = {
     "gae_lambda": unit(), "clip_eps": positive(), "vf_coef": _WEIGHT, "ent_coef": _WEIGHT, "lr": positive(),
     "anneal_lr": Rule(bool), "max_grad_norm": positive(), "hidden": Rule(tuple), "init_log_std": Rule(float),
     "rotor_modes_noise": Rule(bool), "min_log_std": Rule(float), "reward_scale": positive(),
-    "total_steps": at_least(1), "max_episode_steps": at_least(1), "gate_frame_obs": Rule(bool),
+    "total_steps": steps(1), "max_episode_steps": steps(1), "gate_frame_obs": Rule(bool),
     "num_gates_observed": at_least(1), "init": Rule(str, choices=("distributed", "start")),
     "bounds_margin": positive(), "progress": _WEIGHT, "approach": _WEIGHT, "body_rate": _WEIGHT,
     "body_rate_steps": _STEPS, "gate_scale_start": positive(), "gate_scale_steps": _STEPS, "safety": _WEIGHT,
@@ -191,15 +191,19 @@ def check_config(cfg: PPOConfig, where: Callable[[str], str] = lambda name: f"co
     """``cfg`` if every field and every relation between fields is valid, else an InputError naming
     the field (``where(name)``: as an option, or a file's field), its value and what is allowed."""
     check_fields(dataclasses.asdict(cfg), RULES, where)
+    named = lambda name: f"{where(name)} ({getattr(cfg, name)})"  # noqa: E731
     for a, b, on in (("gamma_start_steps", "gamma_end_steps", cfg.gamma_final > 0),
                      ("crash_penalty_start_steps", "crash_penalty_end_steps", cfg.crash_penalty_final >= 0)):
         if on and getattr(cfg, b) < getattr(cfg, a):
-            raise InputError(f"{where(b)} must be >= {a} ({getattr(cfg, a)}), got {getattr(cfg, b)}")
+            raise InputError(f"{named(b)} must be >= {named(a)}")
     if cfg.min_log_std > cfg.init_log_std:
-        raise InputError(f"{where('min_log_std')} must be <= init_log_std ({cfg.init_log_std}), got {cfg.min_log_std}")
+        raise InputError(f"{named('min_log_std')} must be <= {named('init_log_std')}")
     if cfg.num_minibatches > cfg.batch_size:
-        raise InputError(f"{where('num_minibatches')} must be at most the batch, num_envs x num_steps = "
-                         f"{cfg.batch_size}, got {cfg.num_minibatches}")
+        raise InputError(f"{named('num_minibatches')} must be at most the batch, num_envs x num_steps = "
+                         f"{cfg.batch_size}")
+    if cfg.total_steps + cfg.batch_size * max(cfg.eval_every, 1) > MAX_STEPS:
+        raise InputError(f"{named('total_steps')} must leave room for one more chunk of updates below "
+                         f"{MAX_STEPS} (the trainer counts steps in int32)")
     return cfg
 
 

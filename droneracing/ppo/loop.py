@@ -17,7 +17,8 @@ from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig, check_config
 from droneracing.ppo.report import is_nominal, make_evaluator
 from droneracing.ppo.train import TrainState, make_chunk, make_train, place, resolve_devices, track_and_quad
-from droneracing.validation import SEED, InputError, at_least, check, positive
+from droneracing.validation import MAX_STEPS, SEED, InputError, check, positive
+from droneracing.validation import steps as steps_rule
 
 EVAL_FIELDS = ["wall_s", "steps", "lap_time_s", "crashed", "gates_passed", "laps_completed", "best_lap_time_s"]
 
@@ -107,8 +108,12 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     ts: TrainState = jax.jit(trainer.init)(jax.random.PRNGKey(seed))
     # Planning the starting trajectory is part of the run's wall-clock time.
     meta = {"wall_s": prepare_s, "best_lap_time_s": None, "best_steps": None, "seed": seed}
+    best = None  # (net_params, stats) of the best evaluation, saved with every checkpoint
     if resuming:
         ts, meta = ckpt.load_state(out, ts), ckpt.load_meta(out)
+        best = ckpt.load_best(out, ts.net_params, ts.stats)
+        if best is not None:  # best.msgpack is derived from the checkpoint: rewrite it from there
+            ckpt.save_policy(out / ckpt.BEST, *best)
     ts = place(trainer, ts)
     ckpt.save_config(out, cfg, {"seed": meta["seed"], "observation_normalization": "running",
                                 "devices": [str(d) for d in jax.local_devices()[:cfg.num_devices]], **extra})
@@ -120,8 +125,10 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     metrics_log.keep_until(start_steps)
     evals_log.keep_until(start_steps)
     from tensorboardX import SummaryWriter
-    tb = SummaryWriter(str(out / "tb"), purge_step=start_steps + 1 if resuming else None)
+    tb = SummaryWriter(str(out / "tb"), purge_step=start_steps + 1)  # events after the checkpoint are redone
     budget_steps = start_steps + steps if steps else None
+    if (budget_steps or 0) + cfg.batch_size * cfg.eval_every > MAX_STEPS:
+        raise InputError(f"steps: {start_steps} done + {steps} more pass {MAX_STEPS}, the trainer's int32 count")
     budget_s = wall0 - prepare_s + minutes * 60 if minutes else None
     bar = _progress(budget_s - wall0 if budget_s else (steps or cfg.total_steps), "s" if budget_s else "steps", quiet)
     t0 = time.time()
@@ -138,11 +145,12 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
             n_steps = int(ts.steps)
             wall = wall0 + time.time() - t0
             ro, summary = evaluate_policy(*jax.device_get((ts.net_params, ts.stats)))
-            best = meta["best_lap_time_s"]
-            if is_nominal(summary, trainer.env_params.track.closed) and (best is None or summary["lap_time_s"] < best):
+            fastest = meta["best_lap_time_s"]
+            improved = is_nominal(summary, trainer.env_params.track.closed) and (
+                fastest is None or summary["lap_time_s"] < fastest)
+            if improved:
                 meta.update(best_lap_time_s=summary["lap_time_s"], best_steps=n_steps, best_wall_s=wall)
-                ckpt.save_policy(out / ckpt.BEST, ts.net_params, ts.stats)
-            ckpt.save_policy(out / "last.msgpack", ts.net_params, ts.stats)
+                best = jax.device_get((ts.net_params, ts.stats))
             row.update(wall_s=wall, steps=n_steps, steps_per_s=cfg.eval_every * cfg.batch_size / (time.time() - t_chunk))
             metrics_log.write({"wall_s": wall, "steps": n_steps, **row})
             for k, v in row.items():
@@ -156,28 +164,30 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
                 if ev[k] is not None:
                     tb.add_scalar(f"eval/{k}", ev[k], n_steps)
             meta["wall_s"] = wall
-            _save(out, ts, meta)
+            _save(out, ts, meta, best)
+            if improved:  # after the checkpoint that records it; a resume rewrites it from there
+                ckpt.save_policy(out / ckpt.BEST, *best)
+            ckpt.save_policy(out / "last.msgpack", ts.net_params, ts.stats)
             done = (wall - wall0) if budget_s else (n_steps - start_steps)
             bar.update(min(done, bar.total) - bar.n)  # tqdm drops its total once n passes it
             lap = row["episode/lap_time"]
             bar.set_postfix_str(f"{row['steps_per_s']:.0f} steps/s, lap {lap:.2f} s, crash {row['episode/crash_ratio']:.2f}, "
                                 f"eval {summary['lap_time_s'] or float('nan'):.2f} s{'(x)' if summary['crashed'] else ''}, "
                                 f"best {meta['best_lap_time_s'] or float('nan'):.2f} s")
-    except KeyboardInterrupt:
-        meta["wall_s"] = wall0 + time.time() - t0
-        _save(out, ts, meta)
-        print(f"\ninterrupted: saved checkpoint at {int(ts.steps)} steps in {out}")
+    except KeyboardInterrupt:  # the last checkpoint stands: a state saved now would lack its logs and evaluation
+        print(f"\ninterrupted: {out} resumes from its checkpoint at {ckpt.load_meta(out).get('steps', 0)} steps"
+              if (out / ckpt.CHECKPOINT).exists() else f"\ninterrupted before the first checkpoint in {out}")
     finally:
         bar.close()
         tb.close()
     return meta
 
 
-def _save(out: Path, ts: TrainState, meta: dict) -> None:
-    """The checkpoint (state and bookkeeping in one atomic file), then checkpoint.json, a readable copy
-    of the bookkeeping."""
+def _save(out: Path, ts: TrainState, meta: dict, best: tuple | None) -> None:
+    """The checkpoint (state, bookkeeping and best policy in one atomic file), then checkpoint.json, a
+    readable copy of the bookkeeping."""
     meta = {**meta, "steps": int(ts.steps), "updates": int(ts.update)}
-    ckpt.save_state(out, ts, meta)
+    ckpt.save_state(out, ts, meta, best)
     write_json(out / "checkpoint.json", meta)
 
 
@@ -190,7 +200,7 @@ def check_run(cfg: PPOConfig, out: Path, seed: int, minutes: float | None, steps
     if minutes is not None:
         check(minutes, positive(), "minutes")
     if steps is not None:
-        check(steps, at_least(1), "steps")
+        check(steps, steps_rule(1), "steps")
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: exists and is not a directory (the run directory to write)")
     if not resume and (out / ckpt.CHECKPOINT).exists():
