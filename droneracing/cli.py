@@ -47,12 +47,24 @@ _GROUPS = [
 ]
 
 
+class _Defaults(argparse.HelpFormatter):
+    """Help that shows each option's real default in brackets, unless its text already says it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        shown = not any(action.default is v for v in (None, False, argparse.SUPPRESS))  # 0 is a default to show
+        if action.option_strings and shown and "default" not in text and "[" not in text:
+            text += f" [{action.default}]".replace("%", "%%")
+        return text
+
+
 class Parser(argparse.ArgumentParser):
     """argparse with its errors on one line (the option, the value, what is wrong) and exit status 2;
     sub-command parsers are of the same class."""
 
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("allow_abbrev", False)  # with ~50 options, a prefix is more likely a typo than a choice
+        kwargs.setdefault("formatter_class", _Defaults)
         super().__init__(*args, **kwargs)
 
     def error(self, message: str):
