@@ -201,7 +201,7 @@ def _parse_flightmare(data: dict, source: str, traversal_axis: str) -> tuple[Tra
     gates = data.get("gates")
     if not isinstance(gates, dict) or not gates:
         raise TrackError(f"{source}: field 'gates' must map GateN to {{position, rotation}}")
-    names = sorted(gates, key=lambda k: int("".join(c for c in str(k) if c.isdigit()) or 0))
+    names = sorted(gates, key=lambda k: int("".join(c for c in str(k) if c in "0123456789") or 0))
     pos, rot, size = [], [], []
     for i, name in enumerate(names):
         gate, where = gates[name], f"{source}: gate {i + 1} ({name})"

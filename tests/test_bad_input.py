@@ -13,6 +13,9 @@ from droneracing.track import TRACK_DIR, TrackError, parse_track
 from droneracing.validation import InputError
 
 SPLIT_S = yaml.safe_load((TRACK_DIR / "split_s.yaml").read_text())
+FLIGHTMARE = {"start_pos": [0.0, 0.0, 1.0], "gates": {
+    f"Gate{i}": {"position": [5.0 * i, (-1.0) ** i, 2.0], "rotation": [0.7071, 0.0, 0.0, 0.7071], "scale": [1, 1, 1]}
+    for i in (1, 2, 3)}}
 CONFIG = {k: list(v) if isinstance(v, tuple) else v for k, v in PPOConfig().__dict__.items()}
 
 # Values as YAML and JSON documents hold them.
@@ -56,7 +59,7 @@ def _one_clear_line(err: Exception, source: str) -> None:
 
 
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(doc=st.one_of(mutated(SPLIT_S), values, st.dictionaries(st.sampled_from(
+@given(doc=st.one_of(mutated(SPLIT_S), mutated(FLIGHTMARE), values, st.dictionaries(st.sampled_from(
     ["gates", "start", "closed", "gate_size", "thrust_to_weight", "start_pos"]), values, max_size=4)))
 def test_track_loader_accepts_or_names_the_problem(doc):
     try:
