@@ -6,9 +6,12 @@ from pathlib import Path
 import jax
 import pytest
 
-jax.config.update("jax_compilation_cache_dir", os.environ.get(
-    "DRONERACING_JAX_CACHE", str(Path(__file__).resolve().parent.parent / ".jax_cache")))
+CACHE = os.environ.get("DRONERACING_JAX_CACHE", str(Path(__file__).resolve().parent.parent / ".jax_cache"))
+jax.config.update("jax_compilation_cache_dir", CACHE)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+# Subprocesses the tests start (the CLI, the examples) share the cache through the environment.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", CACHE)
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 # Two CPU devices on any machine, so that the data-parallel trainer is tested everywhere.
 jax.config.update("jax_num_cpu_devices", 2)
 
