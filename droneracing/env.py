@@ -65,6 +65,10 @@ class EnvConfig:
     """Margin (m) around the track's bounding box; leaving it is a crash, and so is z < 0."""
     miss_is_crash: bool = True
     """Crossing the next gate's plane outside its opening (flying past it) is a crash."""
+    track_bank: bool = False
+    """Each environment flies its own track, drawn at every reset from ``params.bank`` (tracks of
+    :mod:`droneracing.generate`, all padded to one capacity) and carried in its state; pooled
+    starts keep the track they were recorded on. False: every environment flies ``params.track``."""
     extra_terms: tuple[tuple[str, Callable], ...] = ()
     """A user's reward terms, (name, fn) with fn(params, state, new_state, action) -> () pure and for
     one drone; each enters the reward times params.reward.extra[name] (droneracing.rewards)."""
@@ -82,6 +86,7 @@ class StatePool:
     next_gate: Array  # (P,) int
     count: Array  # () int, how many entries are valid
     prob: Array  # () probability that a reset draws from the pool
+    track: Track | None = None  # batched (P, ...): the track of each state (EnvConfig.track_bank); else None
 
 
 @struct.dataclass
@@ -93,6 +98,7 @@ class EnvParams:
     reward: RewardParams
     pool: StatePool
     demo: StatePool  # fixed states of a given trajectory (droneracing.starts); prob: share of resets
+    bank: Track | None = None  # batched (K, ...): tracks drawn from at resets (EnvConfig.track_bank); else None
 
 
 @struct.dataclass
@@ -109,6 +115,7 @@ class EnvState:
     time: Array  # () s since the episode started
     steps: Array  # () int, control steps taken
     from_trajectory: Array  # () bool, the episode started from a state of params.demo
+    track: Track | None = None  # the track this episode flies (EnvConfig.track_bank); None: params.track
 
 
 @struct.dataclass
@@ -146,11 +153,26 @@ def empty_pool(quad: QuadParams, size: int = 1) -> StatePool:
 
 
 def make_params(quad: QuadParams, track: Track, reward: RewardParams | None = None, pool_size: int = 1,
-                demo: StatePool | None = None) -> EnvParams:
+                demo: StatePool | None = None, bank: Track | None = None) -> EnvParams:
     """EnvParams with default rewards (progress and crash terms), an empty state pool and the
-    given trajectory starts (none by default)."""
-    return EnvParams(quad=quad, track=track, reward=reward or reward_params(), pool=empty_pool(quad, pool_size),
-                     demo=empty_pool(quad) if demo is None else demo)
+    given trajectory starts (none by default); with a ``bank`` of tracks (batched, the capacity of
+    ``track``), the pool has room for the track of each state (EnvConfig.track_bank)."""
+    pool = empty_pool(quad, pool_size)
+    if bank is not None:
+        pool = pool.replace(track=jax.tree.map(lambda x: jnp.broadcast_to(x, (pool_size,) + x.shape), track))
+    return EnvParams(quad=quad, track=track, reward=reward or reward_params(), pool=pool,
+                     demo=empty_pool(quad) if demo is None else demo, bank=bank)
+
+
+def course(params: EnvParams, state: EnvState) -> Track:
+    """The track an episode flies: its own (EnvConfig.track_bank) or the one of params."""
+    return params.track if state.track is None else state.track
+
+
+def draw_track(key: Array, bank: Track) -> Track:
+    """One track of a bank, uniformly."""
+    i = jax.random.randint(key, (), 0, bank.pos.shape[0])
+    return jax.tree.map(lambda x: x[i], bank)
 
 
 def demo_pool(quad: QuadState, next_gate: Array, prob: float) -> StatePool:
@@ -184,22 +206,29 @@ def previous_centre(track: Track, next_gate: Array) -> Array:
     return prev if track.closed else jnp.where(next_gate == 0, track.start_pos, prev)
 
 
-def _initial_state(params: EnvParams, quad: QuadState, next_gate: Array, from_trajectory: Array) -> EnvState:
+def _initial_state(params: EnvParams, quad: QuadState, next_gate: Array, from_trajectory: Array,
+                   track: Track | None = None) -> EnvState:
     z, zi = jnp.float32(0.0), jnp.int32(0)
     return EnvState(quad=quad, acc=jnp.zeros(3), next_gate=jnp.asarray(next_gate, jnp.int32), gates_passed=zi,
                     laps=zi, lap_start=jnp.float32(-1.0), last_lap_time=z, time=z, steps=zi,
-                    from_trajectory=jnp.asarray(from_trajectory, bool))
+                    from_trajectory=jnp.asarray(from_trajectory, bool), track=track)
 
 
-def _start_quad(key: Array, params: EnvParams) -> tuple[QuadState, Array, Array]:
-    t = params.track
-    return hover_state(params.quad, t.start_pos, quat_from_yaw(t.start_yaw)), jnp.int32(0), jnp.bool_(False)
+def _start_quad(key: Array, params: EnvParams, t: Track) -> tuple:
+    hover = hover_state(params.quad, t.start_pos, quat_from_yaw(t.start_yaw))
+    return hover, jnp.int32(0), jnp.bool_(False), t
 
 
-def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams) -> tuple[QuadState, Array, Array]:
+def _select(pred: Array, a, b):
+    return jax.tree.map(lambda x, y: jnp.where(pred, x, y), a, b)
+
+
+def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams, t: Track) -> tuple:
     """A trajectory state with probability demo.prob; else with probability pool.prob a pooled
-    state, else hovering around a random segment centre."""
-    t, pool, demo = params.track, params.pool, params.demo
+    state, else hovering around a random segment centre of track ``t``. Returns (quad, next gate,
+    from the trajectory, the track of the state: the pooled state's, params.track for a trajectory
+    state, else ``t``)."""
+    pool, demo = params.pool, params.demo
     k_gate, k_pos, k_yaw, k_use, k_pick = jax.random.split(key, 5)
     # One draw in num_gates + 1 is the race start itself (at rest, heading at gate 1): evaluations
     # start there, and on a circuit no segment centre is near it.
@@ -225,7 +254,10 @@ def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams) -> tuple[Qu
     pooled = jax.tree.map(lambda x: x[pick], pool.quad)
     shown = jax.tree.map(lambda x: x[pick_demo], demo.quad)
     quad = jax.tree.map(lambda a, b, c: jnp.where(use_demo, a, jnp.where(use_pool, b, c)), shown, pooled, hover)
-    return quad, jnp.where(use_demo, demo.next_gate[pick_demo], jnp.where(use_pool, pool.next_gate[pick], gate)), use_demo
+    if pool.track is not None:
+        t = _select(use_demo, params.track, _select(use_pool, jax.tree.map(lambda x: x[pick], pool.track), t))
+    next_gate = jnp.where(use_demo, demo.next_gate[pick_demo], jnp.where(use_pool, pool.next_gate[pick], gate))
+    return quad, next_gate, use_demo, t
 
 
 def _out_of_bounds(track: Track, pos: Array, margin: float) -> Array:
@@ -239,22 +271,29 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
     sim_step = make_step(cfg.sim)
     dt = cfg.sim.ctrl_dt
     check_extra_names(tuple(name for name, _ in cfg.extra_terms))
-    if cfg.init == "distributed":
-        def init_quad(key, params):
-            return _distributed_quad(cfg, key, params)
-    elif cfg.init == "start":
-        init_quad = _start_quad
-    else:
+    if cfg.init not in ("distributed", "start"):
         raise ValueError(f"EnvConfig.init must be 'distributed' or 'start', got {cfg.init!r}")
 
+    def init_quad(key, params):
+        if cfg.track_bank:
+            # A key of its own, so that the other draws are those of a single-track run.
+            track = draw_track(jax.random.fold_in(key, 0x7AC), params.bank)
+        else:
+            track = params.track
+        if cfg.init == "start":
+            out = _start_quad(key, params, track)
+        else:
+            out = _distributed_quad(cfg, key, params, track)
+        return out if cfg.track_bank else (*out[:3], None)
+
     def observe_state(params: EnvParams, state: EnvState) -> Array:
-        return observe(params.track, state.quad, state.acc, state.next_gate, cfg.num_gates_observed,
+        return observe(course(params, state), state.quad, state.acc, state.next_gate, cfg.num_gates_observed,
                        cfg.gate_frame_obs)
 
     def reset_to(params: EnvParams, quad: QuadState, next_gate: Array,
-                 from_trajectory: Array = False) -> tuple[EnvState, Array]:
+                 from_trajectory: Array = False, track: Track | None = None) -> tuple[EnvState, Array]:
         # Pooled starts are in flight: their observed acceleration is not zero.
-        state = _initial_state(params, quad, next_gate, from_trajectory).replace(
+        state = _initial_state(params, quad, next_gate, from_trajectory, track).replace(
             acc=linear_acceleration(params.quad, quad, cfg.sim.drag))
         return state, observe_state(params, state)
 
@@ -262,7 +301,7 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
         return reset_to(params, *init_quad(key, params))
 
     def advance(params: EnvParams, state: EnvState, action: Array) -> tuple[EnvState, RewardTerms, tuple]:
-        track, gate = params.track, state.next_gate
+        track, gate = course(params, state), state.next_gate
         quad = sim_step(params.quad, state.quad, action_to_thrust(params.quad, action))
         p0, p1 = state.quad.pos, quad.pos
         event = gate_events(track, gate, p0, p1, cfg.frame_width, cfg.miss_is_crash)
@@ -289,7 +328,8 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
             next_gate=jnp.where(passed, (gate + 1) % track.num_gates, gate),
             gates_passed=state.gates_passed + passed, laps=state.laps + lap_done,
             lap_start=jnp.where(passed & (gate == 0), t_cross, state.lap_start), last_lap_time=lap_time,
-            time=(state.steps + 1) * dt, steps=state.steps + 1, from_trajectory=state.from_trajectory)
+            time=(state.steps + 1) * dt, steps=state.steps + 1, from_trajectory=state.from_trajectory,
+            track=state.track)
         terms = terms.replace(extra=extra_values(cfg.extra_terms, params, state, new, action))
         return new, terms, (passed, lap_done, crashed, finished, event)
 

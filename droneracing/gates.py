@@ -48,7 +48,7 @@ def gate_events(track: Track, target: Array, p0: Array, p1: Array, frame_width: 
     half = 0.5 * track.size
     in_opening = extent <= half
     in_frame = (~in_opening) & (extent <= half + frame_width)
-    is_target = jnp.arange(track.num_gates) == target
+    is_target = jnp.arange(track.capacity) == target
     passed = jnp.any(is_target & forward & in_opening)
     crashed = jnp.any((forward | backward) & in_frame) | jnp.any(is_target & backward & in_opening)
     if miss_is_crash:

@@ -121,6 +121,18 @@ def write_json(path: str | Path, data: dict) -> None:
     atomic_write_text(path, json.dumps(_jsonable(data), indent=2) + "\n")
 
 
+def write_csv_rows(path: str | Path, rows: list[dict]) -> None:
+    """A CSV of dict rows (columns: the union of their keys, in first-seen order; None as empty), atomically."""
+    import csv
+    import io
+    fields = list(dict.fromkeys(k for r in rows for k in r))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fields)
+    w.writeheader()
+    w.writerows({k: "" if r.get(k) is None else r[k] for k in fields} for r in rows)
+    atomic_write_text(path, buf.getvalue())
+
+
 def write_trajectory_csv(path: str | Path, t: np.ndarray, states: np.ndarray, thrusts: np.ndarray) -> None:
     """trajectory.csv: t (N,), states (N, 13) [pos, quat, vel, ang_vel], thrusts (N, 4) in newtons
     applied from each row's time to the next."""

@@ -92,3 +92,59 @@ def save_figure(fig, out: str | Path) -> None:
     atomic_write_bytes(out, buf.getvalue())
 
 
+
+
+def _top_gates(ax, track: Track, color: str = "k", lw: float = 2.0, alpha: float = 1.0) -> None:
+    for i in range(int(track.num_gates)):
+        q = _gate_corners(track, i)
+        ax.plot(q[:2, 0], q[:2, 1], color=color, lw=lw, alpha=alpha)
+
+
+def plot_perturbed(nominal: Track, tracks: list[Track], traces: list[tuple], out: str | Path, title: str = "") -> None:
+    """Top view of many races on perturbed versions of one track over its nominal gates (the paper's
+    perturbation figure): each race's path coloured by speed, each perturbed gate in grey."""
+    fig, ax = plt.subplots(figsize=(9, 7))
+    speeds = np.concatenate([s[live] for _, s, live in traces]) if traces else np.zeros(1)
+    norm = plt.Normalize(float(speeds.min()), max(float(speeds.max()), float(speeds.min()) + 1e-6))
+    for t in tracks:
+        _top_gates(ax, t, color="0.6", lw=1.0, alpha=0.5)
+    for pos, speed, live in traces:
+        sc = ax.scatter(pos[live, 0], pos[live, 1], c=speed[live], cmap="viridis", norm=norm, s=0.3)
+    _top_gates(ax, nominal, color="k", lw=2.5)
+    if traces:
+        fig.colorbar(sc, ax=ax, label="speed (m/s)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)"), ax.set_ylabel("y (m)"), ax.set_title(title)
+    save_figure(fig, out)
+
+
+def plot_track_grid(tracks: list[Track], traces: list[tuple], labels: list[str], out: str | Path,
+                    title: str = "", cols: int = 4) -> None:
+    """A grid of top views: one race per panel, its path coloured by speed over its track's gates."""
+    n = max(len(traces), 1)
+    rows = int(np.ceil(n / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.3 * rows), squeeze=False)
+    speeds = np.concatenate([s[live] for _, s, live in traces]) if traces else np.zeros(1)
+    norm = plt.Normalize(float(speeds.min()), max(float(speeds.max()), float(speeds.min()) + 1e-6))
+    sc = None
+    for k, ax in enumerate(axes.flat):
+        ax.set_axis_off()
+        if k >= len(traces):
+            continue
+        pos, speed, live = traces[k]
+        _top_gates(ax, tracks[k])
+        s = np.asarray(tracks[k].start_pos)
+        ax.plot(s[0], s[1], "g^", ms=5)
+        sc = ax.scatter(pos[live, 0], pos[live, 1], c=speed[live], cmap="viridis", norm=norm, s=0.5)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title(labels[k], fontsize=8)
+    if sc is not None:
+        fig.colorbar(sc, ax=axes, label="speed (m/s)", shrink=0.6)
+    fig.suptitle(title)
+    import io
+
+    from droneracing.io import atomic_write_bytes
+    buf = io.BytesIO()
+    fig.savefig(buf, format=Path(out).suffix.lstrip(".") or "png", dpi=100)
+    plt.close(fig)
+    atomic_write_bytes(out, buf.getvalue())

@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import yaml
@@ -38,9 +39,16 @@ class Track:
     start_pos: Array  # (3,) world frame, m: where a race starts, at rest and level
     start_yaw: Array  # () rad, heading at the start
     closed: bool = struct.field(pytree_node=False, default=True)  # the last gate leads to the first
+    count: Array | None = None  # () int, gates in use when padded (:func:`pad_track`); None: all G
 
     @property
-    def num_gates(self) -> int:
+    def num_gates(self) -> int | Array:
+        """Gates of the course: an int, or for a padded track the () array ``count``."""
+        return self.pos.shape[0] if self.count is None else self.count
+
+    @property
+    def capacity(self) -> int:
+        """G, the length of the gate arrays (padding included)."""
         return self.pos.shape[0]
 
     @property
@@ -88,10 +96,10 @@ def make_track(pos, yaw=None, *, rot=None, size=DEFAULT_GATE_SIZE, start_pos=Non
     for i in range(g):
         for j in range(i + 1, g):
             d = float(np.linalg.norm(pos[i] - pos[j]))
-            if d < max(size[i], size[j]):
+            if d < max(size[i], size[j]) and not same_frame(pos[i], rot[i], size[i], pos[j], rot[j], size[j]):
                 raise TrackError(
                     f"{source}: gates {i + 1} and {j + 1} are {d:.3f} m apart, closer than their "
-                    f"size {max(size[i], size[j]):.3f} m (field 'position')")
+                    f"size {max(size[i], size[j]):.3f} m, and are not one gate passed twice (field 'position')")
     if start_pos is None:
         start_pos = pos[-1] if closed else pos[0] - 2.0 * rot[0][:, 0]
     start_pos = np.asarray(start_pos, float)
@@ -105,6 +113,46 @@ def make_track(pos, yaw=None, *, rot=None, size=DEFAULT_GATE_SIZE, start_pos=Non
         return jnp.asarray(v, jnp.float32)
     return Track(pos=f32(pos), rot=f32(rot), size=f32(size), start_pos=f32(start_pos),
                  start_yaw=f32(start_yaw), closed=bool(closed))
+
+
+def same_frame(p0, r0, s0, p1, r1, s1, tol: float = 0.01) -> bool:
+    """Whether two gates are one physical gate: the same centre and size (within ``tol`` m) and the
+    same plane, traversed either way (a course may pass a gate twice, as multi-lap open courses and
+    out-and-back layouts do)."""
+    n0, n1 = np.asarray(r0, float)[:, 0], np.asarray(r1, float)[:, 0]
+    return bool(np.linalg.norm(np.asarray(p0, float) - np.asarray(p1, float)) <= tol and abs(s0 - s1) <= tol
+                and abs(abs(float(n0 @ n1)) - 1.0) <= 1e-4)
+
+
+def pad_track(track: Track, capacity: int) -> Track:
+    """The track with its gate arrays padded to ``capacity`` and ``count`` set to its gate count.
+
+    Padding repeats the last gate, so that the extent of the course and every collision test are
+    those of the real gates; the environment never targets or observes a gate at index >= count.
+    """
+    n = int(track.num_gates)
+    if capacity < n:
+        raise ValueError(f"cannot pad a track of {n} gates to {capacity}")
+    real = unpad_track(track)
+    idx = np.minimum(np.arange(capacity), n - 1)
+    return real.replace(pos=real.pos[idx], rot=real.rot[idx], size=real.size[idx], count=jnp.int32(n))
+
+
+def unpad_track(track: Track) -> Track:
+    """A padded track's real gates as an ordinary Track (count None); a no-op on one."""
+    if track.count is None:
+        return track
+    n = int(track.count)
+    return track.replace(pos=track.pos[:n], rot=track.rot[:n], size=track.size[:n], count=None)
+
+
+def stack_tracks(tracks: list[Track], capacity: int | None = None) -> Track:
+    """Tracks of one kind (all closed or all open) padded to one capacity and stacked on a leading axis."""
+    if len({t.closed for t in tracks}) != 1:
+        raise ValueError("stack_tracks: the tracks must be all closed or all open")
+    capacity = capacity or max(int(t.num_gates) for t in tracks)
+    padded = [pad_track(t, capacity) for t in tracks]
+    return jax.tree.map(lambda *x: jnp.stack(x), *padded)
 
 
 def _vector(value: Any, n: int, where: str) -> list[float]:
@@ -255,6 +303,20 @@ def track_length(track: Track) -> float:
     pos = np.asarray(track.pos)
     pts = np.concatenate([pos, pos[:1]]) if track.closed else np.concatenate([np.asarray(track.start_pos)[None], pos])
     return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+
+
+def course_length(track: Track) -> Array:
+    """() length (m) of the polyline through the gate centres, in JAX (jit- and vmap-able; padded
+    tracks count their real gates); :func:`track_length` on the host."""
+    pos = track.pos
+    nxt = jnp.concatenate([pos[1:], pos[:1]]) if track.closed else pos[1:]
+    seg = jnp.linalg.norm(nxt - pos[: nxt.shape[0]], axis=-1)
+    n = track.num_gates
+    last = (jnp.arange(seg.shape[0]) < (n if track.closed else n - 1))
+    if track.closed and track.count is not None:  # the closing segment runs from gate n to gate 1
+        seg = jnp.where(jnp.arange(seg.shape[0]) == n - 1, jnp.linalg.norm(pos[0] - pos[n - 1]), seg)
+    lead = 0.0 if track.closed else jnp.linalg.norm(pos[0] - track.start_pos)
+    return jnp.sum(jnp.where(last, seg, 0.0)) + lead
 
 
 def track_to_yaml(track: Track, name: str = "track", **meta) -> str:

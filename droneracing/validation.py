@@ -23,7 +23,7 @@ class InputError(ValueError):
 class Rule:
     """What a value may be: its kind, an interval and/or a set of choices."""
 
-    kind: type  # int, float, bool, str or tuple (a tuple of ints)
+    kind: type  # int, float, bool, str, tuple (a tuple of ints >= 1) or list (numbers, each within lo/hi)
     lo: float | None = None
     hi: float | None = None
     lo_open: bool = False  # lo itself is not allowed
@@ -35,7 +35,7 @@ class Rule:
         if self.choices:
             return "one of " + ", ".join(repr(c) for c in self.choices)
         noun = {int: "an integer", float: "a number", bool: "true or false", str: "a string",
-                tuple: "a list of integers >= 1"}[self.kind]
+                tuple: "a list of integers >= 1", list: "a list of numbers, each"}[self.kind]
         lo, hi = (None if v is None else f"{v:d}" if isinstance(v, int) else f"{v:g}" for v in (self.lo, self.hi))
         if lo is not None and hi is not None:
             return f"{noun} in {'(' if self.lo_open else '['}{lo}, {hi}{')' if self.hi_open else ']'}"
@@ -54,6 +54,9 @@ class Rule:
         if self.kind is tuple:
             return (isinstance(value, (list, tuple)) and len(value) > 0
                     and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in value))
+        if self.kind is list:
+            return (isinstance(value, (list, tuple)) and len(value) > 0
+                    and all(Rule(float, self.lo, self.hi, self.lo_open, self.hi_open).accepts(v) for v in value))
         kinds = numbers.Integral if self.kind is int else numbers.Real  # numpy scalars too
         if isinstance(value, (bool, np.bool_)) or not isinstance(value, kinds) or not math.isfinite(value):
             return False

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Callable
 
 from droneracing.ppo.config import TRACK_SETTINGS, PPOConfig, check_config, track_config
-from droneracing.validation import SEED, at_least, check, option, positive, steps
+from droneracing.validation import SEED, InputError, at_least, check, one_line, option, positive, steps, unit
 
 _SKIP = {"track"}
 
@@ -29,6 +29,13 @@ def _int_list(text: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(f"expected integers separated by commas (64,64), got {text!r}") from None
 
 
+def _float_list(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers separated by commas (1,1,0.5,0.3), got {text!r}") from None
+
+
 def _add_config_options(parser: argparse.ArgumentParser) -> None:
     """One --option per PPOConfig field, its help taken from the field's docstring."""
     docs = _field_docs()
@@ -37,9 +44,11 @@ def _add_config_options(parser: argparse.ArgumentParser) -> None:
         if f.name in _SKIP:
             continue
         default = f.default
-        kind = {bool: _parse_bool, tuple: _int_list}.get(type(default), type(default))
+        tuple_kind = _float_list if isinstance(default, tuple) and isinstance(default[0], float) else _int_list
+        kind = {bool: _parse_bool, tuple: tuple_kind}.get(type(default), type(default))
         shown = ",".join(map(str, default)) if isinstance(default, tuple) else default
-        group.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, type=kind, default=None,
+        flag = {"nargs": "?", "const": True} if isinstance(default, bool) else {}  # a bare --curriculum means true
+        group.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, type=kind, default=None, **flag,
                            metavar=type(default).__name__.upper(), help=f"{docs.get(f.name, '')} [{shown}]")
 
 
@@ -61,17 +70,43 @@ def _field_docs() -> dict[str, str]:
 
 
 def _overrides(args: argparse.Namespace) -> dict:
-    """The config fields given as options."""
-    return {f.name: getattr(args, f.name) for f in dataclasses.fields(PPOConfig)
-            if f.name not in _SKIP and getattr(args, f.name, None) is not None}
+    """The config fields given as options (the shortcuts --random-tracks and --randomize-gates included)."""
+    out = {f.name: getattr(args, f.name) for f in dataclasses.fields(PPOConfig)
+           if f.name not in _SKIP and getattr(args, f.name, None) is not None}
+    if getattr(args, "random_tracks", False):
+        out["track_sampler"] = "random"
+    if getattr(args, "randomize_gates", None) is not None:
+        out.update(track_sampler="perturbed", track_level=args.randomize_gates)
+    return out
+
+
+def _file_config(args: argparse.Namespace) -> dict:
+    """The fields of the --config file (YAML or JSON), checked by name and value; {} without one."""
+    if not getattr(args, "config", None):
+        return {}
+    import yaml
+
+    from droneracing.ppo.config import config_from_dict
+    path = Path(args.config)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"option --config: no such file: {path}") from None
+    except (yaml.YAMLError, UnicodeDecodeError) as err:
+        raise InputError(f"{path}: not valid YAML or JSON: {one_line(str(err))}") from None
+    data = data.get("ppo", data) if isinstance(data, dict) else data  # a run's config.json works too
+    config_from_dict(data, str(path))
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
 
 
 def _config(args: argparse.Namespace, base: PPOConfig | None = None) -> PPOConfig:
-    """The options given on top of ``base`` (a resumed run's config), or of the track's settings."""
-    overrides = _overrides(args)
+    """The options given on top of the --config file, on top of ``base`` (a resumed run's config) or
+    of the track's settings."""
+    overrides = {**_file_config(args), **_overrides(args)}
+    track = args.track or overrides.pop("track", None)
     if base is not None:
-        return dataclasses.replace(base, **({"track": args.track} if args.track else {}), **overrides)
-    return track_config(args.track or PPOConfig.track, **overrides)
+        return dataclasses.replace(base, **({"track": track} if track else {}), **overrides)
+    return track_config(track or PPOConfig.track, **overrides)
 
 
 def _track_settings_applied(args: argparse.Namespace) -> dict:
@@ -81,10 +116,12 @@ def _track_settings_applied(args: argparse.Namespace) -> dict:
 
 
 def _where(args: argparse.Namespace, base_file: Path | None) -> Callable[[str], str]:
-    """Names a config field in messages: as the option given, else as a field of the resumed run's
-    config.json, else as a field of the track's settings."""
+    """Names a config field in messages: as the option given, else as a field of the --config file, else
+    of the resumed run's config.json, else as a field of the track's settings."""
     given, track = _overrides(args), TRACK_SETTINGS.get(args.track or PPOConfig.track, {})
-    return lambda name: (option(name) if name in given else f"{base_file}: field '{name}'" if base_file
+    in_file = set(_file_config(args))
+    return lambda name: (option(name) if name in given else f"{args.config}: field '{name}'" if name in in_file
+                         else f"{base_file}: field '{name}'" if base_file
                          else f"the track's setting '{name}'" if name in track else f"the default of {option(name)}")
 
 
@@ -93,9 +130,11 @@ def check_train_args(args: argparse.Namespace) -> PPOConfig:
     InputError (or TrackError) otherwise. Nothing is written before this passes."""
     from droneracing.ppo import checkpoint as ckpt
     from droneracing.ppo.train import track_and_quad
-    for name, rule in (("minutes", positive()), ("steps", steps(1)), ("seed", SEED)):
-        if getattr(args, name) is not None:
+    for name, rule in (("minutes", positive()), ("steps", steps(1)), ("seed", SEED), ("randomize_gates", unit())):
+        if getattr(args, name, None) is not None:
             check(getattr(args, name), rule, option(name))
+    if getattr(args, "random_tracks", False) and getattr(args, "randomize_gates", None) is not None:
+        raise InputError("options --random-tracks and --randomize-gates exclude each other")
     out = Path(args.out)
     base_file = out / ckpt.CONFIG if args.resume and (out / ckpt.CONFIG).exists() else None
     base = ckpt.load_config(out)[0] if base_file else None
@@ -120,15 +159,24 @@ def cmd_train(args: argparse.Namespace) -> int:
     meta = run_training(cfg, args.out, seed=args.seed, minutes=args.minutes, steps=args.steps,
                         resume=args.resume, quiet=args.quiet)
     best = meta.get("best_lap_time_s")
-    print(f"trained {args.out}: best nominal lap {best:.3f} s" if best else f"trained {args.out}: no crash-free "
-          f"{cfg.eval_laps}-lap evaluation yet")
+    if cfg.track_sampler != "fixed":
+        v = meta.get("best_validation") or {}
+        print(f"trained {args.out}: best validation crash ratio {v.get('crash_ratio')} on {cfg.validation_tracks} "
+              f"{cfg.track_sampler} tracks (mean lap {v.get('mean_lap_time_s')} s)")
+    else:
+        print(f"trained {args.out}: best nominal lap {best:.3f} s" if best else f"trained {args.out}: no "
+              f"crash-free {cfg.eval_laps}-lap evaluation yet")
     if not args.no_evaluate:
         return _evaluate(Path(args.out), cfg.eval_laps)
     return 0
 
 
 def _evaluate(run_dir: Path, laps: int) -> int:
+    from droneracing.ppo import checkpoint as ckpt
     from droneracing.ppo.evaluation import evaluate_run
+    if ckpt.load_config(run_dir)[0].track_sampler == "random":  # its track is a placeholder: race unseen ones
+        return _evaluate_many(run_dir, argparse.Namespace(tracks=None, random_tracks=1000, randomize_gates=None,
+                                                          samples=1000, seed=1, laps=laps, out=None))
     summary = evaluate_run(run_dir, laps)
     lap = f"{summary['lap_time_s']:.3f} s" if summary["lap_time_s"] else "no complete lap"
     print(f"{summary['track']}: lap time {lap}, laps {summary['lap_times_s']}, crashed {summary['crashed']}, "
@@ -138,9 +186,28 @@ def _evaluate(run_dir: Path, laps: int) -> int:
     return 0
 
 
+def _evaluate_many(run_dir: Path, args: argparse.Namespace) -> int:
+    from droneracing.ppo.evaluation import evaluate_many
+    s = evaluate_many(run_dir, tracks_dir=args.tracks, random_tracks=args.random_tracks,
+                      randomize_gates=args.randomize_gates, samples=args.samples, seed=args.seed, laps=args.laps,
+                      out=args.out)
+    lap = f"{s['mean_lap_time_s']:.3f} s" if s["mean_lap_time_s"] else "none"
+    print(f"{s['evaluation']}: {s['tracks']} tracks, success {100 * s['success_rate']:.1f}%, "
+          f"{s['crashes_per_1000']:.1f} crashes per 1000, mean lap of successful races {lap}")
+    flagged = [r["name"] for r in s["races"] if r.get("file_twr_differs")]
+    if flagged:
+        print(f"flown at thrust-to-weight {s['thrust_to_weight']:g}, not their files' own: {', '.join(flagged)}")
+    out = Path(args.out) if args.out else run_dir / f"eval_{s['evaluation']}"
+    print(f"wrote {out / 'summary.json'}, {out / 'tracks.csv'}, {out / 'races.png'}")
+    return 0
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    """Evaluate a run's best policy for K laps and write its result files and plots."""
+    """Evaluate a run's best policy: K laps of its track, or races on many tracks."""
     check(args.laps, at_least(1), "option --laps")
+    if args.tracks is not None or args.random_tracks is not None or args.randomize_gates is not None:
+        check(args.seed, SEED, "option --seed")
+        return _evaluate_many(Path(args.run_dir), args)
     return _evaluate(Path(args.run_dir), args.laps)
 
 
@@ -169,6 +236,14 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue from the run directory's checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--no-evaluate", action="store_true", help="skip the final evaluation")
+    p.add_argument("--config", default=None, metavar="FILE",
+                   help="YAML or JSON file of config fields (a run's config.json too); options override it")
+    p.add_argument("--random-tracks", action="store_true",
+                   help="train a universal policy: a new random course per episode (= --track-sampler random; "
+                        "the paper's quadrotor at thrust-to-weight 6.4, 1.6 m gates unless --twr / --gate-size)")
+    p.add_argument("--randomize-gates", type=float, default=None, metavar="LEVEL",
+                   help="displace the track's gates per episode, at LEVEL in [0, 1] of --perturb-bounds "
+                        "(= --track-sampler perturbed --track-level LEVEL)")
     _add_config_options(p)
     p.set_defaults(func=cmd_train)
     return p
@@ -178,7 +253,17 @@ def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
     """``evaluate RUN_DIR [--laps K]``."""
     p = subparsers.add_parser("evaluate", help="evaluate a trained PPO run")
     p.add_argument("run_dir", help="a directory written by `train`")
-    p.add_argument("--laps", type=int, default=4, help="laps flown from the start at rest [4]")
+    p.add_argument("--laps", type=int, default=4, help="laps flown from the start at rest (on circuits) [4]")
+    many = p.add_mutually_exclusive_group()
+    many.add_argument("--tracks", default=None, metavar="DIR", help="race every track file of a directory")
+    many.add_argument("--random-tracks", type=int, default=None, metavar="N",
+                      help="race N random courses of full complexity (from --seed)")
+    many.add_argument("--randomize-gates", type=float, default=None, metavar="LEVEL",
+                      help="race --samples perturbations of the run's track at LEVEL in [0, 1]")
+    p.add_argument("--samples", type=int, default=1000, help="perturbed tracks for --randomize-gates [1000]")
+    p.add_argument("--seed", type=int, default=1, help="seed of the random or perturbed tracks [1]")
+    p.add_argument("--out", default=None, help="directory for the results of a many-track evaluation "
+                                               "[RUN_DIR/eval_<what>]")
     p.set_defaults(func=cmd_evaluate)
     return p
 

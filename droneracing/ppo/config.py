@@ -133,6 +133,39 @@ class PPOConfig:
     """... or while the fraction of gate encounters that are passes (passes / (passes + crashes))
     is above this (1: never). With hover starts nearly every episode ends in a crash, so the crash
     criterion alone may never switch the pool on."""
+    track_sampler: str = "fixed"
+    """What each environment flies: 'fixed' (the track), 'perturbed' (the track with every gate
+    displaced uniformly within track_level x perturb_bounds, redrawn per episode: the paper's gate
+    randomization) or 'random' (a new random course per episode, droneracing.generate.random_track,
+    of complexity track_level: the paper's universal policy)."""
+    track_level: float = 1.0
+    """Level in [0, 1] of the perturbed or random tracks (the curriculum's ceiling when it is on)."""
+    perturb_bounds: tuple[float, ...] = (1.0, 1.0, 0.5, 0.3)
+    """Largest gate displacement [dx, dy, dz (m), dyaw (rad)] of perturbed tracks, at level 1."""
+    random_gates: int = 12
+    """Gates of a random course (110-150 m long, droneracing.generate.PrimitiveBounds)."""
+    twr: float = 0.0
+    """Thrust-to-weight ratio of the paper's quadrotor; 0: the track file's, 3.3 if it has none
+    (6.4 on random tracks)."""
+    gate_size: float = 0.0
+    """Side (m) of every gate; 0: the track file's sizes (1.6 m on random tracks)."""
+    track_bank: int = 128
+    """Perturbed or random tracks drawn at every update; resets draw from them."""
+    curriculum: bool = False
+    """Random-track curriculum (paper III-C-3): the level starts at curriculum_start and moves by
+    curriculum_step per update, up while the running crash ratio is below curriculum_raise_below,
+    down while it is above curriculum_lower_above, within [0, track_level]."""
+    curriculum_start: float = 0.0
+    """Level of the perturbed or random tracks when the curriculum starts."""
+    curriculum_step: float = 0.01
+    """Change of the level per update."""
+    curriculum_raise_below: float = 0.2
+    """Running crash ratio below which the level rises."""
+    curriculum_lower_above: float = 0.4
+    """Running crash ratio above which the level falls."""
+    validation_tracks: int = 100
+    """Unseen perturbed or random tracks (a fixed set) that every evaluation in training flies; the
+    policy with the lowest crash ratio on them is kept (then the fastest)."""
     eval_every: int = 20
     """Updates between deterministic evaluations (and checkpoints) in the training loop."""
     eval_laps: int = 4
@@ -183,6 +216,11 @@ RULES: dict[str, Rule] = {
     "gate_bonus": _WEIGHT, "init_trajectory": Rule(str), "init_trajectory_prob": unit(), "pool_prob": unit(),
     "pool_crash_threshold": Rule(float), "pool_success_threshold": Rule(float), "eval_every": at_least(1),
     "eval_laps": at_least(1), "eval_max_lap_s": positive(),
+    "track_sampler": Rule(str, choices=("fixed", "perturbed", "random")), "track_level": unit(),
+    "perturb_bounds": Rule(list, lo=0, hi=100), "random_gates": at_least(2), "twr": at_least(0, float),
+    "gate_size": at_least(0, float), "track_bank": at_least(1), "curriculum": Rule(bool),
+    "curriculum_start": unit(), "curriculum_step": unit(), "curriculum_raise_below": unit(),
+    "curriculum_lower_above": unit(), "validation_tracks": at_least(1),
 }
 """What each PPOConfig field may hold (every field has a rule)."""
 
@@ -196,6 +234,18 @@ def check_config(cfg: PPOConfig, where: Callable[[str], str] = lambda name: f"co
                      ("crash_penalty_start_steps", "crash_penalty_end_steps", cfg.crash_penalty_final >= 0)):
         if on and getattr(cfg, b) < getattr(cfg, a):
             raise InputError(f"{named(b)} must be >= {named(a)}")
+    if len(cfg.perturb_bounds) != 4:
+        raise InputError(f"{named('perturb_bounds')} must be four numbers: dx, dy, dz (m), dyaw (rad)")
+    if cfg.twr and cfg.twr <= 1.0:
+        raise InputError(f"{named('twr')} must be 0 (the track's) or above 1 (the quadrotor must be able to hover)")
+    if cfg.gate_size > 100.0:
+        raise InputError(f"{named('gate_size')} must be 0 (the track's) or in (0, 100] m")
+    if cfg.curriculum and cfg.track_sampler == "fixed":
+        raise InputError(f"{named('curriculum')} needs perturbed or random tracks (option --track-sampler)")
+    if cfg.init_trajectory and cfg.track_sampler != "fixed":
+        raise InputError(f"{named('init_trajectory')} needs a fixed track (its states belong to one track)")
+    if cfg.curriculum_lower_above < cfg.curriculum_raise_below:
+        raise InputError(f"{named('curriculum_lower_above')} must be >= {named('curriculum_raise_below')}")
     if cfg.min_log_std > cfg.init_log_std:
         raise InputError(f"{named('min_log_std')} must be <= {named('init_log_std')}")
     if cfg.num_minibatches > cfg.batch_size:

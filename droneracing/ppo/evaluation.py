@@ -5,10 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import jax
+import numpy as np
 
 from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.report import make_evaluator, plot_learning_curve, write_results
 from droneracing.ppo.train import make_train
+from droneracing.validation import InputError, at_least, check, unit
 
 
 def load_run_policy(run_dir: str | Path):
@@ -38,3 +40,107 @@ def evaluate_run(run_dir: str | Path, laps: int = 4) -> dict:
     full = write_results(run_dir, trainer, rollout, summary, seed=int(data.get("seed", 0)), extra=extra)
     plot_learning_curve(run_dir, run_dir / "learning_curve.png")
     return full
+
+
+def load_track_dir(path: str | Path) -> list[tuple[str, object, dict]]:
+    """(file name, Track, metadata) of every track file (.yaml, .yml) in a directory, sorted by name;
+    an InputError naming the directory if it has none, a TrackError naming a file that is invalid."""
+    from droneracing.track import load_track
+    path = Path(path)
+    if not path.is_dir():
+        raise InputError(f"option --tracks: {path} is not a directory")
+    files = sorted(p for p in path.iterdir() if p.suffix in (".yaml", ".yml") and p.is_file())
+    if not files:
+        raise InputError(f"option --tracks: {path} holds no track files (.yaml, .yml)")
+    return [(p.name, *load_track(p)) for p in files]
+
+
+def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, random_tracks: int | None = None,
+                  randomize_gates: float | None = None, samples: int = 1000, seed: int = 1, laps: int = 4,
+                  out: str | Path | None = None, record: int = 100) -> dict:
+    """Race the run's best policy on many tracks, each from its start at rest (open courses once,
+    circuits for ``laps`` laps), with the quadrotor it was trained for: every track file of
+    ``tracks_dir``, ``random_tracks`` random courses of full complexity, or ``samples``
+    perturbations of the run's track at level ``randomize_gates``. Writes summary.json (the aggregate
+    and every race), tracks.csv and a plot to ``out`` (default: a directory in the run); returns the summary."""
+    from droneracing import multitrack as mt
+    from droneracing.io import provenance, write_csv_rows, write_json
+    from droneracing.plotting import plot_perturbed, plot_track_grid
+    from droneracing.ppo.report import policy_from
+    from droneracing.track import stack_tracks, track_length, unpad_track
+    given = [x is not None for x in (tracks_dir, random_tracks, randomize_gates)]
+    if sum(given) != 1:
+        raise InputError("give one of --tracks DIR, --random-tracks N, --randomize-gates LEVEL")
+    # Options first, then the track files, then the run: a mistake is named before anything slow runs.
+    if random_tracks is not None:
+        check(random_tracks, at_least(1), "option --random-tracks")
+    if randomize_gates is not None:
+        check(randomize_gates, unit(), "option --randomize-gates")
+        check(samples, at_least(1), "option --samples")
+    check(laps, at_least(1), "option --laps")
+    loaded = load_track_dir(tracks_dir) if tracks_dir is not None else None
+    trainer, net_params, stats, data, source = load_run_policy(run_dir)
+    cfg, quad = trainer.cfg, trainer.env_params.quad
+    twr = float(4 * quad.thrust_max / (quad.mass * quad.gravity))
+    groups, kind = [], ""  # (names, batched tracks, extra columns)
+    if tracks_dir is not None:
+        kind = f"tracks_{Path(tracks_dir).resolve().name}"
+        for closed in (False, True):
+            part = [(n, t, m) for n, t, m in loaded if t.closed == closed]
+            if part:
+                flag = [None if "thrust_to_weight" not in m or abs(m["thrust_to_weight"] - twr) < 1e-3
+                        else m["thrust_to_weight"] for _, _, m in part]
+                groups.append(([n for n, _, _ in part], stack_tracks([t for _, t, _ in part]),
+                               {"file_twr_differs": flag}))
+    elif random_tracks is not None:
+        kind = f"random_{random_tracks}_seed{seed}"
+        size = float(cfg.gate_size or 1.6)
+        batch = mt.random_tracks(jax.random.PRNGKey(seed), random_tracks, cfg.random_gates, 1.0, size)
+        groups.append(([f"random_{i:04d}" for i in range(random_tracks)], batch, {}))
+    else:
+        if cfg.track_sampler == "random":
+            raise InputError("option --randomize-gates: the run was trained on random tracks; it has no track to "
+                             "perturb (use --random-tracks N or --tracks DIR)")
+        kind = f"gates_{randomize_gates:g}_{samples}_seed{seed}"
+        batch = mt.perturbed_tracks(jax.random.PRNGKey(seed), samples, trainer.env_params.track, randomize_gates,
+                                    cfg.perturb_bounds)
+        groups.append(([f"perturbed_{i:04d}" for i in range(samples)], batch, {}))
+    out = Path(out) if out is not None else Path(run_dir) / f"eval_{kind}"
+    out.mkdir(parents=True, exist_ok=True)
+    all_rows, results, shown = [], [], []
+    for names, tracks, extra in groups:
+        steps = mt.race_steps(tracks, laps, cfg.eval_max_lap_s, trainer.env.cfg.sim.ctrl_dt)
+        args = (net_params, stats)
+        fn = mt.batched_race(trainer.env.cfg, trainer.env_params, steps, laps, policy_from(trainer))
+        result = mt.race_many(fn, args, tracks)
+        results.append(result)
+        lengths = [round(track_length(unpad_track(jax.tree.map(lambda x: x[i], tracks))), 2) for i in range(len(names))]
+        gates = [int(n) for n in np.broadcast_to(np.asarray(tracks.num_gates), (len(names),))]
+        all_rows += mt.rows(result, names, {"gates": gates, "length_m": lengths,
+                                            "closed": [bool(tracks.closed)] * len(names), **extra})
+        if len(shown) < record:
+            part = jax.tree.map(lambda x: x[:record - len(shown)], tracks)
+            rec = mt.batched_race(trainer.env.cfg, trainer.env_params, steps, laps, policy_from(trainer), record=True)
+            _, (pos, speed, live) = jax.device_get(rec(args, part))
+            shown += [(unpad_track(jax.tree.map(lambda x, i=i: x[i], part)), (pos[i], speed[i], live[i]), names[i],
+                       bool(result.success[i])) for i in range(part.pos.shape[0])]
+    merged = jax.tree.map(lambda *x: np.concatenate(x), *results)
+    summary = {"run": str(run_dir), "policy_file": source, "evaluation": kind, "laps_on_circuits": laps,
+               "thrust_to_weight": round(twr, 4), **mt.aggregate(merged),
+               **provenance(seed, {"tracks_dir": None if tracks_dir is None else str(tracks_dir),
+                                   "random_tracks": random_tracks, "randomize_gates": randomize_gates,
+                                   "samples": samples if randomize_gates is not None else None, "laps": laps,
+                                   "perturb_bounds": list(cfg.perturb_bounds), "train_config": data.get("ppo")}),
+               "races": all_rows}
+    write_json(out / "summary.json", summary)
+    write_csv_rows(out / "tracks.csv", all_rows)
+    agg = f"{summary['success_rate'] * 100:.1f}% success, {summary['crashes_per_1000']:.0f} crashes/1000"
+    if randomize_gates is not None:
+        plot_perturbed(unpad_track(trainer.env_params.track), [t for t, *_ in shown], [tr for _, tr, *_ in shown],
+                       out / "races.png", title=f"{len(shown)} races, gate randomization {randomize_gates:g}: {agg}")
+    else:
+        grid = shown[:12]
+        plot_track_grid([t for t, *_ in grid], [tr for _, tr, *_ in grid],
+                        [f"{n}{'' if ok else ' (x)'}" for _, _, n, ok in grid], out / "races.png",
+                        title=f"{kind}: {agg}")
+    return summary

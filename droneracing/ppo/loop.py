@@ -15,12 +15,15 @@ from droneracing import starts
 from droneracing.io import atomic_write_text, remove_stale_temporaries, write_json
 from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig, check_config
-from droneracing.ppo.report import is_nominal, make_evaluator
+from droneracing.ppo.report import better_validation, is_nominal, make_evaluator, make_validator
 from droneracing.ppo.train import TrainState, make_chunk, make_train, place, resolve_devices, track_and_quad
 from droneracing.validation import MAX_STEPS, SEED, InputError, check, positive
 from droneracing.validation import steps as steps_rule
 
 EVAL_FIELDS = ["wall_s", "steps", "lap_time_s", "crashed", "gates_passed", "laps_completed", "best_lap_time_s"]
+VALIDATION_FIELDS = ["wall_s", "steps", "crash_ratio", "success_rate", "lap_time_s", "gates_passed", "min_margin_m",
+                     "level", "best_crash_ratio"]
+"""evals.csv columns of runs on perturbed or random tracks (validation on cfg.validation_tracks tracks)."""
 
 
 class CsvLog:
@@ -118,10 +121,12 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     ckpt.save_config(out, cfg, {"seed": meta["seed"], "observation_normalization": "running",
                                 "devices": [str(d) for d in jax.local_devices()[:cfg.num_devices]], **extra})
     chunk = jax.jit(make_chunk(trainer, cfg.eval_every))
-    evaluate_policy = make_evaluator(trainer, cfg.eval_laps)
+    multi = cfg.track_sampler != "fixed"
+    assess = _validation(trainer, meta) if multi else _nominal(trainer, meta)
     start_steps, wall0 = int(ts.steps), meta["wall_s"]
     # Rows logged after the checkpoint (by a run killed before its next one) are dropped: they are redone.
-    metrics_log, evals_log = CsvLog(out / "metrics.csv"), CsvLog(out / "evals.csv", EVAL_FIELDS)
+    metrics_log, evals_log = CsvLog(out / "metrics.csv"), CsvLog(out / "evals.csv",
+                                                                 VALIDATION_FIELDS if multi else EVAL_FIELDS)
     metrics_log.keep_until(start_steps)
     evals_log.keep_until(start_steps)
     from tensorboardX import SummaryWriter
@@ -144,25 +149,21 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
             row = _chunk_means(metrics)
             n_steps = int(ts.steps)
             wall = wall0 + time.time() - t0
-            ro, summary = evaluate_policy(*jax.device_get((ts.net_params, ts.stats)))
-            fastest = meta["best_lap_time_s"]
-            improved = is_nominal(summary, trainer.env_params.track.closed) and (
-                fastest is None or summary["lap_time_s"] < fastest)
+            steps_per_s = cfg.eval_every * cfg.batch_size / (time.time() - t_chunk)
+            policy = jax.device_get((ts.net_params, ts.stats))
+            ev, improved, status = assess(policy, n_steps, wall)
             if improved:
-                meta.update(best_lap_time_s=summary["lap_time_s"], best_steps=n_steps, best_wall_s=wall)
-                best = jax.device_get((ts.net_params, ts.stats))
-            row.update(wall_s=wall, steps=n_steps, steps_per_s=cfg.eval_every * cfg.batch_size / (time.time() - t_chunk))
+                best = policy
+            row.update(wall_s=wall, steps=n_steps, steps_per_s=steps_per_s)
             metrics_log.write({"wall_s": wall, "steps": n_steps, **row})
             for k, v in row.items():
                 if math.isfinite(v):
                     tb.add_scalar(k, v, n_steps)
-            ev = {"wall_s": wall, "steps": n_steps, "lap_time_s": summary["lap_time_s"],
-                  "crashed": int(summary["crashed"]), "gates_passed": summary["gates_passed"],
-                  "laps_completed": summary["laps_completed"], "best_lap_time_s": meta["best_lap_time_s"]}
+            ev["level"] = float(ts.level)
             evals_log.write(ev)
-            for k in ("lap_time_s", "crashed", "gates_passed"):
-                if ev[k] is not None:
-                    tb.add_scalar(f"eval/{k}", ev[k], n_steps)
+            for k, v in ev.items():
+                if k not in ("wall_s", "steps", "level") and isinstance(v, (int, float)) and math.isfinite(v):
+                    tb.add_scalar(f"eval/{k}", v, n_steps)
             meta["wall_s"] = wall
             _save(out, ts, meta, best)
             if improved:  # after the checkpoint that records it; a resume rewrites it from there
@@ -172,8 +173,7 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
             bar.update(min(done, bar.total) - bar.n)  # tqdm drops its total once n passes it
             lap = row["episode/lap_time"]
             bar.set_postfix_str(f"{row['steps_per_s']:.0f} steps/s, lap {lap:.2f} s, crash {row['episode/crash_ratio']:.2f}, "
-                                f"eval {summary['lap_time_s'] or float('nan'):.2f} s{'(x)' if summary['crashed'] else ''}, "
-                                f"best {meta['best_lap_time_s'] or float('nan'):.2f} s")
+                                f"{status}")
     except KeyboardInterrupt:  # the last checkpoint stands: a state saved now would lack its logs and evaluation
         print(f"\ninterrupted: {out} resumes from its checkpoint at {ckpt.load_meta(out).get('steps', 0)} steps"
               if (out / ckpt.CHECKPOINT).exists() else f"\ninterrupted before the first checkpoint in {out}")
@@ -181,6 +181,52 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
         bar.close()
         tb.close()
     return meta
+
+
+def _nominal(trainer, meta: dict):
+    """assess(policy, steps, wall) -> (evals.csv row, improved, status text): a K-lap evaluation on the
+    nominal track; the fastest crash-free one is the best (meta's best_* entries are updated)."""
+    evaluate_policy = make_evaluator(trainer, trainer.cfg.eval_laps)
+
+    def assess(policy, n_steps: int, wall: float):
+        _, summary = evaluate_policy(*policy)
+        fastest = meta["best_lap_time_s"]
+        improved = is_nominal(summary, trainer.env_params.track.closed) and (
+            fastest is None or summary["lap_time_s"] < fastest)
+        if improved:
+            meta.update(best_lap_time_s=summary["lap_time_s"], best_steps=n_steps, best_wall_s=wall)
+        ev = {"wall_s": wall, "steps": n_steps, "lap_time_s": summary["lap_time_s"],
+              "crashed": int(summary["crashed"]), "gates_passed": summary["gates_passed"],
+              "laps_completed": summary["laps_completed"], "best_lap_time_s": meta["best_lap_time_s"]}
+        status = (f"eval {summary['lap_time_s'] or float('nan'):.2f} s{'(x)' if summary['crashed'] else ''}, "
+                  f"best {meta['best_lap_time_s'] or float('nan'):.2f} s")
+        return ev, improved, status
+
+    return assess
+
+
+def _validation(trainer, meta: dict):
+    """assess(policy, steps, wall) -> (evals.csv row, improved, status text): races on the run's fixed
+    validation tracks; the lowest crash ratio (then the fastest mean lap) is the best."""
+    validate = make_validator(trainer)
+
+    def assess(policy, n_steps: int, wall: float):
+        summary = validate(*policy)
+        improved = better_validation(summary, meta.get("best_validation"))
+        if improved:
+            meta.update(best_validation={k: summary[k] for k in ("crash_ratio", "success_rate", "mean_lap_time_s")},
+                        best_crash_ratio=summary["crash_ratio"], best_lap_time_s=summary["mean_lap_time_s"],
+                        best_steps=n_steps, best_wall_s=wall)
+        margin = summary["min_margin_m"]
+        ev = {"wall_s": wall, "steps": n_steps, "crash_ratio": summary["crash_ratio"],
+              "success_rate": summary["success_rate"], "lap_time_s": summary["mean_lap_time_s"],
+              "gates_passed": summary["mean_gates_passed"], "min_margin_m": margin["mean"] if margin else None,
+              "best_crash_ratio": meta.get("best_crash_ratio")}
+        status = (f"validation crash {summary['crash_ratio']:.3f}, lap {summary['mean_lap_time_s'] or float('nan'):.2f} s, "
+                  f"best {meta.get('best_crash_ratio'):.3f}")
+        return ev, improved, status
+
+    return assess
 
 
 def _save(out: Path, ts: TrainState, meta: dict, best: tuple | None) -> None:

@@ -9,11 +9,13 @@ from typing import Callable
 
 import jax
 import numpy as np
+from jax import Array
 
 from droneracing.evaluate import Rollout, evaluate, make_rollout, summarize
 from droneracing.io import provenance, write_json, write_trajectory_csv
 from droneracing.ppo.networks import make_policy
 from droneracing.ppo.train import Trainer
+from droneracing.track import Track
 
 
 def make_evaluator(trainer: Trainer, laps: int) -> Callable:
@@ -34,6 +36,48 @@ def make_evaluator(trainer: Trainer, laps: int) -> Callable:
         return ro, summarize(ro, laps)
 
     return evaluate_policy
+
+
+def evaluation_tracks(cfg, track: Track, key: Array, n: int, level: float | None = None) -> Track:
+    """``n`` tracks of the run's sampler (perturbations of ``track`` or random courses; cfg.track_level
+    unless ``level``), batched; the same for the same key."""
+    from droneracing.multitrack import perturbed_tracks, random_tracks
+    level = cfg.track_level if level is None else level
+    if cfg.track_sampler == "random":
+        return random_tracks(key, n, cfg.random_gates, level, float(track.size[0]))
+    return perturbed_tracks(key, n, track, level, cfg.perturb_bounds)
+
+
+def policy_from(trainer: Trainer) -> Callable:
+    """``policy_from(net_params, stats)``: the deterministic PPO policy (for multitrack.batched_race)."""
+    return lambda net_params, stats: make_policy(trainer.model, net_params, stats, deterministic=True)
+
+
+def make_validator(trainer: Trainer) -> Callable:
+    """``validate(net_params, stats) -> summary``: the races of cfg.validation_tracks unseen tracks of the
+    run's sampler (a fixed set, from multitrack.VALIDATION_SEED), compiled once; the summary is
+    :func:`droneracing.multitrack.aggregate`'s."""
+    from droneracing.multitrack import VALIDATION_SEED, aggregate, batched_race, race_many, race_steps
+    cfg = trainer.cfg
+    tracks = evaluation_tracks(cfg, trainer.env_params.track, jax.random.PRNGKey(VALIDATION_SEED),
+                               cfg.validation_tracks)
+    num_steps = race_steps(tracks, cfg.eval_laps, cfg.eval_max_lap_s, trainer.env.cfg.sim.ctrl_dt)
+    fn = batched_race(trainer.env.cfg, trainer.env_params, num_steps, cfg.eval_laps, policy_from(trainer))
+
+    def validate(net_params, stats) -> dict:
+        return aggregate(race_many(fn, (net_params, stats), tracks, batch=cfg.validation_tracks))
+
+    return validate
+
+
+def better_validation(summary: dict, best: dict | None) -> bool:
+    """Lower crash ratio, then (equal crash ratio) a faster mean lap."""
+    if best is None or best.get("crash_ratio") is None:
+        return True
+    if summary["crash_ratio"] != best["crash_ratio"]:
+        return summary["crash_ratio"] < best["crash_ratio"]
+    lap, best_lap = summary["mean_lap_time_s"], best.get("mean_lap_time_s")
+    return lap is not None and (best_lap is None or lap < best_lap)
 
 
 def is_nominal(summary: dict, closed: bool) -> bool:

@@ -36,6 +36,7 @@ from droneracing.env import (
     start_shares,
     thrust_to_action,
 )
+from droneracing.generate import perturb_track, random_track
 from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.networks import (
     ActorCritic,
@@ -49,7 +50,7 @@ from droneracing.ppo.networks import (
 )
 from droneracing.ppo.ppo import Batch, Transition, gae, update_epochs
 from droneracing.rewards import ExtraTerm, reward_params, split_extra_terms, weighted_terms
-from droneracing.track import Track, get_track
+from droneracing.track import DEFAULT_GATE_SIZE, Track, course_length, get_track
 
 AXIS = "envs"
 """Name of the device axis the environments are split over."""
@@ -69,6 +70,7 @@ class TrainState:
     update: Array  # () int, updates done
     steps: Array  # () int, environment steps done
     crash_ema: Array  # () running fraction of finished episodes that ended in a crash
+    level: Array  # () level of the perturbed or random tracks drawn (cfg.track_sampler; the curriculum moves it)
 
 
 class Trainer(NamedTuple):
@@ -86,17 +88,58 @@ class Trainer(NamedTuple):
 def env_config(cfg: PPOConfig) -> EnvConfig:
     """The training environment's static config."""
     return EnvConfig(max_steps=cfg.max_episode_steps, init=cfg.init, bounds_margin=cfg.bounds_margin,
-                     gate_frame_obs=cfg.gate_frame_obs, num_gates_observed=cfg.num_gates_observed)
+                     gate_frame_obs=cfg.gate_frame_obs, num_gates_observed=cfg.num_gates_observed,
+                     track_bank=cfg.track_sampler != "fixed")
+
+
+Sampler = Callable[[Array, Array], Track]
+"""sample(key, level) -> Track: one perturbed or random track of the given level."""
+
+
+def make_sampler(cfg: PPOConfig, track: Track) -> Sampler | None:
+    """The track sampler of cfg.track_sampler around ``track`` (the nominal track; for random tracks
+    it only fixes the gate count and size); None for a fixed track."""
+    if cfg.track_sampler == "perturbed":
+        bounds = tuple(float(b) for b in cfg.perturb_bounds)
+        return lambda key, level: perturb_track(key, track, level, bounds)
+    if cfg.track_sampler == "random":
+        size = float(track.size[0])
+        return lambda key, level: random_track(key, cfg.random_gates, level, size=size)
+    return None
+
+
+def draw_bank(sampler: Sampler, key: Array, level: Array, n: int) -> Track:
+    """``n`` tracks of one level, batched."""
+    return jax.vmap(lambda k: sampler(k, level))(jax.random.split(key, n))
+
+
+def initial_level(cfg: PPOConfig) -> float:
+    """Level of the tracks drawn at the start of training."""
+    return min(cfg.curriculum_start, cfg.track_level) if cfg.curriculum else cfg.track_level
+
+
+def next_level(cfg: PPOConfig, level: Array, crash_ratio: Array) -> Array:
+    """The curriculum (paper III-C-3): the level rises by curriculum_step while the crash ratio is below
+    curriculum_raise_below, falls while it is above curriculum_lower_above, within [0, track_level]."""
+    if not cfg.curriculum:
+        return jnp.float32(cfg.track_level)
+    move = jnp.where(crash_ratio < cfg.curriculum_raise_below, 1.0,
+                     jnp.where(crash_ratio > cfg.curriculum_lower_above, -1.0, 0.0))
+    return jnp.clip(level + cfg.curriculum_step * move, 0.0, cfg.track_level).astype(jnp.float32)
 
 
 def build_env_params(cfg: PPOConfig, track: Track, quad: QuadParams, starts: tuple | None = None) -> EnvParams:
     """EnvParams with the config's reward weights, a pool with room for one state per env and the
-    trajectory starts (batched QuadState, next gates) drawn with cfg.init_trajectory_prob."""
+    trajectory starts (batched QuadState, next gates) drawn with cfg.init_trajectory_prob; with a
+    track sampler, a first bank of cfg.track_bank tracks at the initial level."""
     reward = reward_params(progress=cfg.progress, approach=cfg.approach, safety=cfg.safety, body_rate=cfg.body_rate,
                            crash=cfg.crash, crash_penalty=cfg.crash_penalty, crash_speed=cfg.crash_speed,
                            gate_bonus=cfg.gate_bonus, d_max=cfg.d_max)
     demo = None if starts is None else demo_pool(*starts, 0.0)  # drawn once the pool is on (refresh_pool)
-    return make_params(quad, track, reward, pool_size=cfg.num_envs, demo=demo)
+    sampler = make_sampler(cfg, track)
+    bank = None if sampler is None else draw_bank(sampler, jax.random.PRNGKey(0), jnp.float32(initial_level(cfg)),
+                                                  cfg.track_bank)
+    return make_params(quad, track, reward, pool_size=cfg.num_envs, demo=demo, bank=bank)
 
 
 def rollout(key: Array, env: Env, model: ActorCritic, ts: TrainState, cfg: PPOConfig):
@@ -125,19 +168,44 @@ def rollout(key: Array, env: Env, model: ActorCritic, ts: TrainState, cfg: PPOCo
     return env_state, obs, tr, raw_obs, logged, pooled
 
 
+def pick_final_episodes(key: Array, done: Array, num: int) -> tuple[Array, Array]:
+    """(step, env) indices of ``num`` states of a rollout's last episodes: for each, an env drawn
+    uniformly and a step after its last reset; step T (the rollout's length) is the state after it.
+    ``done``: (T, E) bool, the episode ended at that step."""
+    t_len, n_envs = done.shape
+    k_env, k_step = jax.random.split(key)
+    env = jax.random.randint(k_env, (num,), 0, n_envs)
+    last = jnp.max(jnp.where(done, jnp.arange(t_len)[:, None], -1), axis=0)  # (E,) -1: no reset
+    first = last[env] + 1
+    step = first + jnp.floor(jax.random.uniform(k_step, (num,)) * (t_len + 1 - first)).astype(jnp.int32)
+    return jnp.minimum(step, t_len), env
+
+
 def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, gate_success: Array,
-                 cfg: PPOConfig) -> EnvParams:
+                 cfg: PPOConfig, final=None, done: Array | None = None) -> EnvParams:
     """Fill the state pool with states drawn from this rollout; enable it once crashes are rare
     (running crash ratio below pool_crash_threshold) or gates are passed reliably (this rollout's
     passes / (passes + crashes) above pool_success_threshold). Trajectory starts (cfg.init_trajectory)
-    switch on and off with the pool."""
+    switch on and off with the pool.
+
+    With a track per environment, the states are drawn from each env's last episode (``done``: (T, E)
+    episode ends; ``final``: the env states after the rollout), whose track is the env's final one,
+    and each pooled state keeps that track."""
     quads, gates = pooled
-    flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), (quads, gates))
-    idx = jax.random.randint(key, (cfg.num_envs,), 0, flat[1].shape[0])
-    quad, next_gate = jax.tree.map(lambda x: x[idx], flat)
+    pool = env_params.pool
+    if final is None:
+        flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), (quads, gates))
+        idx = jax.random.randint(key, (cfg.num_envs,), 0, flat[1].shape[0])
+        quad, next_gate = jax.tree.map(lambda x: x[idx], flat)
+    else:
+        step, env = pick_final_episodes(key, done, cfg.num_envs)
+        quads = jax.tree.map(lambda x, f: jnp.concatenate([x, f[None]]), quads, final.quad)
+        gates = jnp.concatenate([gates, final.next_gate[None]])
+        quad, next_gate = jax.tree.map(lambda x: x[step, env], quads), gates[step, env]
+        pool = pool.replace(track=jax.tree.map(lambda x: x[env], final.track))
     enabled = (crash_ema < cfg.pool_crash_threshold) | (gate_success > cfg.pool_success_threshold)
-    pool = env_params.pool.replace(quad=quad, next_gate=next_gate, count=jnp.int32(cfg.num_envs),
-                                   prob=jnp.where(enabled, cfg.pool_prob, 0.0).astype(jnp.float32))
+    pool = pool.replace(quad=quad, next_gate=next_gate, count=jnp.int32(cfg.num_envs),
+                        prob=jnp.where(enabled, cfg.pool_prob, 0.0).astype(jnp.float32))
     demo = env_params.demo.replace(prob=jnp.where(enabled, cfg.init_trajectory_prob, 0.0).astype(jnp.float32))
     return env_params.replace(pool=pool, demo=demo)
 
@@ -163,7 +231,7 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
     m["episode/gate_success"] = passes / jnp.maximum(passes + (crashed & ~shown).sum(), 1)
     m["weights/body_rate"] = env_params.reward.body_rate
     m["weights/crash_penalty"] = env_params.reward.crash_penalty
-    m["weights/gate_size_m"] = env_params.track.size.mean()
+    m["weights/gate_size_m"] = (env_params.track if env_params.bank is None else env_params.bank).size.mean()
     m["pool/trajectory_prob"], m["pool/prob"] = start_shares(env_params.pool, env_params.demo)  # as drawn
     return m
 
@@ -213,10 +281,22 @@ def noise_shift(quad: QuadParams) -> float:
     return 0.0 if abs(shift) < 1e-6 else shift  # float32 parameters: exactly 0 at TWR 3.3
 
 
+RANDOM_TWR = 6.4
+"""Thrust-to-weight ratio of the quadrotor on random tracks, unless cfg.twr says otherwise (the paper's)."""
+
+
 def track_and_quad(cfg: PPOConfig) -> tuple[Track, QuadParams]:
-    """cfg's track and the paper's quadrotor at the track's thrust-to-weight ratio (3.3 if it has none)."""
+    """cfg's nominal track and the paper's quadrotor at cfg.twr, else the track's thrust-to-weight
+    ratio (3.3 if it has none). On random tracks the nominal track is one random course of full
+    complexity (it fixes the gate count and size) and the ratio is 6.4 unless cfg.twr is set.
+    cfg.gate_size, if set, replaces every gate's size."""
+    if cfg.track_sampler == "random":
+        track = random_track(jax.random.PRNGKey(0), cfg.random_gates, 1.0, size=cfg.gate_size or DEFAULT_GATE_SIZE)
+        return track, paper_quad(cfg.twr or RANDOM_TWR)
     track, meta = get_track(cfg.track)
-    return track, paper_quad(meta.get("thrust_to_weight", 3.3))
+    if cfg.gate_size:
+        track = track.replace(size=jnp.full_like(track.size, cfg.gate_size))
+    return track, paper_quad(cfg.twr or meta.get("thrust_to_weight", 3.3))
 
 
 def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | None = None,
@@ -234,6 +314,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
     shift = noise_shift(quad)
     model = ActorCritic(hidden=tuple(cfg.hidden), init_log_std=cfg.init_log_std + shift,
                          min_log_std=cfg.min_log_std + shift, action_bias=float(hover))
+    sampler = make_sampler(cfg, track)
     env_params0 = build_env_params(cfg, track, quad, starts)
     env_params0 = env_params0.replace(reward=env_params0.reward.replace(extra=term_weights))
     steps_per_update = cfg.num_epochs * cfg.num_minibatches
@@ -247,7 +328,8 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         net_params = model.init(k_net, obs[0])
         return TrainState(net_params=net_params, opt_state=tx.init(net_params), stats=init_stats(obs.shape[-1]),
             env_params=env_params0, env_state=env_state, obs=obs, key=key,
-            update=jnp.int32(0), steps=jnp.int32(0), crash_ema=jnp.float32(1.0))
+            update=jnp.int32(0), steps=jnp.int32(0), crash_ema=jnp.float32(1.0),
+            level=jnp.float32(initial_level(cfg)))
 
     def update(ts: TrainState, axis_name: str | None = None) -> tuple[TrainState, dict]:
         """One PPO update; under shard_map (``axis_name`` given) ts.env_state and ts.obs are this
@@ -263,12 +345,21 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         # What the config decides comes from it at every update, never from the carried state, so that
         # a resumed run trains with the weights its (possibly changed) config says; only the pools carry.
         body_rate = jnp.where(ts.steps < cfg.body_rate_steps, cfg.body_rate, 0.0).astype(jnp.float32)
+        scale = gate_scale(cfg, ts.steps)
+        bank = ts.env_params.bank
+        if sampler is not None:  # a fresh bank of tracks at the current level, the same on every device
+            bank = draw_bank(sampler, jax.random.fold_in(k_pool, 1), ts.level, cfg.track_bank)
+            bank = bank.replace(size=bank.size * scale)
         ts = ts.replace(env_params=ts.env_params.replace(
             quad=env_params0.quad,
             reward=env_params0.reward.replace(body_rate=body_rate, crash_penalty=crash_penalty(cfg, ts.steps)),
-            track=env_params0.track.replace(size=env_params0.track.size * gate_scale(cfg, ts.steps))))
+            track=env_params0.track.replace(size=env_params0.track.size * scale), bank=bank))
         env_state, obs, tr, raw_obs, logged, pooled = rollout(k_roll, env, model, ts, cfg)
         raw_obs, logged, pooled = gather((raw_obs, logged, pooled))  # (num_steps, num_envs, ...)
+        final = None
+        if sampler is not None:
+            final = env_state if axis_name is None else jax.tree.map(
+                lambda a: jax.lax.all_gather(a, axis_name, axis=0, tiled=True), env_state)
         last_value = model.apply(ts.net_params, normalize(ts.stats, obs))[2]
         gamma = discount(cfg, ts.steps)
         advantage, target = gae(tr, last_value, gamma, cfg.gae_lambda)
@@ -279,10 +370,15 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         metrics = {**rollout_metrics(ts.env_params, logged, cfg), **loss_stats, "weights/gamma": gamma}
         crash_ema = jnp.where(metrics["episode/count"] > 0,
                               0.9 * ts.crash_ema + 0.1 * metrics["episode/crash_ratio"], ts.crash_ema)
-        env_params = refresh_pool(k_pool, ts.env_params, pooled, crash_ema, metrics["episode/gate_success"], cfg)
+        env_params = refresh_pool(k_pool, ts.env_params, pooled, crash_ema, metrics["episode/gate_success"], cfg,
+                                  final, logged[2])
+        level = next_level(cfg, ts.level, crash_ema)
+        if sampler is not None:
+            metrics["tracks/level"] = ts.level
+            metrics["tracks/length_m"] = jax.vmap(course_length)(bank).mean()
         new = TrainState(net_params=net_params, opt_state=opt_state, stats=update_stats(ts.stats, raw_obs),
                          env_params=env_params, env_state=env_state, obs=obs, key=key, update=ts.update + 1,
-                         steps=ts.steps + cfg.batch_size, crash_ema=crash_ema)
+                         steps=ts.steps + cfg.batch_size, crash_ema=crash_ema, level=level)
         return new, metrics
 
     def train(key: Array) -> tuple[TrainState, dict]:
@@ -313,7 +409,7 @@ def _state_specs() -> TrainState:
     from jax.sharding import PartitionSpec as P
     rep = P()
     return TrainState(net_params=rep, opt_state=rep, stats=rep, env_params=rep, env_state=P(AXIS), obs=P(AXIS),
-                      key=rep, update=rep, steps=rep, crash_ema=rep)
+                      key=rep, update=rep, steps=rep, crash_ema=rep, level=rep)
 
 
 def _mesh(cfg: PPOConfig):

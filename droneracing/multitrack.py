@@ -1,0 +1,166 @@
+"""Races on many tracks at once: one jitted, vmapped deterministic rollout per batch of tracks,
+with the figures of each race (crash, lap time, gates passed, safety margin) computed inside.
+
+This is the validation of training on perturbed or random tracks (paper, IV-C and IV-D: a fixed
+set of unseen tracks, the policy with the lowest crash ratio kept) and the engine of
+``droneracing evaluate --tracks / --random-tracks / --randomize-gates``. Every track is flown
+from its start at rest: open courses once, circuits for ``laps`` flying laps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from jax import Array
+
+from droneracing.env import EnvConfig, EnvParams, make_env
+from droneracing.evaluate import Policy
+from droneracing.generate import perturb_track, random_track
+from droneracing.track import Track
+
+VALIDATION_SEED = 0x5EED_0001
+"""Seed of the validation tracks of training (not used for training banks or test sets)."""
+
+
+@struct.dataclass
+class RaceResult:
+    """Figures of one race (arrays batched over tracks when vmapped)."""
+
+    success: Array  # () bool: no crash, and the course finished (open) or every lap flown (circuit)
+    crashed: Array  # () bool
+    lap_time: Array  # () s: course time from the start at rest (open) or mean flying lap (circuit); nan if none
+    gates_passed: Array  # () int
+    min_margin: Array  # () m, least distance between the drone and a gate's frame at a crossing; nan if none
+    duration: Array  # () s, until the race ended (or the time limit)
+
+
+def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, record: bool = False) -> Callable:
+    """``race(params, key) -> RaceResult`` (with ``record``: also (positions (T, 3), speeds (T,), live (T,))
+    of the race up to its end); vmap it over ``params.track`` for many tracks."""
+    env = make_env(dataclasses.replace(env_cfg, init="start", max_steps=num_steps + 1, track_bank=False))
+    dt = env_cfg.sim.ctrl_dt
+
+    def race(params: EnvParams, key: Array):
+        state, obs = env.reset(key, params)
+        nan = jnp.float32(jnp.nan)
+        acc0 = dict(done=jnp.bool_(False), crashed=jnp.bool_(False), finished=jnp.bool_(False), laps=jnp.int32(0),
+                    lap_sum=jnp.float32(0.0), course_time=nan, gates=jnp.int32(0), margin=jnp.float32(jnp.inf),
+                    end=jnp.float32(num_steps * dt))
+
+        def body(carry, k):
+            state, obs, acc = carry
+            k_pol, k_env = jax.random.split(k)
+            action = policy(state, obs, k_pol)
+            nxt, obs2, _, _, _, info = env.step(k_env, params, state, action)
+            live = ~acc["done"]
+            passed = live & info.gate_passed
+            lap = live & info.lap_completed & (acc["laps"] < laps)
+            margin = 0.5 * params.track.size[info.gate_index] - jnp.max(jnp.abs(info.gate_offset))
+            laps_done = acc["laps"] + lap
+            finished = live & info.finished
+            ends = live & (info.crashed | finished | (bool(params.track.closed) & (laps_done >= laps)))
+            new = dict(done=acc["done"] | ends, crashed=acc["crashed"] | (live & info.crashed),
+                       finished=acc["finished"] | finished, laps=laps_done,
+                       lap_sum=acc["lap_sum"] + jnp.where(lap, info.lap_time, 0.0),
+                       course_time=jnp.where(finished & ~info.crashed, info.cross_time, acc["course_time"]),
+                       gates=acc["gates"] + passed, margin=jnp.where(passed, jnp.minimum(acc["margin"], margin),
+                                                                     acc["margin"]),
+                       end=jnp.where(ends, (state.steps + 1) * dt, acc["end"]))
+            out = (state.quad.pos, jnp.linalg.norm(state.quad.vel), live) if record else None
+            return (nxt, obs2, new), out
+
+        (_, _, acc), trace = jax.lax.scan(body, (state, obs, acc0), jax.random.split(key, num_steps))
+        closed = bool(params.track.closed)
+        success = ~acc["crashed"] & ((acc["laps"] >= laps) if closed else acc["finished"])
+        lap_time = jnp.where(acc["laps"] > 0, acc["lap_sum"] / jnp.maximum(acc["laps"], 1), nan) if closed \
+            else acc["course_time"]
+        result = RaceResult(success=success, crashed=acc["crashed"], lap_time=lap_time, gates_passed=acc["gates"],
+                            min_margin=jnp.where(acc["gates"] > 0, acc["margin"], nan), duration=acc["end"])
+        return (result, trace) if record else result
+
+    return race
+
+
+def race_steps(tracks: Track, laps: int, max_lap_s: float, dt: float) -> int:
+    """Control steps of a race: ``max_lap_s`` per lap, plus one lap's time for the start on circuits."""
+    return int(math.ceil(max_lap_s * ((laps + 1) if tracks.closed else 1) / dt))
+
+
+def batched_race(env_cfg: EnvConfig, params: EnvParams, num_steps: int, laps: int,
+                 policy_from: Callable[..., Policy], record: bool = False) -> Callable:
+    """Jitted ``fn(policy_args, tracks)``: the race of :func:`make_race` on every track of a batch, with the
+    policy ``policy_from(*policy_args)`` (so that new network weights do not recompile it)."""
+    params = params.replace(bank=None)
+
+    @jax.jit
+    def fn(policy_args, tracks):
+        race = make_race(env_cfg, policy_from(*policy_args), num_steps, laps, record=record)
+        return jax.vmap(lambda t: race(params.replace(track=t), jax.random.PRNGKey(0)))(tracks)
+
+    return fn
+
+
+def race_many(fn: Callable, policy_args: tuple, tracks: Track, batch: int = 250) -> RaceResult:
+    """The RaceResult (numpy) of every track of a batch (a Track with a leading axis, all open or all
+    closed), raced by ``fn`` of :func:`batched_race` ``batch`` tracks at a time."""
+    n = tracks.pos.shape[0]
+    results = []
+    for i in range(0, n, batch):
+        part = jax.tree.map(lambda x: x[i:i + batch], tracks)
+        m = part.pos.shape[0]
+        if m < batch and n > batch:  # pad the last batch, so that every batch has one shape (one compile)
+            part = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], batch - m, axis=0)]), part)
+        results.append(jax.tree.map(lambda x: np.asarray(x)[:m], fn(policy_args, part)))
+    return jax.tree.map(lambda *x: np.concatenate(x), *results)
+
+
+def aggregate(result: RaceResult) -> dict:
+    """Success rate, crashes per 1000, mean lap time of successful races, margins, gates."""
+    ok = np.asarray(result.success, bool)
+    n = len(ok)
+    laps = np.asarray(result.lap_time, float)[ok]
+    margin = np.asarray(result.min_margin, float)
+    margin = margin[np.isfinite(margin)]
+    return {"tracks": int(n), "success_rate": float(ok.mean()) if n else None,
+            "crashes": int(np.asarray(result.crashed).sum()),
+            "crashes_per_1000": float(1000.0 * np.asarray(result.crashed).mean()) if n else None,
+            "incomplete": int((~ok & ~np.asarray(result.crashed, bool)).sum()),
+            "crash_ratio": float(1.0 - ok.mean()) if n else None,
+            "mean_lap_time_s": float(laps.mean()) if len(laps) else None,
+            "mean_gates_passed": float(np.mean(result.gates_passed)) if n else None,
+            "min_margin_m": {"mean": float(margin.mean()), "min": float(margin.min())} if len(margin) else None}
+
+
+def random_tracks(key: Array, n: int, num_gates: int, level: float, size: float) -> Track:
+    """``n`` random courses of one level, batched."""
+    return jax.jit(jax.vmap(lambda k: random_track(k, num_gates, level, size=size)))(jax.random.split(key, n))
+
+
+def perturbed_tracks(key: Array, n: int, track: Track, level: float, bounds) -> Track:
+    """``n`` perturbations of one track at one level, batched."""
+    bounds = tuple(float(b) for b in bounds)
+    return jax.jit(jax.vmap(lambda k: perturb_track(k, track, level, bounds)))(jax.random.split(key, n))
+
+
+def rows(result: RaceResult, names: list[str] | None = None, extra: dict[str, list] | None = None) -> list[dict]:
+    """One dict per race (the CSV rows): index, name, success, crashed, lap time, gates, margin, duration."""
+    n = len(np.asarray(result.success))
+    def num(v):
+        v = float(v)
+        return None if not math.isfinite(v) else round(v, 4)
+    out = []
+    for i in range(n):
+        row = {"index": i, "name": names[i] if names else f"track_{i:04d}",
+               "success": bool(result.success[i]), "crashed": bool(result.crashed[i]),
+               "lap_time_s": num(result.lap_time[i]), "gates_passed": int(result.gates_passed[i]),
+               "min_margin_m": num(result.min_margin[i]), "duration_s": num(result.duration[i])}
+        for k, v in (extra or {}).items():
+            row[k] = v[i]
+        out.append(row)
+    return out

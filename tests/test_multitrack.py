@@ -1,0 +1,195 @@
+"""A track per environment: padded tracks, the bank sampler, random-course validity, the
+curriculum, pooled states that keep their track, and races on many tracks at once."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from droneracing.dynamics import paper_quad
+from droneracing.env import EnvConfig, make_env, make_params
+from droneracing.evaluate import evaluate
+from droneracing.generate import PrimitiveBounds, course_is_valid, perturb_track, random_track
+from droneracing.multitrack import aggregate, batched_race, race_many, race_steps
+from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.train import next_level, pick_final_episodes
+from droneracing.track import TrackError, get_track, make_track, pad_track, stack_tracks, track_length, unpad_track
+
+QUAD = paper_quad(6.4)
+
+
+def _hover_policy(state, obs, key):
+    return jnp.zeros(4) - 0.55  # about hover thrust at thrust-to-weight 6.4: drifts, then times out or crashes
+
+
+def _numpy_valid(track, b: PrimitiveBounds) -> bool:
+    """course_is_valid, written again with loops."""
+    pts = np.concatenate([np.asarray(track.start_pos)[None], np.asarray(track.pos)])
+    gates = np.asarray(track.pos)
+    if pts[:, 2].min() < b.z_range[0] - 1e-3 or pts[:, 2].max() > b.z_range[1] + 1e-3:
+        return False
+    for i in range(len(gates)):
+        for j in range(len(gates)):
+            if i != j and np.linalg.norm(gates[i] - gates[j]) < b.min_gap:
+                return False
+    for k, g in enumerate(gates):
+        for s in range(len(pts) - 1):
+            if s in (k, k + 1):  # the segments into and out of gate k
+                continue
+            a, c = pts[s], pts[s + 1]
+            t = np.clip(np.dot(g - a, c - a) / np.dot(c - a, c - a), 0, 1)
+            if np.linalg.norm(g - (a + t * (c - a))) < b.clearance:
+                return False
+    return True
+
+
+def test_random_courses_are_valid_and_as_long_as_the_papers():
+    b = PrimitiveBounds()
+    tracks = jax.jit(jax.vmap(lambda k: random_track(k, 12, 1.0)))(jax.random.split(jax.random.PRNGKey(3), 2000))
+    assert bool(jax.vmap(lambda t: course_is_valid(t, b))(tracks).all())
+    for i in range(0, 2000, 40):  # the second implementation on a sample
+        assert _numpy_valid(jax.tree.map(lambda x: x[i], tracks), b)
+    lengths = np.array([track_length(jax.tree.map(lambda x: x[i], tracks)) for i in range(2000)])
+    assert lengths.min() >= 110.0 - 1e-3 and lengths.max() <= 150.0 + 1e-3
+    z = np.concatenate([np.asarray(tracks.pos)[..., 2], np.asarray(tracks.start_pos)[:, None, 2]], axis=1)
+    assert np.all(z >= 2.0 - 1e-3) and np.ptp(z, axis=1).max() <= 17.0 + 1e-3 and np.ptp(z, axis=1).max() > 10.0
+    # Full complexity is not the straight fallback: headings really turn.
+    heading = np.arctan2(np.diff(np.asarray(tracks.pos)[..., 1]), np.diff(np.asarray(tracks.pos)[..., 0]))
+    straight = np.all(np.abs(heading) < 1e-4, axis=1)
+    assert straight.mean() < 0.01 and np.abs(heading).max() > 2.0
+
+
+def test_an_invalid_candidate_is_never_returned():
+    tight = PrimitiveBounds(clearance=9.0, candidates=2)  # few valid candidates: often the straight fallback
+    tracks = jax.vmap(lambda k: random_track(k, 12, 1.0, tight))(jax.random.split(jax.random.PRNGKey(0), 200))
+    assert bool(jax.vmap(lambda t: course_is_valid(t, tight))(tracks).all())
+
+
+def test_padding_keeps_the_course():
+    track, _ = get_track("split_s")
+    padded = pad_track(track, 12)
+    assert padded.capacity == 12 and int(padded.num_gates) == track.num_gates
+    np.testing.assert_array_equal(unpad_track(padded).pos, track.pos)
+    both = stack_tracks([track, get_track("alphapilot")[0]])
+    assert both.pos.shape == (2, 11, 3) and list(np.asarray(both.count)) == [7, 11]
+    with pytest.raises(ValueError, match="all closed or all open"):
+        stack_tracks([track, random_track(jax.random.PRNGKey(0), 5)])
+
+
+@pytest.mark.parametrize("name", ["split_s", "climb"])
+def test_a_bank_of_one_padded_track_flies_exactly_as_the_fixed_track(name):
+    track = _climb_course() if name == "climb" else get_track(name)[0]
+    policy = lambda s, o, k: jnp.tanh(o[:4] + o[-4:]) + (name == "climb")  # noqa: E731  deterministic in obs
+    fixed = evaluate(EnvConfig(), make_params(QUAD, track), policy, laps=1, max_time=6.0)
+    padded = pad_track(track, track.num_gates + 5)
+    params = make_params(QUAD, padded, bank=jax.tree.map(lambda x: x[None], padded))
+    banked = evaluate(EnvConfig(track_bank=True), params, policy, laps=1, max_time=6.0)
+    assert len(banked.t) == len(fixed.t) > 20 and banked.crashed == fixed.crashed
+    assert banked.gates_passed == fixed.gates_passed == (2 if name == "climb" else 0)
+    np.testing.assert_array_equal(banked.states, fixed.states)
+
+
+def test_each_reset_draws_a_track_from_the_bank_the_same_for_the_same_key():
+    bank = jax.vmap(lambda k: random_track(k, 8, 1.0))(jax.random.split(jax.random.PRNGKey(0), 16))
+    params = make_params(QUAD, jax.tree.map(lambda x: x[0], bank), bank=bank)
+    env = make_env(EnvConfig(track_bank=True))
+    keys = jax.random.split(jax.random.PRNGKey(1), 64)
+    states, _ = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+    drawn = {tuple(np.round(np.asarray(p[0]), 3)) for p in states.track.pos}
+    assert len(drawn) >= 12  # 64 draws from 16 tracks
+    again, _ = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+    np.testing.assert_array_equal(again.track.pos, states.track.pos)
+    # the state's track is the one its hover start was placed on: near one of its segment centres
+    for i in range(8):
+        t = jax.tree.map(lambda x, i=i: x[i], states.track)
+        pts = np.concatenate([np.asarray(t.start_pos)[None], np.asarray(t.pos)])
+        d = np.linalg.norm(pts - np.asarray(states.quad.pos[i]), axis=1).min()
+        assert d < 12.0
+
+
+def test_a_pooled_start_keeps_its_track():
+    bank = jax.vmap(lambda k: random_track(k, 8, 1.0))(jax.random.split(jax.random.PRNGKey(0), 4))
+    own = random_track(jax.random.PRNGKey(99), 8, 1.0)
+    params = make_params(QUAD, own, pool_size=3, bank=bank)
+    pool = params.pool.replace(track=jax.tree.map(lambda x: jnp.broadcast_to(x, (3,) + x.shape), own),
+                               count=jnp.int32(3), prob=jnp.float32(1.0))
+    params = params.replace(pool=pool)
+    env = make_env(EnvConfig(track_bank=True))
+    states, _ = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.PRNGKey(2), 32), params)
+    np.testing.assert_array_equal(states.track.pos, np.broadcast_to(np.asarray(own.pos), states.track.pos.shape))
+
+
+def test_pool_picks_come_from_each_envs_last_episode():
+    done = np.zeros((10, 3), bool)
+    done[4, 0] = True  # env 0 reset after step 4: its last episode starts at step 5
+    done[9, 1] = True  # env 1 reset after the last step: only the state after the rollout is its
+    step, env = pick_final_episodes(jax.random.PRNGKey(0), jnp.asarray(done), 3000)
+    step, env = np.asarray(step), np.asarray(env)
+    assert set(env) == {0, 1, 2}
+    assert step[env == 0].min() == 5 and step[env == 0].max() == 10
+    assert set(step[env == 1]) == {10}
+    assert step[env == 2].min() == 0 and step[env == 2].max() == 10
+
+
+def test_the_curriculum_moves_the_level_both_ways():
+    cfg = PPOConfig(track_sampler="random", curriculum=True, curriculum_step=0.1, curriculum_raise_below=0.2,
+                    curriculum_lower_above=0.4, track_level=0.9)
+    level = jnp.float32(0.0)
+    for crash, want in [(0.1, 0.1), (0.1, 0.2), (0.3, 0.2), (0.5, 0.1), (0.5, 0.0), (0.5, 0.0)] + \
+            [(0.0, None)] * 12:
+        level = next_level(cfg, level, jnp.float32(crash))
+        if want is not None:
+            assert float(level) == pytest.approx(want, abs=1e-6)
+    assert float(level) == pytest.approx(0.9)  # capped at track_level
+    assert float(next_level(PPOConfig(track_level=0.7), jnp.float32(0.2), jnp.float32(0.0))) == pytest.approx(0.7)
+
+
+def test_a_course_may_pass_one_gate_twice():
+    out_and_back = make_track([[0, 0, 2], [10, 0, 2], [20, 0, 2], [10, 0, 2]], [0.0, 0.0, math.pi, math.pi],
+                              closed=False)
+    assert out_and_back.num_gates == 4
+    with pytest.raises(TrackError, match="gates 2 and 4 are 0.500 m apart"):  # two gates overlapping: refused
+        make_track([[0, 0, 2], [10, 0, 2], [20, 0, 2], [10.5, 0, 2]], [0.0, 0.0, math.pi, math.pi], closed=False)
+
+
+def _climb_course():
+    """Two gates stacked above the start, facing up: full thrust flies straight through both."""
+    up = np.array([[0.0, 0, -1], [0, 1, 0], [1, 0, 0]])  # gate x axis (traversal) = world z
+    return make_track([[0, 0, 4.0], [0, 0, 9.0]], rot=np.stack([up, up]), start_pos=[0, 0, 1.0], start_yaw=0.0,
+                      closed=False)
+
+
+def test_a_race_gives_the_figures_of_the_per_track_evaluation():
+    course = _climb_course()
+    climb = lambda s, o, k: jnp.ones(4)  # noqa: E731
+    ref = evaluate(EnvConfig(), make_params(QUAD, course), climb, laps=1, max_time=10.0)
+    assert not ref.crashed and ref.gates_passed == 2 and len(ref.lap_times) == 1
+    tracks = stack_tracks([course, course.replace(pos=course.pos.at[1, 0].add(5.0))])  # the second misses gate 2
+    steps = race_steps(tracks, 1, 10.0, EnvConfig().sim.ctrl_dt)
+    fn = batched_race(EnvConfig(), make_params(QUAD, course), steps, 1, lambda: climb)
+    res = race_many(fn, (), tracks)
+    assert list(res.success) == [True, False] and list(res.crashed) == [False, True]
+    assert list(res.gates_passed) == [2, 1]
+    assert res.lap_time[0] == pytest.approx(ref.lap_times[0], abs=1e-5)
+    margin = 0.5 * ref.gate_sizes - np.max(np.abs(ref.gate_offsets), axis=1)
+    assert res.min_margin[0] == pytest.approx(margin.min(), abs=1e-4)
+    summary = aggregate(res)
+    assert summary["success_rate"] == 0.5 and summary["crashes_per_1000"] == 500.0
+    assert summary["mean_lap_time_s"] == pytest.approx(ref.lap_times[0], abs=1e-5)
+
+
+def test_races_on_circuits_match_the_per_track_evaluation():
+    base, _ = get_track("alphapilot")
+    tracks = jax.vmap(lambda k: perturb_track(k, base, 1.0))(jax.random.split(jax.random.PRNGKey(0), 6))
+    steps = race_steps(tracks, 2, 5.0, EnvConfig().sim.ctrl_dt)
+    res = race_many(batched_race(EnvConfig(), make_params(QUAD, base), steps, 2, lambda: _hover_policy), (),
+                    tracks, batch=4)
+    for i in range(6):
+        t = jax.tree.map(lambda x, i=i: x[i], tracks)
+        ref = evaluate(EnvConfig(), make_params(QUAD, t), _hover_policy, laps=2, max_time=steps * 0.02)
+        assert bool(res.crashed[i]) == ref.crashed and int(res.gates_passed[i]) == ref.gates_passed
+        assert not res.success[i]
+        if ref.crashed:
+            assert res.duration[i] == pytest.approx(ref.t[-1], abs=1e-4)
