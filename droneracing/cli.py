@@ -44,6 +44,7 @@ _GROUPS = [
     ("droneracing.planning.commands", ("add_plan_parser", "add_compare_parser")),
     ("droneracing.replay", ("add_replay_parser",)),
     ("droneracing.export", ("add_export_parser",)),
+    ("droneracing.reproduce", ("add_reproduce_parser",)),
 ]
 
 

@@ -1,0 +1,197 @@
+"""``droneracing reproduce table2|table3``: the paper's robustness tables, our figures beside its own.
+
+Each table is a set of training runs (one directory each under ``--runs``), evaluated on many
+unseen tracks. ``--train`` trains the runs that are missing or unfinished (resuming them) within
+``--minutes`` each; without it the existing runs are evaluated as they are. The table is written
+as markdown and JSON, each row with the command that made its run.
+
+* Table II: AlphaPilot trained with gate randomization at level 1 (and, for the nominal-lap cost,
+  without), raced on ``--samples`` perturbed tracks at levels 0, 0.5, 0.75 and 1.
+* Table III: the universal policy on random tracks with the safety reward and the curriculum, and
+  the two ablations (no safety reward with and without the curriculum), raced on ``--samples``
+  unseen random courses of full complexity.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+from pathlib import Path
+
+from droneracing.io import atomic_write_text, provenance, write_json
+from droneracing.validation import SEED, InputError, at_least, check, positive
+
+PAPER_TABLE2 = {0.0: (8.32, 0), 0.5: (8.43, 0), 0.75: (8.55, 2), 1.0: (8.73, 25)}
+"""Gate randomization level -> (mean lap time s, crashes per 1000) of the paper's Table II."""
+PAPER_TABLE2_NOMINAL_COST = 2.21
+"""% by which the randomization-trained policy's nominal lap is slower (the paper's)."""
+PAPER_TABLE3 = {"safety_curriculum": 26, "curriculum": 47, "plain": 71}
+"""Configuration -> crashes per 1000 random tracks of the paper's Table III."""
+
+UNIVERSAL = {"crash_speed": 0.3}
+"""Settings of every random-track run of Table III beyond PPOConfig's defaults."""
+SAFETY = {"safety": 0.1}
+"""The safety reward of Table III's first row (weight a; d_max is PPOConfig's)."""
+
+TABLE3_RUNS = {
+    "safety_curriculum": ("yes", "yes", ["--random-tracks", "--curriculum", "--safety", str(SAFETY["safety"])]),
+    "curriculum": ("no", "yes", ["--random-tracks", "--curriculum", "--safety", "0"]),
+    "plain": ("no", "no", ["--random-tracks", "--safety", "0"]),
+}
+"""Run name -> (safety reward, curriculum, train options) of Table III."""
+TABLE2_RUNS = {"randomized": ["--track", "alphapilot", "--randomize-gates", "1.0"],
+               "nominal": ["--track", "alphapilot"]}
+"""Run name -> train options of Table II."""
+
+
+def _train_options(options: list[str]) -> list[str]:
+    extra = [f"--{k.replace('_', '-')}={v}" for k, v in UNIVERSAL.items()] if "--random-tracks" in options else []
+    return options + extra
+
+
+def _command(run: Path, options: list[str], minutes: float, seed: int) -> str:
+    return shlex.join(["droneracing", "train", "--out", str(run), "--minutes", f"{minutes:g}", "--seed", str(seed),
+                       "--no-evaluate", *options])
+
+
+def _train(run: Path, options: list[str], minutes: float, seed: int, quiet: bool, config: str | None) -> None:
+    """Train (or resume) one run until it has spent ``minutes``."""
+    from droneracing.cli import build_parser
+    from droneracing.ppo import checkpoint as ckpt
+    from droneracing.ppo.commands import cmd_train
+    done = ckpt.load_meta(run).get("wall_s", 0.0) if (run / ckpt.CHECKPOINT).exists() else 0.0
+    if done >= 60 * minutes - 1:
+        return
+    argv = ["train", "--out", str(run), "--minutes", f"{minutes - done / 60:g}", "--seed", str(seed), "--no-evaluate",
+            *(["--resume"] if (run / ckpt.CHECKPOINT).exists() else []), *(["--config", config] if config else []),
+            *options, *(["--quiet"] if quiet else [])]
+    cmd_train(build_parser().parse_args(argv))
+
+
+def _need(run: Path) -> None:
+    from droneracing.ppo import checkpoint as ckpt
+    if not (run / ckpt.CONFIG).exists():
+        raise InputError(f"{run}: no training run there; give --train to train it (or --runs DIR where the runs are)")
+
+
+def _trained(run: Path) -> dict:
+    from droneracing.ppo import checkpoint as ckpt
+    meta = ckpt.load_meta(run) if (run / ckpt.CHECKPOINT).exists() else {}
+    return {"train_steps": meta.get("steps"), "train_minutes": round(meta.get("wall_s", 0.0) / 60, 2),
+            "best_found_at_steps": meta.get("best_steps")}
+
+
+def table3(runs: Path, out: Path, minutes: float, seed: int, samples: int, train: bool, quiet: bool,
+           config: str | None = None) -> dict:
+    """Train (``train``) and evaluate the three runs of Table III; write table3.md and table3.json."""
+    from droneracing.ppo.evaluation import evaluate_many
+    rows = []
+    for name, (safety, curriculum, options) in TABLE3_RUNS.items():
+        run, options = runs / name, _train_options(options)
+        if train:
+            _train(run, options, minutes, seed, quiet, config)
+        _need(run)
+        s = evaluate_many(run, random_tracks=samples, seed=seed + 1, out=out / f"eval_{name}")
+        rows.append({"run": name, "safety_reward": safety, "curriculum": curriculum,
+                     "crashes_per_1000": s["crashes_per_1000"], "success_rate": s["success_rate"],
+                     "incomplete": s["incomplete"], "mean_lap_time_s": s["mean_lap_time_s"],
+                     "paper_crashes_per_1000": PAPER_TABLE3[name], **_trained(run),
+                     "command": _command(run, options, minutes, seed)})
+    data = {"table": "III", "test_tracks": samples, "test_seed": seed + 1, "rows": rows,
+            **provenance(seed, {"minutes": minutes, "samples": samples, "universal": UNIVERSAL, "safety": SAFETY})}
+    lines = ["# Table III: universal policy on random tracks", "",
+             f"{samples} unseen random courses of full complexity (seed {seed + 1}), each flown once from its start "
+             "at rest. `incomplete`: neither crashed nor finished within the time limit.", "",
+             "| safety reward | curriculum | crashes / 1000 (ours) | paper | success | incomplete | mean course time (s) "
+             "| trained (min, M steps) |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lap = f"{r['mean_lap_time_s']:.2f}" if r["mean_lap_time_s"] else "-"
+        steps = f"{r['train_steps'] / 1e6:.0f}" if r["train_steps"] else "-"
+        lines.append(f"| {r['safety_reward']} | {r['curriculum']} | {r['crashes_per_1000']:.0f} | "
+                     f"{r['paper_crashes_per_1000']} | {100 * r['success_rate']:.1f}% | {r['incomplete']} | {lap} | "
+                     f"{r['train_minutes']:g}, {steps} |")
+    lines += ["", "Commands:", ""] + [f"- `{r['command']}`" for r in rows]
+    _write(out, "table3", data, lines)
+    return data
+
+
+def table2(runs: Path, out: Path, minutes: float, seed: int, samples: int, train: bool, quiet: bool,
+           config: str | None = None) -> dict:
+    """Train (``train``) and evaluate the two runs of Table II; write table2.md and table2.json."""
+    from droneracing.ppo.evaluation import evaluate_many, evaluate_run
+    for name, options in TABLE2_RUNS.items():
+        if train:
+            _train(runs / name, options, minutes, seed, quiet, config)
+        _need(runs / name)
+    run = runs / "randomized"
+    rows = []
+    for level, (paper_lap, paper_crashes) in PAPER_TABLE2.items():
+        s = evaluate_many(run, randomize_gates=level, samples=samples, seed=seed + 1, out=out / f"eval_level_{level:g}")
+        rows.append({"level": level, "mean_lap_time_s": s["mean_lap_time_s"], "crashes_per_1000": s["crashes_per_1000"],
+                     "success_rate": s["success_rate"], "paper_mean_lap_time_s": paper_lap,
+                     "paper_crashes_per_1000": paper_crashes})
+    nominal = {name: evaluate_run(runs / name)["lap_time_s"] for name in TABLE2_RUNS}
+    cost = (100 * (nominal["randomized"] / nominal["nominal"] - 1)
+            if nominal["randomized"] and nominal["nominal"] else None)
+    data = {"table": "II", "samples": samples, "test_seed": seed + 1, "rows": rows, "nominal_lap_s": nominal,
+            "nominal_cost_pct": cost, "paper_nominal_cost_pct": PAPER_TABLE2_NOMINAL_COST,
+            "runs": {name: {**_trained(runs / name), "command": _command(runs / name, o, minutes, seed)}
+                     for name, o in TABLE2_RUNS.items()},
+            **provenance(seed, {"minutes": minutes, "samples": samples})}
+    lines = ["# Table II: gate randomization on AlphaPilot", "",
+             f"{samples} perturbed tracks per level (seed {seed + 1}), 4 laps each from the start at rest.", "",
+             "| level | mean lap (s), ours | paper | crashes / 1000, ours | paper |", "|---|---|---|---|---|"]
+    for r in rows:
+        lap = f"{r['mean_lap_time_s']:.2f}" if r["mean_lap_time_s"] else "-"
+        lines.append(f"| {r['level']:g} | {lap} | {r['paper_mean_lap_time_s']} | {r['crashes_per_1000']:.0f} | "
+                     f"{r['paper_crashes_per_1000']} |")
+    fmt = "-" if cost is None else f"{cost:+.2f}%"
+    lines += ["", f"Nominal lap of the randomized policy against the nominal one: {fmt} (paper +2.21%); nominal laps "
+              f"{nominal}.", "", "Commands:", ""] + [f"- `{v['command']}`" for v in data["runs"].values()]
+    _write(out, "table2", data, lines)
+    return data
+
+
+def _write(out: Path, name: str, data: dict, lines: list[str]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / f"{name}.json", data)
+    atomic_write_text(out / f"{name}.md", "\n".join(lines) + "\n")
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """Regenerate one of the paper's tables."""
+    check(args.minutes, positive(), "option --minutes")
+    check(args.seed, SEED, "option --seed")
+    check(args.samples, at_least(1), "option --samples")
+    runs = Path(args.runs or f"runs/{args.table}")
+    out = Path(args.out or runs)
+    fn = {"table2": table2, "table3": table3}[args.table]
+    data = fn(runs, out, args.minutes, args.seed, args.samples, args.train, args.quiet, args.config)
+    print((out / f"{args.table}.md").read_text())
+    print(f"wrote {out / (args.table + '.md')}, {out / (args.table + '.json')}")
+    return 0 if data else 1
+
+
+def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
+    """``reproduce table2|table3 [--train] [--minutes M] [--runs DIR] [--out DIR] [--samples N] [--seed S]``."""
+    p = subparsers.add_parser("reproduce", help="regenerate the paper's Table II or III (our figures beside its own)")
+    p.add_argument("table", choices=["table2", "table3"])
+    p.add_argument("--train", action="store_true", help="train the table's runs that are missing or unfinished first")
+    p.add_argument("--minutes", type=float, default=None,
+                   help="training budget per run [30 for table2, 60 for table3]")
+    p.add_argument("--runs", default=None, help="directory of the table's runs [runs/<table>]")
+    p.add_argument("--out", default=None, help="directory for the table and its evaluations [the --runs directory]")
+    p.add_argument("--samples", type=int, default=1000, help="test tracks per row [1000]")
+    p.add_argument("--seed", type=int, default=0, help="seed of the training runs; test tracks use seed + 1 [0]")
+    p.add_argument("--config", default=None, metavar="FILE",
+                   help="config file every run trains with (train --config); the table's options override it")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_with_default_minutes)
+    return p
+
+
+def _with_default_minutes(args: argparse.Namespace) -> int:
+    if args.minutes is None:
+        args.minutes = {"table2": 30.0, "table3": 60.0}[args.table]
+    return cmd_reproduce(args)
+
