@@ -33,7 +33,7 @@ def measure(cfg: PPOConfig, updates: int, repeats: int) -> dict:
         t = time.perf_counter()
         ts = jax.block_until_ready(chunk(ts)[0])
         rates.append(updates * cfg.batch_size / (time.perf_counter() - t))
-    return {"num_devices": cfg.num_devices, "num_envs": cfg.num_envs, "num_steps": cfg.num_steps,
+    return {"track": cfg.track, "track_sampler": cfg.track_sampler, "num_devices": cfg.num_devices, "num_envs": cfg.num_envs, "num_steps": cfg.num_steps,
             "num_epochs": cfg.num_epochs, "num_minibatches": cfg.num_minibatches, "hidden": list(cfg.hidden), "steps_per_s": max(rates),
             "steps_per_s_median": sorted(rates)[len(rates) // 2], "compile_and_first_chunk_s": compile_s}
 
@@ -43,11 +43,19 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=10, help="updates per timed chunk")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--sweep", action="store_true", help="also time other num_envs / network sizes")
+    parser.add_argument("--samplers", action="store_true",
+                        help="time the track samplers instead: fixed Split-S and AlphaPilot, perturbed AlphaPilot, "
+                             "random courses (12 gates)")
     parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "train_throughput.json"))
     args = parser.parse_args()
     split_cpu()
     base = PPOConfig()
     configs = [base]
+    if args.samplers:
+        configs = [base, PPOConfig(track="alphapilot"), PPOConfig(track="alphapilot", track_sampler="perturbed"),
+                   PPOConfig(track_sampler="random")]
+        if args.out == parser.get_default("out"):
+            args.out = str(Path(args.out).with_name("train_throughput_samplers.json"))
     if args.sweep:
         configs += [dataclasses.replace(base, num_devices=1)]
         configs += [dataclasses.replace(base, num_envs=n) for n in (256, 1024, 2048)]
@@ -57,7 +65,7 @@ def main() -> None:
     for cfg in configs:
         row = measure(cfg, args.updates, args.repeats)
         rows.append(row)
-        print(f"devices={row['num_devices']} num_envs={row['num_envs']:5d} hidden={row['hidden']} "
+        print(f"{row['track']}/{row['track_sampler']} devices={row['num_devices']} num_envs={row['num_envs']:5d} hidden={row['hidden']} "
               f"epochs={row['num_epochs']}: {row['steps_per_s']:,.0f} env steps/s (incl. PPO updates)")
     write_json(args.out, {"default": rows[0], "runs": rows, "target_steps_per_s": 100_000,
                           "cpu_count": __import__("os").cpu_count(), **provenance(config=vars(args))})

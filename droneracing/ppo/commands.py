@@ -174,7 +174,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 def _evaluate(run_dir: Path, laps: int) -> int:
     from droneracing.ppo import checkpoint as ckpt
     from droneracing.ppo.evaluation import evaluate_run
-    if ckpt.load_config(run_dir)[0].track_sampler == "random":  # its track is a placeholder: race unseen ones
+    if (run_dir / ckpt.CONFIG).is_file() and ckpt.load_config(run_dir)[0].track_sampler == "random":
+        # its track is a placeholder: race unseen courses instead
         return _evaluate_many(run_dir, argparse.Namespace(tracks=None, random_tracks=1000, randomize_gates=None,
                                                           samples=1000, seed=1, laps=laps, out=None))
     summary = evaluate_run(run_dir, laps)

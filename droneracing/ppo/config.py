@@ -135,9 +135,9 @@ class PPOConfig:
     criterion alone may never switch the pool on."""
     track_sampler: str = "fixed"
     """What each environment flies: 'fixed' (the track), 'perturbed' (the track with every gate
-    displaced uniformly within track_level x perturb_bounds, redrawn per episode: the paper's gate
-    randomization) or 'random' (a new random course per episode, droneracing.generate.random_track,
-    of complexity track_level: the paper's universal policy)."""
+    displaced uniformly within track_level x perturb_bounds: the paper's gate randomization) or
+    'random' (random courses, droneracing.generate.random_track, of complexity track_level: the
+    paper's universal policy); each episode draws one from a bank of track_bank redrawn every update."""
     track_level: float = 1.0
     """Level in [0, 1] of the perturbed or random tracks (the curriculum's ceiling when it is on)."""
     perturb_bounds: tuple[float, ...] = (1.0, 1.0, 0.5, 0.3)

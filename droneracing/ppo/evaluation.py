@@ -115,7 +115,8 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
         result = mt.race_many(fn, args, tracks)
         results.append(result)
         lengths = [round(track_length(unpad_track(jax.tree.map(lambda x: x[i], tracks))), 2) for i in range(len(names))]
-        gates = [int(n) for n in np.broadcast_to(np.asarray(tracks.num_gates), (len(names),))]
+        count = tracks.pos.shape[-2] if tracks.count is None else tracks.count  # batched: num_gates is not per track
+        gates = [int(n) for n in np.broadcast_to(np.asarray(count), (len(names),))]
         all_rows += mt.rows(result, names, {"gates": gates, "length_m": lengths,
                                             "closed": [bool(tracks.closed)] * len(names), **extra})
         if len(shown) < record:

@@ -1,0 +1,86 @@
+"""Training on random and perturbed tracks and racing many tracks from the command line, tiny budgets."""
+
+import csv
+import json
+import shutil
+
+import pytest
+import yaml
+
+from droneracing.cli import main
+from droneracing.track import TRACK_DIR as DATA
+
+TINY = ["--num-envs", "16", "--num-steps", "8", "--num-minibatches", "2", "--num-epochs", "1", "--hidden", "16,16",
+        "--eval-every", "2", "--eval-laps", "1", "--eval-max-lap-s", "3", "--validation-tracks", "4",
+        "--track-bank", "8", "--random-gates", "5", "--quiet", "--no-evaluate"]
+
+
+def _rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.slow
+def test_random_tracks_train_validate_and_race_many(tmp_path, capsys):
+    run = tmp_path / "uni"
+    config = tmp_path / "exp.yaml"
+    config.write_text(yaml.safe_dump({"curriculum_start": 0.5, "curriculum_step": 0.5, "curriculum_raise_below": 1.0,
+                                      "curriculum_lower_above": 1.0, "max_episode_steps": 50}))
+    assert main(["train", "--random-tracks", "--curriculum", "--config", str(config), "--out", str(run),
+                 "--steps", "512", *TINY]) == 0
+    ppo = json.loads((run / "config.json").read_text())["ppo"]
+    assert ppo["track_sampler"] == "random" and ppo["curriculum"] and ppo["max_episode_steps"] == 50  # file + options
+    evals = _rows(run / "evals.csv")
+    assert list(evals[0]) == ["wall_s", "steps", "crash_ratio", "success_rate", "lap_time_s", "gates_passed",
+                              "min_margin_m", "level", "best_crash_ratio"]
+    levels = [float(r["level"]) for r in evals]
+    assert len(evals) == 2 and set(levels) <= {0.5, 1.0}  # from the start level, up by 0.5 when crashes are fewer
+    header = _rows(run / "metrics.csv")[0]
+    assert float(header["tracks/length_m"]) > 50.0
+    assert json.loads((run / "checkpoint.json").read_text())["best_crash_ratio"] is not None
+
+    assert main(["evaluate", str(run), "--random-tracks", "6", "--seed", "3"]) == 0
+    out = run / "eval_random_6_seed3"
+    s = json.loads((out / "summary.json").read_text())
+    assert s["tracks"] == 6 and len(s["races"]) == 6 and 0.0 <= s["success_rate"] <= 1.0
+    assert s["crashes_per_1000"] == pytest.approx(1000 * sum(r["crashed"] for r in s["races"]) / 6)
+    assert len(_rows(out / "tracks.csv")) == 6 and (out / "races.png").stat().st_size > 10_000
+    assert "config" in s and "git" in s
+
+    tracks = tmp_path / "tracks"
+    tracks.mkdir()
+    shutil.copy(DATA / "split_s.yaml", tracks / "a_split_s.yaml")
+    shutil.copy(DATA / "alphapilot.yaml", tracks / "b_alphapilot.yml")
+    course = {"closed": False, "thrust_to_weight": 6.4, "gates": [{"position": [4, 0, 3], "yaw_deg": 0},
+                                                                   {"position": [12, 2, 3], "yaw_deg": 10}]}
+    (tracks / "c_course.yaml").write_text(yaml.safe_dump(course))
+    capsys.readouterr()
+    assert main(["evaluate", str(run), "--tracks", str(tracks), "--laps", "1", "--out", str(tmp_path / "ev")]) == 0
+    printed = capsys.readouterr().out
+    rows = {r["name"]: r for r in _rows(tmp_path / "ev" / "tracks.csv")}
+    assert set(rows) == {"a_split_s.yaml", "b_alphapilot.yml", "c_course.yaml"}
+    assert rows["c_course.yaml"]["closed"] == "False" and rows["b_alphapilot.yml"]["gates"] == "11"
+    assert rows["a_split_s.yaml"]["file_twr_differs"] == "3.3" and rows["c_course.yaml"]["file_twr_differs"] == ""
+    assert "a_split_s.yaml" in printed and "not their files' own" in printed
+
+    # Table III from these runs (no training): the table and its JSON, each row with its command.
+    for name in ("safety_curriculum", "curriculum", "plain"):
+        shutil.copytree(run, tmp_path / "t3" / name, ignore=shutil.ignore_patterns("eval_*"))
+    assert main(["reproduce", "table3", "--runs", str(tmp_path / "t3"), "--samples", "3"]) == 0
+    table = json.loads((tmp_path / "t3" / "table3.json").read_text())
+    assert [r["paper_crashes_per_1000"] for r in table["rows"]] == [26, 47, 71]
+    assert all(r["command"].startswith("droneracing train") for r in table["rows"])
+    assert "| yes | yes |" in (tmp_path / "t3" / "table3.md").read_text()
+
+
+@pytest.mark.slow
+def test_gate_randomization_trains_and_races_perturbed_tracks(tmp_path):
+    run = tmp_path / "ap"
+    assert main(["train", "--track", "alphapilot", "--randomize-gates", "0.5", "--out", str(run), "--steps", "256",
+                 *TINY]) == 0
+    ppo = json.loads((run / "config.json").read_text())["ppo"]
+    assert ppo["track_sampler"] == "perturbed" and ppo["track_level"] == 0.5
+    assert main(["evaluate", str(run), "--randomize-gates", "1.0", "--samples", "5", "--laps", "1"]) == 0
+    s = json.loads((run / "eval_gates_1_5_seed1" / "summary.json").read_text())
+    assert s["tracks"] == 5 and all(r["gates"] == 11 and r["closed"] for r in s["races"])
+    assert (run / "eval_gates_1_5_seed1" / "races.png").is_file()
