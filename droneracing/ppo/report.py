@@ -124,7 +124,9 @@ def plot_learning_curve(run_dir: str | Path, out: str | Path) -> None:
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharey="row")
     for col, (x, label, scale) in enumerate([("wall_s", "wall-clock time (min)", 1 / 60), ("steps", "env steps (M)", 1e-6)]):
         ax = axes[0, col]
-        if evals:
+        if evals and "crash_ratio" in evals:  # validation on many tracks: mean lap of the successful races
+            ax.plot(evals[x] * scale, evals["lap_time_s"], "o-", ms=3, label="validation mean lap")
+        elif evals:
             ok = evals["crashed"] < 0.5
             ax.plot(evals[x][ok] * scale, evals["lap_time_s"][ok], "o-", ms=3, label="eval lap (no crash)")
             ax.plot(evals[x][~ok] * scale, np.nan_to_num(evals["lap_time_s"][~ok], nan=0.0), "rx", ms=4,
@@ -137,7 +139,10 @@ def plot_learning_curve(run_dir: str | Path, out: str | Path) -> None:
             ax2.plot(metrics[x] * scale, metrics["episode/crash_ratio"], lw=0.8, label="crash ratio")
             if "episode/gates_per_s" in metrics:
                 ax2.plot(metrics[x] * scale, metrics["episode/gates_per_s"], lw=0.8, label="gates / s per env")
-        if evals:
+        if evals and "crash_ratio" in evals:
+            ax2.plot(evals[x] * scale, evals["crash_ratio"], ".-", ms=3, label="validation crash ratio")
+            ax2.plot(evals[x] * scale, evals["level"], "--", lw=0.8, label="track level")
+        elif evals:
             ax2.plot(evals[x] * scale, evals["gates_passed"] / 10.0, ".", ms=3, label="eval gates passed / 10")
         ax2.set_ylabel("training"), ax2.set_xlabel(label), ax2.grid(alpha=0.3), ax2.legend(fontsize=8)
     fig.suptitle(f"PPO learning curve: {run_dir.name}")
