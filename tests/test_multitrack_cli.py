@@ -66,7 +66,7 @@ def test_random_tracks_train_validate_and_race_many(tmp_path, capsys):
     # Table III from these runs (no training): the table and its JSON, each row with its command.
     for name in ("safety_curriculum", "curriculum", "plain"):
         shutil.copytree(run, tmp_path / "t3" / name, ignore=shutil.ignore_patterns("eval_*"))
-    assert main(["reproduce", "table3", "--runs", str(tmp_path / "t3"), "--samples", "3"]) == 0
+    assert main(["reproduce", "table3", "--runs", str(tmp_path / "t3"), "--samples", "6"]) == 0
     table = json.loads((tmp_path / "t3" / "table3.json").read_text())
     assert [r["paper_crashes_per_1000"] for r in table["rows"]] == [26, 47, 71]
     assert all(r["command"].startswith("droneracing train") for r in table["rows"])

@@ -19,10 +19,14 @@ def test_train_and_evaluate_write_every_file(tmp_path):
     run = tmp_path / "run"
     r = _cli("train", "--track", "split_s", "--out", str(run), "--steps", "512", "--quiet", *TINY)
     assert r.returncode == 0, r.stderr
-    for name in ("config.json", "checkpoint.msgpack", "checkpoint.json", "last.msgpack", "metrics.csv", "evals.csv",
+    for name in ("config.json", "track.yaml", "checkpoint.msgpack", "checkpoint.json", "last.msgpack", "metrics.csv",
+                 "evals.csv",
                  "trajectory.csv", "summary.json", "trajectory.png", "learning_curve.png"):
         assert (run / name).is_file(), name
     assert list((run / "tb").iterdir()), "no TensorBoard events"
+    from droneracing.track import get_track, load_track
+    copy, meta = load_track(run / "track.yaml")  # the track as trained on, loadable
+    assert meta["thrust_to_weight"] == 3.3 and abs(copy.pos - get_track("split_s")[0].pos).max() < 1e-3
     header = (run / "metrics.csv").read_text().splitlines()[0].split(",")
     for term in ("progress", "safety", "body_rate", "crash"):
         assert f"reward/{term}" in header

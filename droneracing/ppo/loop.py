@@ -17,9 +17,12 @@ from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig, check_config
 from droneracing.ppo.report import better_validation, is_nominal, make_evaluator, make_validator
 from droneracing.ppo.train import TrainState, make_chunk, make_train, place, resolve_devices, track_and_quad
+from droneracing.track import track_to_yaml
 from droneracing.validation import MAX_STEPS, SEED, InputError, check, positive
 from droneracing.validation import steps as steps_rule
 
+TRACK_COPY = "track.yaml"
+"""The run directory's copy of the track it trained on (not written for random tracks)."""
 EVAL_FIELDS = ["wall_s", "steps", "lap_time_s", "crashed", "gates_passed", "laps_completed", "best_lap_time_s"]
 VALIDATION_FIELDS = ["wall_s", "steps", "crash_ratio", "success_rate", "lap_time_s", "gates_passed", "min_margin_m",
                      "level", "best_crash_ratio"]
@@ -120,6 +123,10 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     ts = place(trainer, ts)
     ckpt.save_config(out, cfg, {"seed": meta["seed"], "observation_normalization": "running",
                                 "devices": [str(d) for d in jax.local_devices()[:cfg.num_devices]], **extra})
+    if cfg.track_sampler != "random":  # the nominal track as flown (gate sizes and thrust-to-weight included)
+        twr = 4 * float(quad.thrust_max) / (float(quad.mass) * float(quad.gravity))
+        atomic_write_text(out / TRACK_COPY, track_to_yaml(track, name=Path(cfg.track).stem,
+                                                          thrust_to_weight=round(twr, 4)))
     chunk = jax.jit(make_chunk(trainer, cfg.eval_every))
     multi = cfg.track_sampler != "fixed"
     assess = _validation(trainer, meta) if multi else _nominal(trainer, meta)
