@@ -14,7 +14,7 @@ from droneracing.evaluate import evaluate
 from droneracing.generate import PrimitiveBounds, course_is_valid, perturb_track, random_track
 from droneracing.multitrack import aggregate, batched_race, race_many, race_steps
 from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.train import next_level, pick_final_episodes
+from droneracing.ppo.tracks import next_level, pick_final_episodes
 from droneracing.track import TrackError, get_track, make_track, pad_track, stack_tracks, track_length, unpad_track
 
 QUAD = paper_quad(6.4)

@@ -36,7 +36,7 @@ from droneracing.env import (
     start_shares,
     thrust_to_action,
 )
-from droneracing.generate import perturb_track, random_track
+from droneracing.generate import random_track
 from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.networks import (
     ActorCritic,
@@ -49,6 +49,7 @@ from droneracing.ppo.networks import (
     update_stats,
 )
 from droneracing.ppo.ppo import Batch, Transition, gae, update_epochs
+from droneracing.ppo.tracks import draw_bank, initial_level, make_sampler, next_level, pick_final_episodes
 from droneracing.rewards import ExtraTerm, reward_params, split_extra_terms, weighted_terms
 from droneracing.track import DEFAULT_GATE_SIZE, Track, course_length, get_track
 
@@ -92,42 +93,6 @@ def env_config(cfg: PPOConfig) -> EnvConfig:
                      track_bank=cfg.track_sampler != "fixed")
 
 
-Sampler = Callable[[Array, Array], Track]
-"""sample(key, level) -> Track: one perturbed or random track of the given level."""
-
-
-def make_sampler(cfg: PPOConfig, track: Track) -> Sampler | None:
-    """The track sampler of cfg.track_sampler around ``track`` (the nominal track; for random tracks
-    it only fixes the gate count and size); None for a fixed track."""
-    if cfg.track_sampler == "perturbed":
-        bounds = tuple(float(b) for b in cfg.perturb_bounds)
-        return lambda key, level: perturb_track(key, track, level, bounds)
-    if cfg.track_sampler == "random":
-        size = float(track.size[0])
-        return lambda key, level: random_track(key, cfg.random_gates, level, size=size)
-    return None
-
-
-def draw_bank(sampler: Sampler, key: Array, level: Array, n: int) -> Track:
-    """``n`` tracks of one level, batched."""
-    return jax.vmap(lambda k: sampler(k, level))(jax.random.split(key, n))
-
-
-def initial_level(cfg: PPOConfig) -> float:
-    """Level of the tracks drawn at the start of training."""
-    return min(cfg.curriculum_start, cfg.track_level) if cfg.curriculum else cfg.track_level
-
-
-def next_level(cfg: PPOConfig, level: Array, crash_ratio: Array) -> Array:
-    """The curriculum (paper III-C-3): the level rises by curriculum_step while the crash ratio is below
-    curriculum_raise_below, falls while it is above curriculum_lower_above, within [0, track_level]."""
-    if not cfg.curriculum:
-        return jnp.float32(cfg.track_level)
-    move = jnp.where(crash_ratio < cfg.curriculum_raise_below, 1.0,
-                     jnp.where(crash_ratio > cfg.curriculum_lower_above, -1.0, 0.0))
-    return jnp.clip(level + cfg.curriculum_step * move, 0.0, cfg.track_level).astype(jnp.float32)
-
-
 def build_env_params(cfg: PPOConfig, track: Track, quad: QuadParams, starts: tuple | None = None) -> EnvParams:
     """EnvParams with the config's reward weights, a pool with room for one state per env and the
     trajectory starts (batched QuadState, next gates) drawn with cfg.init_trajectory_prob; with a
@@ -166,19 +131,6 @@ def rollout(key: Array, env: Env, model: ActorCritic, ts: TrainState, cfg: PPOCo
     (env_state, obs), (tr, raw_obs, logged, pooled) = jax.lax.scan(
         body, (ts.env_state, ts.obs), jax.random.split(key, cfg.num_steps))
     return env_state, obs, tr, raw_obs, logged, pooled
-
-
-def pick_final_episodes(key: Array, done: Array, num: int) -> tuple[Array, Array]:
-    """(step, env) indices of ``num`` states of a rollout's last episodes: for each, an env drawn
-    uniformly and a step after its last reset; step T (the rollout's length) is the state after it.
-    ``done``: (T, E) bool, the episode ended at that step."""
-    t_len, n_envs = done.shape
-    k_env, k_step = jax.random.split(key)
-    env = jax.random.randint(k_env, (num,), 0, n_envs)
-    last = jnp.max(jnp.where(done, jnp.arange(t_len)[:, None], -1), axis=0)  # (E,) -1: no reset
-    first = last[env] + 1
-    step = first + jnp.floor(jax.random.uniform(k_step, (num,)) * (t_len + 1 - first)).astype(jnp.int32)
-    return jnp.minimum(step, t_len), env
 
 
 def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, gate_success: Array,
