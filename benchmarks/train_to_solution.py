@@ -8,15 +8,14 @@ and RL lap times are reported beside it.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 from pathlib import Path
 
 from droneracing.devices import split_cpu
 from droneracing.io import provenance, write_json
-from droneracing.ppo.checkpoint import load_meta
-from droneracing.ppo.config import track_config
+from droneracing.ppo.checkpoint import load_meta, run_config_fields
+from droneracing.ppo.config import config_to_dict, track_config
 from droneracing.ppo.evaluation import evaluate_run
 from droneracing.ppo.loop import run_training
 from droneracing.ppo.train import resolve_devices
@@ -59,7 +58,7 @@ def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, over
     meta, done_min = {}, 0.0
     if resume and (out / "checkpoint.msgpack").exists():
         saved = json.loads((out / "config.json").read_text())
-        if saved["ppo"] != json.loads(json.dumps(dataclasses.asdict(cfg))) or saved["seed"] != seed:
+        if run_config_fields(saved) != json.loads(json.dumps(config_to_dict(cfg))) or saved["seed"] != seed:
             raise SystemExit(f"{out / 'config.json'}: the run to resume has another config or seed")
         meta = load_meta(out)
         done_min = meta["wall_s"] / 60.0
@@ -76,7 +75,7 @@ def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, over
                              and len(summary["lap_times_s"]) >= laps),
               "best_found_at_wall_s": meta.get("best_wall_s"), "best_found_at_steps": meta.get("best_steps"),
               "run_dir": str(out), "resumed_at_min": done_min if resume else None, **training_tail(out),
-              "config": dataclasses.asdict(cfg), "seed": seed,
+              "config": config_to_dict(cfg), "seed": seed,
               "cpu_cores_used": len(os.sched_getaffinity(0)), "cpu_count": os.cpu_count(),
               **provenance(seed)}
     print(result)

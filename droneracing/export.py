@@ -74,6 +74,7 @@ def obs_layout(env_cfg) -> list[dict]:
 def policy_metadata(trainer, data: dict, source: str) -> dict:
     """What a user of the exported file needs: observation layout, action mapping, track, config."""
     from droneracing import __version__
+    from droneracing.ppo.config import config_to_dict
     from droneracing.track import get_track, track_to_yaml
 
     cfg, env_cfg, quad = trainer.cfg, trainer.env.cfg, trainer.env_params.quad
@@ -94,7 +95,7 @@ def policy_metadata(trainer, data: dict, source: str) -> dict:
         "track": {"name": cfg.track, "yaml": track_to_yaml(trainer.env_params.track, Path(cfg.track).stem, **extra)},
         "quad": {f.name: np.asarray(getattr(quad, f.name)).tolist() for f in dataclasses.fields(quad)},
         "env": _plain_settings(dataclasses.asdict(env_cfg)),
-        "config": dataclasses.asdict(cfg),
+        "config": config_to_dict(cfg),
         "seed": data.get("seed"),
         "policy_file": source,
         "normalization": f"z = clip((obs - obs_mean) / obs_std, -c, c), obs_std = sqrt(var + {NORM_EPS:g})",

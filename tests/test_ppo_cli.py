@@ -38,7 +38,8 @@ def test_train_and_evaluate_write_every_file(tmp_path):
     config = json.loads((run / "config.json").read_text())
     for record in (s, config):  # provenance: versions, commit, devices, seed
         assert {"versions", "git", "device_count", "seed"} <= set(record) and "commit" in record["git"]
-    assert config["ppo"]["num_devices"] >= 1 and s["config"] == config["ppo"]
+    assert config["config"]["ppo"]["num_devices"] >= 1 and s["config"] == config["config"]
+    assert set(config["config"]) == {"ppo", "env", "reward", "curriculum", "evaluation"}  # the config's sections
     steps = json.loads((run / "checkpoint.json").read_text())["steps"]
     r = _cli("train", "--out", str(run), "--resume", "--steps", "256", "--quiet", "--no-evaluate")
     assert r.returncode == 0, r.stderr
@@ -62,7 +63,7 @@ def test_track_settings_apply_under_the_options():
     import argparse
 
     from droneracing.ppo.commands import _config, _track_settings_applied, add_train_parser
-    from droneracing.ppo.config import TRACK_SETTINGS, PPOConfig
+    from droneracing.ppo.config import TRACK_SETTINGS, PPOConfig, Schedule
 
     sub = argparse.ArgumentParser().add_subparsers()
     parser = add_train_parser(sub)
@@ -70,7 +71,9 @@ def test_track_settings_apply_under_the_options():
         return parser.parse_args(["--out", "x", "--quiet", *a])
     assert TRACK_SETTINGS["alphapilot"]["gamma"] != PPOConfig.gamma
     assert _config(parse("--track", "alphapilot")).gamma == TRACK_SETTINGS["alphapilot"]["gamma"]
-    assert _config(parse("--track", "alphapilot", "--gamma", "0.97")).gamma == 0.97
+    assert _config(parse("--track", "alphapilot", "--gamma", "0.97")).gamma == Schedule(0.97)
+    moving = _config(parse("--crash-penalty", "10,5,60000000,100000000")).crash_penalty  # a schedule option
+    assert moving == Schedule(10.0, 5.0, 60_000_000, 100_000_000) and float(moving.at(80_000_000)) == 7.5
     assert "gamma" not in _track_settings_applied(parse("--track", "alphapilot", "--gamma", "0.97"))
     assert _track_settings_applied(parse("--track", "alphapilot")) == TRACK_SETTINGS["alphapilot"]
     assert _config(parse()) == PPOConfig()  # split_s has no settings of its own

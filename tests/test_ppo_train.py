@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from droneracing.ppo import checkpoint as ckpt
-from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.config import PPOConfig, Schedule
 from droneracing.ppo.networks import make_policy
 from droneracing.ppo.train import crash_penalty, discount, make_chunk, make_train
 from droneracing.track import make_track
@@ -50,23 +50,24 @@ def test_metrics_finite_and_steps_counted(trained):
 
 
 def test_body_rate_penalty_only_in_initial_stage():
-    cfg = dataclasses.replace(TINY, body_rate=0.5, body_rate_steps=TINY.batch_size, total_steps=TINY.batch_size * 3)
+    stage = Schedule(0.5, 0.0, TINY.batch_size, TINY.batch_size)
+    cfg = dataclasses.replace(TINY, body_rate=stage, total_steps=TINY.batch_size * 3)
     _, metrics = jax.jit(make_train(cfg).train)(jax.random.PRNGKey(0))
     np.testing.assert_allclose(metrics["weights/body_rate"], [0.5, 0.0, 0.0])
 
 
 def test_discount_schedule_moves_gamma_between_its_steps():
-    cfg = dataclasses.replace(TINY, gamma=0.98, gamma_final=0.99, gamma_start_steps=TINY.batch_size,
-                              gamma_end_steps=3 * TINY.batch_size, total_steps=TINY.batch_size * 5)
+    cfg = dataclasses.replace(TINY, gamma=Schedule(0.98, 0.99, TINY.batch_size, 3 * TINY.batch_size),
+                              total_steps=TINY.batch_size * 5)
     _, metrics = jax.jit(make_train(cfg).train)(jax.random.PRNGKey(0))
     np.testing.assert_allclose(metrics["weights/gamma"], [0.98, 0.98, 0.985, 0.99, 0.99], rtol=1e-6)
-    constant = dataclasses.replace(TINY, gamma=0.97)
+    constant = dataclasses.replace(TINY, gamma=0.97)  # a number: a constant schedule
+    assert constant.gamma == Schedule(0.97)
     assert float(discount(constant, jnp.int32(10 ** 9))) == pytest.approx(0.97)
 
 
 def test_crash_penalty_schedule_moves_the_penalty_between_its_steps():
-    cfg = dataclasses.replace(TINY, crash_penalty=10.0, crash_penalty_final=5.0,
-                              crash_penalty_start_steps=TINY.batch_size, crash_penalty_end_steps=3 * TINY.batch_size,
+    cfg = dataclasses.replace(TINY, crash_penalty=Schedule(10.0, 5.0, TINY.batch_size, 3 * TINY.batch_size),
                               total_steps=TINY.batch_size * 5)
     _, metrics = jax.jit(make_train(cfg).train)(jax.random.PRNGKey(0))
     np.testing.assert_allclose(metrics["weights/crash_penalty"], [10.0, 10.0, 7.5, 5.0, 5.0], rtol=1e-6)
@@ -74,7 +75,7 @@ def test_crash_penalty_schedule_moves_the_penalty_between_its_steps():
 
 
 def test_gate_size_curriculum_shrinks_training_gates_to_their_true_size():
-    cfg = dataclasses.replace(TINY, gate_scale_start=2.0, gate_scale_steps=2 * TINY.batch_size,
+    cfg = dataclasses.replace(TINY, gate_scale=Schedule(2.0, 1.0, 0, 2 * TINY.batch_size),
                               total_steps=TINY.batch_size * 4)
     trainer = make_train(cfg)
     _, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(0))
@@ -102,6 +103,8 @@ def test_pool_switches_on_by_gate_success_or_rare_crashes():
     _, metrics = jax.jit(make_train(two).train)(jax.random.PRNGKey(0))
     np.testing.assert_allclose(metrics["pool/prob"], [0.0, 0.0])  # crash EMA starts at 1: off
     assert np.all((metrics["episode/gate_success"] >= 0) & (metrics["episode/gate_success"] <= 1))
+    # The curriculum's signal: crashes per gate encounter.
+    np.testing.assert_allclose(metrics["episode/gate_crash_ratio"], 1.0 - metrics["episode/gate_success"], atol=1e-6)
     on = dataclasses.replace(two, pool_success_threshold=-1.0)
     _, metrics = jax.jit(make_train(on).train)(jax.random.PRNGKey(0))
     np.testing.assert_allclose(metrics["pool/prob"], [0.0, on.pool_prob])  # refilled and on after update 1
@@ -130,7 +133,7 @@ def test_learns_to_fly_through_two_gates():
     from droneracing.evaluate import evaluate, summarize
     track = make_track([[0.0, 0.0, 2.0], [5.0, 0.0, 2.0]], [0.0, 0.0], closed=False, start_pos=[-3.0, 0.0, 2.0])
     cfg = PPOConfig(num_envs=256, num_steps=32, num_minibatches=8, init="distributed", max_episode_steps=200,
-                    crash=0.1, total_steps=256 * 32 * 120, body_rate_steps=0, gamma=0.99, min_log_std=-20.0,
+                    crash=0.1, total_steps=256 * 32 * 120, body_rate=0.0, gamma=0.99, min_log_std=-20.0,
                     bounds_margin=2.0)
     trainer = make_train(cfg, track=track, quad=paper_quad(3.3))
     ts, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(0))

@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
+from typing import Any
 
 import jax
 import numpy as np
 from flax import serialization
 
 from droneracing.io import atomic_write_bytes, provenance, write_json
-from droneracing.ppo.config import PPOConfig, config_from_dict
+from droneracing.ppo.config import PPOConfig, config_from_dict, config_to_dict
 from droneracing.ppo.networks import RunningStats
 from droneracing.validation import InputError
 
@@ -118,10 +118,18 @@ def load_policy(path: str | Path, net_params, stats: RunningStats):
 
 
 def save_config(run_dir: str | Path, cfg: PPOConfig, extra: dict | None = None) -> None:
-    """run_dir/config.json: the resolved PPO config, its provenance (versions, git commit, devices)
-    and run facts such as the seed in ``extra``."""
+    """run_dir/config.json: the resolved config in its sections (``config``), its provenance (versions,
+    git commit, devices) and run facts such as the seed in ``extra``."""
     extra = extra or {}
-    write_json(Path(run_dir) / CONFIG, {"ppo": dataclasses.asdict(cfg), **provenance(extra.get("seed")), **extra})
+    write_json(Path(run_dir) / CONFIG, {"config": config_to_dict(cfg), **provenance(extra.get("seed")), **extra})
+
+
+def run_config_fields(data: Any) -> Any:
+    """The config in a run's config.json (``config``; ``ppo`` in runs written before the sections), or
+    ``data`` itself if it is not one."""
+    if isinstance(data, dict) and "versions" in data:
+        return data.get("config", data.get("ppo"))
+    return data
 
 
 def load_config(run_dir: str | Path) -> tuple[PPOConfig, dict]:
@@ -133,6 +141,6 @@ def load_config(run_dir: str | Path) -> tuple[PPOConfig, dict]:
         data = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise InputError(f"{path}: not valid JSON: {err}") from None
-    if not isinstance(data, dict) or "ppo" not in data:
-        raise InputError(f"{path}: missing field 'ppo' (the PPO config)")
-    return config_from_dict(data["ppo"], str(path)), data
+    if not isinstance(data, dict) or not ("config" in data or "ppo" in data):
+        raise InputError(f"{path}: missing field 'config' (the training config)")
+    return config_from_dict(data.get("config", data.get("ppo")), str(path)), data

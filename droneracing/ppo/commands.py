@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Callable
 
-from droneracing.ppo.config import TRACK_SETTINGS, PPOConfig, check_config, track_config
+from droneracing.ppo.config import SECTIONS, TRACK_SETTINGS, PPOConfig, Schedule, check_config, track_config
 from droneracing.validation import SEED, InputError, at_least, check, one_line, option, positive, steps, unit
 
 _SKIP = {"track"}
@@ -36,20 +36,35 @@ def _float_list(text: str) -> tuple[float, ...]:
         raise argparse.ArgumentTypeError(f"expected numbers separated by commas (1,1,0.5,0.3), got {text!r}") from None
 
 
+def _schedule(text: str) -> Schedule:
+    try:
+        return Schedule.parse(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _shown(default) -> str:
+    if isinstance(default, Schedule):
+        return str(default.start) if default.constant else ",".join(
+            str(v) for v in (default.start, default.end, default.start_steps, default.end_steps))
+    return ",".join(map(str, default)) if isinstance(default, tuple) else str(default)
+
+
 def _add_config_options(parser: argparse.ArgumentParser) -> None:
-    """One --option per PPOConfig field, its help taken from the field's docstring."""
+    """One --option per PPOConfig field, its help taken from the field's docstring, grouped by section."""
     docs = _field_docs()
-    group = parser.add_argument_group("PPO config (defaults in brackets)")
-    for f in dataclasses.fields(PPOConfig):
-        if f.name in _SKIP:
-            continue
-        default = f.default
-        tuple_kind = _float_list if isinstance(default, tuple) and isinstance(default[0], float) else _int_list
-        kind = {bool: _parse_bool, tuple: tuple_kind}.get(type(default), type(default))
-        shown = ",".join(map(str, default)) if isinstance(default, tuple) else default
-        flag = {"nargs": "?", "const": True} if isinstance(default, bool) else {}  # a bare --curriculum means true
-        group.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, type=kind, default=None, **flag,
-                           metavar=type(default).__name__.upper(), help=f"{docs.get(f.name, '')} [{shown}]")
+    fields = {f.name: f for f in dataclasses.fields(PPOConfig)}
+    for section, names in SECTIONS.items():
+        group = parser.add_argument_group(f"config section '{section}' (defaults in brackets)")
+        for name in names:
+            if name in _SKIP:
+                continue
+            default = fields[name].default
+            tuple_kind = _float_list if isinstance(default, tuple) and isinstance(default[0], float) else _int_list
+            kind = {bool: _parse_bool, tuple: tuple_kind, Schedule: _schedule}.get(type(default), type(default))
+            flag = {"nargs": "?", "const": True} if isinstance(default, bool) else {}  # a bare --curriculum means true
+            group.add_argument(f"--{name.replace('_', '-')}", dest=name, type=kind, default=None, **flag,
+                               metavar=type(default).__name__.upper(), help=f"{docs.get(name, '')} [{_shown(default)}]")
 
 
 def _field_docs() -> dict[str, str]:
@@ -81,12 +96,14 @@ def _overrides(args: argparse.Namespace) -> dict:
 
 
 def _file_config(args: argparse.Namespace) -> dict:
-    """The fields of the --config file (YAML or JSON), checked by name and value; {} without one."""
+    """The fields of the --config file (YAML or JSON, in sections or flat), checked by name and value; {}
+    without one."""
     if not getattr(args, "config", None):
         return {}
     import yaml
 
-    from droneracing.ppo.config import config_from_dict
+    from droneracing.ppo.checkpoint import run_config_fields
+    from droneracing.ppo.config import config_from_dict, flat_fields
     path = Path(args.config)
     try:
         data = yaml.safe_load(path.read_text())
@@ -94,9 +111,9 @@ def _file_config(args: argparse.Namespace) -> dict:
         raise InputError(f"option --config: no such file: {path}") from None
     except (yaml.YAMLError, UnicodeDecodeError) as err:
         raise InputError(f"{path}: not valid YAML or JSON: {one_line(str(err))}") from None
-    data = data.get("ppo", data) if isinstance(data, dict) else data  # a run's config.json works too
-    config_from_dict(data, str(path))
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+    data = run_config_fields(data)  # a run's config.json works too
+    cfg = config_from_dict(data, str(path))
+    return {k: getattr(cfg, k) for k in flat_fields(data, str(path))}
 
 
 def _config(args: argparse.Namespace, base: PPOConfig | None = None) -> PPOConfig:

@@ -5,7 +5,98 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Callable
 
-from droneracing.validation import MAX_STEPS, InputError, Rule, at_least, check_fields, positive, short, steps, unit
+from droneracing.validation import (
+    MAX_STEPS,
+    InputError,
+    Rule,
+    at_least,
+    check,
+    check_fields,
+    positive,
+    short,
+    steps,
+    unit,
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class Schedule:
+    """A setting that may change during training: ``start`` until ``start_steps`` environment steps,
+    then linearly to ``end`` at ``end_steps`` (a switch where the two are equal), ``end`` after.
+    ``end`` None: ``start`` throughout.
+
+    Written as a number (constant) or ``START,END,START_STEPS,END_STEPS`` on the command line, and
+    as a number or ``{start, end, start_steps, end_steps}`` in a config file."""
+
+    start: float
+    end: float | None = None
+    start_steps: int = 0
+    end_steps: int = 0
+
+    @property
+    def constant(self) -> bool:
+        return self.end is None
+
+    def at(self, steps):
+        """The value after ``steps`` environment steps (a float32 JAX scalar; ``steps`` may be traced)."""
+        import jax.numpy as jnp
+        if self.end is None:
+            return jnp.float32(self.start)
+        s = jnp.asarray(steps).astype(jnp.float32)
+        if self.end_steps == self.start_steps:
+            return jnp.where(s >= self.end_steps, self.end, self.start).astype(jnp.float32)
+        ramp = jnp.clip((s - self.start_steps) / (self.end_steps - self.start_steps), 0.0, 1.0)
+        return (self.start + (self.end - self.start) * ramp).astype(jnp.float32)
+
+    def to_data(self) -> float | dict:
+        """The value as a config file holds it: a number, or the four fields."""
+        return self.start if self.end is None else dataclasses.asdict(self)
+
+    @staticmethod
+    def parse(text: str) -> Schedule:
+        """From an option: ``0.98`` or ``0.98,0.99,20000000,60000000``."""
+        parts = text.split(",")
+        try:
+            if len(parts) == 1:
+                return Schedule(float(parts[0]))
+            if len(parts) == 4:
+                return Schedule(float(parts[0]), float(parts[1]), int(float(parts[2])), int(float(parts[3])))
+        except ValueError:
+            pass
+        raise ValueError(f"expected a number or START,END,START_STEPS,END_STEPS (0.98,0.99,20000000,60000000), "
+                         f"got {text!r}")
+
+
+def _schedule_from_data(value: Any, rule: Rule, where: str) -> Schedule:
+    """A Schedule from a config file's number, mapping or four-item list, each value checked by
+    ``rule`` (the steps as step counts, end_steps >= start_steps)."""
+    if isinstance(value, Schedule):
+        data = dataclasses.asdict(value)
+    elif isinstance(value, dict):
+        data = value
+    elif isinstance(value, (list, tuple)) and len(value) == 4:
+        data = dict(zip(("start", "end", "start_steps", "end_steps"), value))
+    else:
+        data = {"start": value}
+    unknown = sorted(str(k) for k in data if k not in ("start", "end", "start_steps", "end_steps"))
+    if unknown or "start" not in data:
+        raise InputError(f"{where} must be a number or a schedule {{start, end, start_steps, end_steps}}, "
+                         f"got {short(value)}")
+    check(data["start"], rule, where)
+    if data.get("end") is not None:
+        check(data["end"], rule, f"{where} (end)")
+    for name in ("start_steps", "end_steps"):
+        check(data.get(name, 0), steps(), f"{where} ({name})")
+    if data.get("end_steps", 0) < data.get("start_steps", 0):
+        raise InputError(f"{where}: end_steps ({data.get('end_steps', 0)}) must be >= start_steps "
+                         f"({data['start_steps']})")
+    end = data.get("end")
+    return Schedule(float(data["start"]), None if end is None else float(end), int(data.get("start_steps", 0)),
+                    int(data.get("end_steps", 0)))
+
+
+SCHEDULE_FIELDS = ("gamma", "body_rate", "gate_scale", "crash_penalty")
+"""The PPOConfig fields that are schedules (a number, or a value that moves during training)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,16 +118,10 @@ class PPOConfig:
     """Passes over each batch."""
     num_minibatches: int = 8
     """Minibatches per epoch."""
-    gamma: float = 0.98
-    """Discount factor (0.98: a horizon of ~50 control steps = 1 s, about one gate at racing speed)."""
-    gamma_final: float = 0.0
-    """If above 0, the discount moves linearly from gamma to this value between gamma_start_steps and
-    gamma_end_steps environment steps (a short horizon learns the gates fast, a longer one then
-    stops trading the lap for speed right now)."""
-    gamma_start_steps: int = 0
-    """Environment steps at which the discount starts to move towards gamma_final."""
-    gamma_end_steps: int = 0
-    """Environment steps at which the discount reaches gamma_final."""
+    gamma: Schedule = Schedule(0.98)
+    """Discount factor (0.98: a horizon of ~50 control steps = 1 s, about one gate at racing speed);
+    a schedule may move it (a short horizon learns the gates fast, a longer one then stops trading
+    the lap for speed right now)."""
     gae_lambda: float = 0.95
     """GAE lambda."""
     clip_eps: float = 0.2
@@ -81,16 +166,13 @@ class PPOConfig:
     """Weight of the paper's path-progress reward (projection onto the segment between gates)."""
     approach: float = 1.0
     """Weight of the gate-approach reward (decrease of the distance to the next gate's centre)."""
-    body_rate: float = 0.001
-    """Weight b of the body-rate penalty |omega|^2 in the initial stage."""
-    body_rate_steps: int = 10_000_000
-    """Environment steps of the initial stage with the body-rate penalty; zero weight after."""
-    gate_scale_start: float = 1.0
-    """Gate-size curriculum (not in the paper): training gates start this many times their side
-    length and shrink linearly to their true size over gate_scale_steps; 1 switches it off.
+    body_rate: Schedule = Schedule(0.001, 0.0, 10_000_000, 10_000_000)
+    """Weight b of the body-rate penalty |omega|^2: the paper's, only in an initial stage (0.001 for
+    the first 10 M environment steps, 0 after)."""
+    gate_scale: Schedule = Schedule(1.0)
+    """Factor on the training gates' side length (not in the paper): e.g. 2,1,0,40000000 starts
+    with gates twice their size and shrinks them linearly to their true size over 40 M steps.
     Evaluations always use the true gates."""
-    gate_scale_steps: int = 40_000_000
-    """Environment steps over which the training gates shrink to their true size."""
     safety: float = 0.0
     """Weight a of the safety reward."""
     d_max: float = 2.5
@@ -98,19 +180,12 @@ class PPOConfig:
     crash: float = 0.0
     """Weight of the paper's terminal crash reward -min((d_g / w_g)^2, 20) (off by default: a crash
     already costs the episode's future reward)."""
-    crash_penalty: float = 5.0
+    crash_penalty: Schedule = Schedule(5.0)
     """Constant paid on every crash (not in the paper). Without it, crashing costs only the reward
     still to come, and where that is negative (right after a gate followed by a sharp turn, where
-    the distance to the next gate grows first) clipping the frame scores better than passing."""
-    crash_penalty_final: float = -1.0
-    """If 0 or above, the crash penalty moves linearly from crash_penalty to this value between
-    crash_penalty_start_steps and crash_penalty_end_steps environment steps (a large penalty gets
-    the policy through gates it would rather dive under, a smaller one then lets it take risks
-    for speed); below 0: constant."""
-    crash_penalty_start_steps: int = 0
-    """Environment steps at which the crash penalty starts to move towards crash_penalty_final."""
-    crash_penalty_end_steps: int = 0
-    """Environment steps at which the crash penalty reaches crash_penalty_final."""
+    the distance to the next gate grows first) clipping the frame scores better than passing. A
+    schedule may lower it: a large penalty gets the policy through gates it would rather dive
+    under, a smaller one then lets it take risks for speed."""
     crash_speed: float = 0.0
     """Seconds of flight paid on every crash, times the speed at the crash (not in the paper):
     a crash at v m/s costs crash_speed * v, about what the approach reward can lose while turning
@@ -153,16 +228,17 @@ class PPOConfig:
     """Perturbed or random tracks drawn at every update; resets draw from them."""
     curriculum: bool = False
     """Random-track curriculum (paper III-C-3): the level starts at curriculum_start and moves by
-    curriculum_step per update, up while the running crash ratio is below curriculum_raise_below,
-    down while it is above curriculum_lower_above, within [0, track_level]."""
+    curriculum_step per update, up while the last rollout's crash ratio per gate encounter
+    (crashes / (gates passed + crashes)) is below curriculum_raise_below, down while it is above
+    curriculum_lower_above, within [0, track_level]."""
     curriculum_start: float = 0.0
     """Level of the perturbed or random tracks when the curriculum starts."""
     curriculum_step: float = 0.01
     """Change of the level per update."""
-    curriculum_raise_below: float = 0.2
-    """Running crash ratio below which the level rises."""
-    curriculum_lower_above: float = 0.4
-    """Running crash ratio above which the level falls."""
+    curriculum_raise_below: float = 0.05
+    """Crash ratio per gate encounter below which the level rises."""
+    curriculum_lower_above: float = 0.1
+    """Crash ratio per gate encounter above which the level falls."""
     validation_tracks: int = 100
     """Unseen perturbed or random tracks (a fixed set) that every evaluation in training flies; the
     policy with the lowest crash ratio on them is kept (then the fastest)."""
@@ -172,6 +248,12 @@ class PPOConfig:
     """Laps flown by each evaluation from the start at rest."""
     eval_max_lap_s: float = 20.0
     """Time limit (s) per lap of an evaluation rollout."""
+
+    def __post_init__(self):
+        for name in SCHEDULE_FIELDS:  # a number given for a schedule means a constant
+            value = getattr(self, name)
+            if not isinstance(value, Schedule):
+                object.__setattr__(self, name, Schedule(value))
 
     @property
     def batch_size(self) -> int:
@@ -184,56 +266,75 @@ class PPOConfig:
         return max(1, self.total_steps // self.batch_size)
 
 
+SECTIONS: dict[str, tuple[str, ...]] = {
+    "ppo": ("num_envs", "num_devices", "num_steps", "num_epochs", "num_minibatches", "gamma", "gae_lambda", "clip_eps",
+            "vf_coef", "ent_coef", "lr", "anneal_lr", "max_grad_norm", "hidden", "init_log_std", "rotor_modes_noise",
+            "min_log_std", "reward_scale", "total_steps"),
+    "env": ("track", "twr", "gate_size", "max_episode_steps", "gate_frame_obs", "num_gates_observed", "init",
+            "bounds_margin", "init_trajectory", "init_trajectory_prob", "pool_prob", "pool_crash_threshold",
+            "pool_success_threshold", "track_sampler", "track_level", "perturb_bounds", "random_gates", "track_bank"),
+    "reward": ("progress", "approach", "body_rate", "safety", "d_max", "crash", "crash_penalty", "crash_speed",
+               "gate_bonus", "gate_scale"),
+    "curriculum": ("curriculum", "curriculum_start", "curriculum_step", "curriculum_raise_below",
+                   "curriculum_lower_above"),
+    "evaluation": ("validation_tracks", "eval_every", "eval_laps", "eval_max_lap_s"),
+}
+"""The sections of a config file and of a run's config.json, and the fields of each: PPO, the
+environment (track, quadrotor, starts, track sampler), the reward, the curriculum, the evaluation."""
+
+SCHEDULES = SCHEDULE_FIELDS
+
 TRACK_SETTINGS: dict[str, dict] = {
-    "alphapilot": {"gamma": 0.99, "bounds_margin": 8.0, "crash_penalty": 10.0, "crash_penalty_final": 5.0,
-                   "crash_penalty_start_steps": 60_000_000, "crash_penalty_end_steps": 100_000_000,
-                   "total_steps": 300_000_000},
-    "airsim": {"gamma": 0.99},
+    "alphapilot": {"gamma": Schedule(0.99), "bounds_margin": 8.0,
+                   "crash_penalty": Schedule(10.0, 5.0, 60_000_000, 100_000_000), "total_steps": 300_000_000},
+    "airsim": {"gamma": Schedule(0.99)},
 }
 """Settings of the built-in tracks that differ from PPOConfig's defaults (the measurements behind
 them are in docs/experiments.md)."""
 
 
 def track_config(track: str, **overrides) -> PPOConfig:
-    """PPOConfig for a track: the defaults, then the track's TRACK_SETTINGS, then ``overrides``."""
-    return PPOConfig(**{"track": track, **TRACK_SETTINGS.get(track, {}), **overrides})
+    """PPOConfig for a track: the defaults, then the track's TRACK_SETTINGS, then ``overrides``
+    (a number given for a schedule field means a constant)."""
+    fields = {"track": track, **TRACK_SETTINGS.get(track, {}), **overrides}
+    return PPOConfig(**{k: _schedule_from_data(v, RULES[k], f"config field '{k}'") if k in SCHEDULES else v
+                        for k, v in fields.items()})
 
 
 _STEPS, _WEIGHT = steps(), at_least(0, float)
 RULES: dict[str, Rule] = {
     "track": Rule(str), "num_envs": at_least(1), "num_devices": at_least(0), "num_steps": at_least(1),
     "num_epochs": at_least(1), "num_minibatches": at_least(1), "gamma": unit(lo_open=True, hi_open=True),
-    "gamma_final": unit(hi_open=True), "gamma_start_steps": _STEPS, "gamma_end_steps": _STEPS,
     "gae_lambda": unit(), "clip_eps": positive(), "vf_coef": _WEIGHT, "ent_coef": _WEIGHT, "lr": positive(),
     "anneal_lr": Rule(bool), "max_grad_norm": positive(), "hidden": Rule(tuple), "init_log_std": Rule(float),
     "rotor_modes_noise": Rule(bool), "min_log_std": Rule(float), "reward_scale": positive(),
     "total_steps": steps(1), "max_episode_steps": steps(1), "gate_frame_obs": Rule(bool),
     "num_gates_observed": at_least(1), "init": Rule(str, choices=("distributed", "start")),
     "bounds_margin": positive(), "progress": _WEIGHT, "approach": _WEIGHT, "body_rate": _WEIGHT,
-    "body_rate_steps": _STEPS, "gate_scale_start": positive(), "gate_scale_steps": _STEPS, "safety": _WEIGHT,
-    "d_max": _WEIGHT, "crash": _WEIGHT, "crash_penalty": _WEIGHT, "crash_penalty_final": Rule(float),
-    "crash_penalty_start_steps": _STEPS, "crash_penalty_end_steps": _STEPS, "crash_speed": _WEIGHT,
-    "gate_bonus": _WEIGHT, "init_trajectory": Rule(str), "init_trajectory_prob": unit(), "pool_prob": unit(),
-    "pool_crash_threshold": Rule(float), "pool_success_threshold": Rule(float), "eval_every": at_least(1),
-    "eval_laps": at_least(1), "eval_max_lap_s": positive(),
+    "gate_scale": positive(), "safety": _WEIGHT, "d_max": _WEIGHT, "crash": _WEIGHT, "crash_penalty": _WEIGHT,
+    "crash_speed": _WEIGHT, "gate_bonus": _WEIGHT, "init_trajectory": Rule(str), "init_trajectory_prob": unit(),
+    "pool_prob": unit(), "pool_crash_threshold": Rule(float), "pool_success_threshold": Rule(float),
+    "eval_every": at_least(1), "eval_laps": at_least(1), "eval_max_lap_s": positive(),
     "track_sampler": Rule(str, choices=("fixed", "perturbed", "random")), "track_level": unit(),
     "perturb_bounds": Rule(list, lo=0, hi=100), "random_gates": at_least(2), "twr": at_least(0, float),
     "gate_size": at_least(0, float), "track_bank": at_least(1), "curriculum": Rule(bool),
     "curriculum_start": unit(), "curriculum_step": unit(), "curriculum_raise_below": unit(),
     "curriculum_lower_above": unit(), "validation_tracks": at_least(1),
 }
-"""What each PPOConfig field may hold (every field has a rule)."""
+"""What each PPOConfig field may hold (every field has a rule; a schedule's start and end each)."""
+
+
+def _check_values(values: dict[str, Any], where: Callable[[str], str]) -> dict[str, Any]:
+    """``values`` with the schedules as Schedule objects, once every value obeys its rule."""
+    check_fields({k: v for k, v in values.items() if k not in SCHEDULES}, RULES, where)
+    return {k: _schedule_from_data(v, RULES[k], where(k)) if k in SCHEDULES else v for k, v in values.items()}
 
 
 def check_config(cfg: PPOConfig, where: Callable[[str], str] = lambda name: f"config field '{name}'") -> PPOConfig:
     """``cfg`` if every field and every relation between fields is valid, else an InputError naming
     the field (``where(name)``: as an option, or a file's field), its value and what is allowed."""
-    check_fields(dataclasses.asdict(cfg), RULES, where)
+    _check_values({f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}, where)
     named = lambda name: f"{where(name)} ({getattr(cfg, name)})"  # noqa: E731
-    for a, b, on in (("gamma_start_steps", "gamma_end_steps", cfg.gamma_final > 0),
-                     ("crash_penalty_start_steps", "crash_penalty_end_steps", cfg.crash_penalty_final >= 0)):
-        if on and getattr(cfg, b) < getattr(cfg, a):
-            raise InputError(f"{named(b)} must be >= {named(a)}")
     if len(cfg.perturb_bounds) != 4:
         raise InputError(f"{named('perturb_bounds')} must be four numbers: dx, dy, dz (m), dyaw (rad)")
     if cfg.twr and cfg.twr <= 1.0:
@@ -257,19 +358,73 @@ def check_config(cfg: PPOConfig, where: Callable[[str], str] = lambda name: f"co
     return cfg
 
 
-def config_from_dict(data: Any, source: str = "config") -> PPOConfig:
-    """PPOConfig from a JSON- or YAML-loaded mapping (lists become tuples), checked by
-    :func:`check_config`; unknown fields, wrong types and values out of range are InputErrors naming
-    ``source`` and the field."""
+def config_to_dict(cfg: PPOConfig) -> dict[str, dict[str, Any]]:
+    """The config as a file holds it: one mapping per section (:data:`SECTIONS`), tuples as lists,
+    constant schedules as numbers."""
+    def plain(v):
+        return v.to_data() if isinstance(v, Schedule) else list(v) if isinstance(v, tuple) else v
+    return {section: {name: plain(getattr(cfg, name)) for name in names} for section, names in SECTIONS.items()}
+
+
+_LEGACY = {"gamma": ("gamma_final", "gamma_start_steps", "gamma_end_steps", lambda final: final > 0),
+           "crash_penalty": ("crash_penalty_final", "crash_penalty_start_steps", "crash_penalty_end_steps",
+                             lambda final: final >= 0)}
+
+
+def _from_legacy(data: dict) -> dict:
+    """Fields of configs written before the schedules (gamma_final, crash_penalty_final, body_rate_steps,
+    gate_scale_start, ...) as the schedules they meant."""
+    data = dict(data)
+    for name, (final, start, end, on) in _LEGACY.items():
+        if final in data or start in data or end in data:
+            f, a, b = data.pop(final, -1.0), data.pop(start, 0), data.pop(end, 0)
+            if isinstance(f, (int, float)) and on(f) and isinstance(data.get(name), (int, float)):
+                data[name] = {"start": data[name], "end": f, "start_steps": a, "end_steps": b}
+    if "body_rate_steps" in data:
+        n = data.pop("body_rate_steps")
+        if isinstance(data.get("body_rate", 0.001), (int, float)):
+            data["body_rate"] = {"start": data.get("body_rate", 0.001), "end": 0.0, "start_steps": n, "end_steps": n}
+    if "gate_scale_start" in data or "gate_scale_steps" in data:
+        g, n = data.pop("gate_scale_start", 1.0), data.pop("gate_scale_steps", 40_000_000)
+        data["gate_scale"] = g if g == 1.0 else {"start": g, "end": 1.0, "start_steps": 0, "end_steps": n}
+    return data
+
+
+def flat_fields(data: Any, source: str = "config") -> dict[str, Any]:
+    """The fields of a config file's mapping: sections (:data:`SECTIONS`) or, as older files, one flat
+    mapping; unknown sections or fields are InputErrors naming ``source``."""
     if not isinstance(data, dict):
-        raise InputError(f"{source} must be a mapping of PPO config fields, got {short(data)}")
+        raise InputError(f"{source} must be a mapping of config sections ({', '.join(SECTIONS)}), got {short(data)}")
+    flat: dict[str, Any] = {}
+    for key, value in data.items():
+        if key in SECTIONS:
+            if not isinstance(value, dict):
+                raise InputError(f"{source}: section '{key}' must be a mapping of its fields, got {short(value)}")
+            stray = sorted(str(k) for k in value if k not in SECTIONS[key])
+            if stray:
+                home = {n: s for s, names in SECTIONS.items() for n in names}
+                hint = "; ".join(f"'{k}' is in section '{home[k]}'" for k in stray if k in home)
+                raise InputError(f"{source}: section '{key}' has no field(s) {short(', '.join(stray))}"
+                                 + (f" ({hint})" if hint else ""))
+            flat.update(value)
+        else:
+            flat[key] = value
+    flat = _from_legacy(flat)
     names = [f.name for f in dataclasses.fields(PPOConfig)]
-    unknown = sorted(str(k) for k in data if k not in names)
+    unknown = sorted(str(k) for k in flat if k not in names)
     if unknown:
-        raise InputError(f"{source}: unknown PPO config field(s) {short(', '.join(unknown))} (the fields "
-                         "are the config options of `droneracing train --help`)")
+        raise InputError(f"{source}: unknown config field(s) {short(', '.join(unknown))} (the sections are "
+                         f"{', '.join(SECTIONS)}; the fields are the config options of `droneracing train --help`)")
+    return flat
+
+
+def config_from_dict(data: Any, source: str = "config") -> PPOConfig:
+    """PPOConfig from a JSON- or YAML-loaded mapping (:func:`flat_fields`: sections or flat; lists become
+    tuples, schedules Schedule objects), checked by :func:`check_config`; unknown fields, wrong types
+    and values out of range are InputErrors naming ``source`` and the field."""
     def where(name):
         return f"{source}: field '{name}'"
-    check_fields(data, RULES, where)
-    cfg = PPOConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+    values = _check_values(flat_fields(data, source), where)
+    cfg = PPOConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
     return check_config(cfg, where)
+

@@ -8,6 +8,7 @@ import jax
 import numpy as np
 
 from droneracing.ppo import checkpoint as ckpt
+from droneracing.ppo.config import config_to_dict
 from droneracing.ppo.report import make_evaluator, plot_learning_curve, write_results
 from droneracing.ppo.train import make_train
 from droneracing.validation import InputError, at_least, check, unit
@@ -131,7 +132,7 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
                **provenance(seed, {"tracks_dir": None if tracks_dir is None else str(tracks_dir),
                                    "random_tracks": random_tracks, "randomize_gates": randomize_gates,
                                    "samples": samples if randomize_gates is not None else None, "laps": laps,
-                                   "perturb_bounds": list(cfg.perturb_bounds), "train_config": data.get("ppo")}),
+                                   "perturb_bounds": list(cfg.perturb_bounds), "train_config": config_to_dict(cfg)}),
                "races": all_rows}
     write_json(out / "summary.json", summary)
     write_csv_rows(out / "tracks.csv", all_rows)

@@ -13,6 +13,7 @@ from jax import Array
 
 from droneracing.evaluate import Rollout, evaluate, make_rollout, summarize
 from droneracing.io import provenance, write_json, write_trajectory_csv
+from droneracing.ppo.config import config_to_dict
 from droneracing.ppo.networks import make_policy
 from droneracing.ppo.train import Trainer
 from droneracing.track import Track
@@ -92,7 +93,7 @@ def write_results(out: str | Path, trainer: Trainer, rollout: Rollout, summary: 
     from droneracing.plotting import plot_trajectory  # matplotlib only when a result is written
     out = Path(out)
     write_trajectory_csv(out / "trajectory.csv", rollout.t, rollout.states, rollout.thrusts)
-    full = {"track": trainer.cfg.track, "method": "ppo", **summary, **provenance(seed, trainer.cfg),
+    full = {"track": trainer.cfg.track, "method": "ppo", **summary, **provenance(seed, config_to_dict(trainer.cfg)),
             "observation_normalization": "running mean/var (training)", **(extra or {})}
     write_json(out / "summary.json", full)
     lap = f"{summary['lap_time_s']:.2f} s" if summary["lap_time_s"] else "no lap"

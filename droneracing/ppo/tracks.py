@@ -41,7 +41,13 @@ def initial_level(cfg: PPOConfig) -> float:
 
 def next_level(cfg: PPOConfig, level: Array, crash_ratio: Array) -> Array:
     """The curriculum (paper III-C-3): the level rises by curriculum_step while the crash ratio is below
-    curriculum_raise_below, falls while it is above curriculum_lower_above, within [0, track_level]."""
+    curriculum_raise_below, falls while it is above curriculum_lower_above, within [0, track_level].
+
+    ``crash_ratio`` is that of the last rollout over all environments, per gate encounter: crashes /
+    (gates passed + crashes). Per gate, because an episode's chance to crash grows with its length
+    (a policy that flies whole courses crashes in more episodes than one that hovers); of the last
+    rollout, because a running mean lags the level by as many updates as it averages over and makes
+    the controller overshoot."""
     if not cfg.curriculum:
         return jnp.float32(cfg.track_level)
     move = jnp.where(crash_ratio < cfg.curriculum_raise_below, 1.0,

@@ -97,9 +97,9 @@ def build_env_params(cfg: PPOConfig, track: Track, quad: QuadParams, starts: tup
     """EnvParams with the config's reward weights, a pool with room for one state per env and the
     trajectory starts (batched QuadState, next gates) drawn with cfg.init_trajectory_prob; with a
     track sampler, a first bank of cfg.track_bank tracks at the initial level."""
-    reward = reward_params(progress=cfg.progress, approach=cfg.approach, safety=cfg.safety, body_rate=cfg.body_rate,
-                           crash=cfg.crash, crash_penalty=cfg.crash_penalty, crash_speed=cfg.crash_speed,
-                           gate_bonus=cfg.gate_bonus, d_max=cfg.d_max)
+    reward = reward_params(progress=cfg.progress, approach=cfg.approach, safety=cfg.safety,
+                           body_rate=cfg.body_rate.start, crash=cfg.crash, crash_penalty=cfg.crash_penalty.start,
+                           crash_speed=cfg.crash_speed, gate_bonus=cfg.gate_bonus, d_max=cfg.d_max)
     demo = None if starts is None else demo_pool(*starts, 0.0)  # drawn once the pool is on (refresh_pool)
     sampler = make_sampler(cfg, track)
     bank = None if sampler is None else draw_bank(sampler, jax.random.PRNGKey(0), jnp.float32(initial_level(cfg)),
@@ -180,7 +180,9 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
                                       jnp.nan)
     m["episode/gates_per_s"] = gate_passed.mean() / env_config(cfg).sim.ctrl_dt
     passes = (gate_passed & ~shown).sum()
-    m["episode/gate_success"] = passes / jnp.maximum(passes + (crashed & ~shown).sum(), 1)
+    encounters = passes + (crashed & ~shown).sum()
+    m["episode/gate_success"] = passes / jnp.maximum(encounters, 1)
+    m["episode/gate_crash_ratio"] = jnp.where(encounters > 0, 1.0 - m["episode/gate_success"], 1.0)
     m["weights/body_rate"] = env_params.reward.body_rate
     m["weights/crash_penalty"] = env_params.reward.crash_penalty
     m["weights/gate_size_m"] = (env_params.track if env_params.bank is None else env_params.bank).size.mean()
@@ -188,35 +190,19 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
     return m
 
 
-def _ramp(steps: Array, start: int, end: int) -> Array:
-    """0 before ``start`` environment steps, 1 after ``end``, linear in between (the schedules)."""
-    return jnp.clip((steps.astype(jnp.float32) - start) / max(end - start, 1), 0.0, 1.0)
-
-
-def _moving(value: float, final: float, steps: Array, start: int, end: int) -> Array:
-    """``value`` moving linearly to ``final`` between ``start`` and ``end`` environment steps."""
-    return (value + (final - value) * _ramp(steps, start, end)).astype(jnp.float32)
-
-
 def discount(cfg: PPOConfig, steps: Array) -> Array:
-    """The discount after ``steps`` environment steps (gamma, or on its way to gamma_final)."""
-    if cfg.gamma_final <= 0.0:
-        return jnp.float32(cfg.gamma)
-    return _moving(cfg.gamma, cfg.gamma_final, steps, cfg.gamma_start_steps, cfg.gamma_end_steps)
+    """The discount after ``steps`` environment steps."""
+    return cfg.gamma.at(steps)
 
 
 def crash_penalty(cfg: PPOConfig, steps: Array) -> Array:
-    """The crash penalty after ``steps`` environment steps (crash_penalty, or on its way to
-    crash_penalty_final)."""
-    if cfg.crash_penalty_final < 0.0:
-        return jnp.float32(cfg.crash_penalty)
-    return _moving(cfg.crash_penalty, cfg.crash_penalty_final, steps, cfg.crash_penalty_start_steps,
-                   cfg.crash_penalty_end_steps)
+    """The crash penalty after ``steps`` environment steps."""
+    return cfg.crash_penalty.at(steps)
 
 
 def gate_scale(cfg: PPOConfig, steps: Array) -> Array:
     """Factor on the gates' side length after ``steps`` environment steps (the gate-size curriculum)."""
-    return _moving(cfg.gate_scale_start, 1.0, steps, 0, cfg.gate_scale_steps)
+    return cfg.gate_scale.at(steps)
 
 
 REFERENCE_TWR = 3.3
@@ -296,7 +282,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
                 return jax.tree.map(lambda a: jax.lax.all_gather(a, axis_name, axis=1, tiled=True), x)
         # What the config decides comes from it at every update, never from the carried state, so that
         # a resumed run trains with the weights its (possibly changed) config says; only the pools carry.
-        body_rate = jnp.where(ts.steps < cfg.body_rate_steps, cfg.body_rate, 0.0).astype(jnp.float32)
+        body_rate = cfg.body_rate.at(ts.steps)
         scale = gate_scale(cfg, ts.steps)
         bank = ts.env_params.bank
         if sampler is not None:  # a fresh bank of tracks at the current level, the same on every device
@@ -324,7 +310,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
                               0.9 * ts.crash_ema + 0.1 * metrics["episode/crash_ratio"], ts.crash_ema)
         env_params = refresh_pool(k_pool, ts.env_params, pooled, crash_ema, metrics["episode/gate_success"], cfg,
                                   final, logged[2])
-        level = next_level(cfg, ts.level, crash_ema)
+        level = next_level(cfg, ts.level, metrics["episode/gate_crash_ratio"])
         if sampler is not None:
             metrics["tracks/level"] = ts.level
             metrics["tracks/length_m"] = jax.vmap(course_length)(bank).mean()
