@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     meta = read_metadata(args.policy)
     env_cfg, params = simulator(meta)
     policy = as_jax_policy(load_policy(args.policy), meta["action_size"])
-    max_time = meta["config"]["eval_max_lap_s"] * (args.laps + 1)
+    max_time = meta["config"]["evaluation"]["eval_max_lap_s"] * (args.laps + 1)
     summary = summarize(evaluate(env_cfg, params, policy, laps=args.laps, max_time=max_time), args.laps)
     lap = f"{summary['lap_time_s']:.2f} s" if summary["lap_time_s"] is not None else "none"
     print(f"track {meta['track']['name']}: lap time {lap}, gates passed {summary['gates_passed']}, "

@@ -8,7 +8,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from droneracing.ppo.config import PPOConfig, config_from_dict
+from droneracing.ppo.config import PPOConfig, config_from_dict, config_to_dict
 from droneracing.track import TRACK_DIR, TrackError, parse_track
 from droneracing.validation import InputError
 
@@ -16,7 +16,8 @@ SPLIT_S = yaml.safe_load((TRACK_DIR / "split_s.yaml").read_text())
 FLIGHTMARE = {"start_pos": [0.0, 0.0, 1.0], "gates": {
     f"Gate{i}": {"position": [5.0 * i, (-1.0) ** i, 2.0], "rotation": [0.7071, 0.0, 0.0, 0.7071], "scale": [1, 1, 1]}
     for i in (1, 2, 3)}}
-CONFIG = {k: list(v) if isinstance(v, tuple) else v for k, v in PPOConfig().__dict__.items()}
+SECTIONED = config_to_dict(PPOConfig())  # as config.json holds it
+CONFIG = {k: v for section in SECTIONED.values() for k, v in section.items()}  # the flat form older files have
 
 # Values as YAML and JSON documents hold them.
 scalars = st.one_of(st.none(), st.booleans(), st.integers(-10**30, 10**30), st.floats(allow_nan=True),
@@ -72,14 +73,17 @@ def test_track_loader_accepts_or_names_the_problem(doc):
 
 
 @settings(max_examples=400, deadline=None)
-@given(doc=st.one_of(mutated(CONFIG), values, st.dictionaries(st.sampled_from(sorted(CONFIG)), values, max_size=4)))
+@given(doc=st.one_of(mutated(CONFIG), values, st.dictionaries(st.sampled_from(sorted(CONFIG)), values, max_size=4),
+                     st.fixed_dictionaries({"reward": mutated(SECTIONED["reward"])}),
+                     st.fixed_dictionaries({"ppo": mutated(SECTIONED["ppo"]), "env": mutated(SECTIONED["env"])})))
 def test_config_loader_accepts_or_names_the_problem(doc):
     try:
         cfg = config_from_dict(doc, "config.json")
     except InputError as err:
         _one_clear_line(err, "config.json")
         return
-    assert cfg.num_envs >= 1 and cfg.num_minibatches <= cfg.batch_size and 0 < cfg.gamma < 1
+    assert cfg.num_envs >= 1 and cfg.num_minibatches <= cfg.batch_size and 0 < cfg.gamma.start < 1
+    assert cfg.crash_penalty.end is None or cfg.crash_penalty.end >= 0
 
 
 @pytest.mark.parametrize("change, needle", [

@@ -91,7 +91,7 @@ def test_metadata_describes_observation_action_track_and_config(run):
     assert meta["action_to_thrust"]["thrust_max_N"] == pytest.approx(float(quad.thrust_max))
     assert meta["action_size"] == 4 and meta["ctrl_dt_s"] == pytest.approx(0.02)
     assert meta["track"]["name"] == "split_s" and "gates:" in meta["track"]["yaml"]
-    assert meta["config"]["num_envs"] == 16 and meta["config"]["hidden"] == list(CFG.hidden)
+    assert meta["config"]["ppo"]["num_envs"] == 16 and meta["config"]["ppo"]["hidden"] == list(CFG.hidden)
     from droneracing import __version__
     assert meta["droneracing_version"] == __version__ and meta["policy_file"] == ckpt.BEST
     model = onnx.load(str(run["onnx"]))

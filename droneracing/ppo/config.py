@@ -235,9 +235,9 @@ class PPOConfig:
     """Level of the perturbed or random tracks when the curriculum starts."""
     curriculum_step: float = 0.01
     """Change of the level per update."""
-    curriculum_raise_below: float = 0.05
+    curriculum_raise_below: float = 0.1
     """Crash ratio per gate encounter below which the level rises."""
-    curriculum_lower_above: float = 0.1
+    curriculum_lower_above: float = 0.2
     """Crash ratio per gate encounter above which the level falls."""
     validation_tracks: int = 100
     """Unseen perturbed or random tracks (a fixed set) that every evaluation in training flies; the
