@@ -15,6 +15,7 @@ as markdown and JSON, each row with the command that made its run.
 from __future__ import annotations
 
 import argparse
+import json
 import shlex
 from pathlib import Path
 
@@ -28,8 +29,6 @@ PAPER_TABLE2_NOMINAL_COST = 2.21
 PAPER_TABLE3 = {"safety_curriculum": 26, "curriculum": 47, "plain": 71}
 """Configuration -> crashes per 1000 random tracks of the paper's Table III."""
 
-UNIVERSAL = {"crash_speed": 0.3}
-"""Settings of every random-track run of Table III beyond PPOConfig's defaults."""
 SAFETY = {"safety": 0.1}
 """The safety reward of Table III's first row (weight a; d_max is PPOConfig's)."""
 
@@ -42,11 +41,6 @@ TABLE3_RUNS = {
 TABLE2_RUNS = {"randomized": ["--track", "alphapilot", "--randomize-gates", "1.0"],
                "nominal": ["--track", "alphapilot"]}
 """Run name -> train options of Table II."""
-
-
-def _train_options(options: list[str]) -> list[str]:
-    extra = [f"--{k.replace('_', '-')}={v}" for k, v in UNIVERSAL.items()] if "--random-tracks" in options else []
-    return options + extra
 
 
 def _command(run: Path, options: list[str], minutes: float, seed: int) -> str:
@@ -81,35 +75,90 @@ def _trained(run: Path) -> dict:
             "best_found_at_steps": meta.get("best_steps")}
 
 
+OPTIMAL_COURSES = 20
+"""Test courses of Table III that the time-optimal planner also flies (the mean-lap comparison)."""
+
+
+def optimal_course_times(out: Path, seed: int, samples: int, n: int, twr: float, gates: int, size: float) -> list:
+    """Time-optimal times (s, from rest through every gate) of the first ``n`` of the ``samples`` random
+    test courses of ``seed`` (those of ``evaluate --random-tracks samples --seed seed``), planned once
+    and kept in out/time_optimal_courses.json (None where the planner did not converge)."""
+    import jax
+    import numpy as np
+
+    from droneracing.dynamics import paper_quad
+    from droneracing.multitrack import random_tracks
+    from droneracing.planning.timeopt import plan_time_optimal
+    from droneracing.track import unpad_track
+    path = out / "time_optimal_courses.json"
+    key = {"seed": seed, "samples": samples, "thrust_to_weight": round(twr, 4), "gates": gates, "gate_size": size}
+    try:
+        kept = json.loads(path.read_text()) if path.exists() else {}
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        kept = {}  # written atomically, so only a hand-edited file gets here: planned again
+    done = kept.get("courses", []) if all(kept.get(k) == v for k, v in key.items()) else []
+    if len(done) < n:
+        tracks = random_tracks(jax.random.PRNGKey(seed), samples, gates, 1.0, size)
+        quad = paper_quad(twr)
+        for i in range(len(done), n):
+            track = unpad_track(jax.tree.map(lambda x, i=i: np.asarray(x[i]), tracks))
+            plan = plan_time_optimal(track, quad)
+            ok = bool(plan.extras["success"])
+            done.append({"index": i, "time_s": plan.lap_time if ok else None, "status": plan.solver_status,
+                         "compute_s": round(plan.compute_time_s, 2)})
+            write_json(path, {**key, "courses": done, **provenance(seed)})  # kept as they come: resumable
+    return [c["time_s"] for c in done[:n]]
+
+
+def _ratio_to_optimal(races: list[dict], optimal: list) -> dict:
+    """Mean of the policy's course time over the time-optimal one, on the courses both finished."""
+    pairs = [(races[i]["lap_time_s"], t) for i, t in enumerate(optimal)
+             if t and races[i]["success"] and races[i]["lap_time_s"]]
+    if not pairs:
+        return {"optimal_courses_flown": 0, "mean_ratio_to_time_optimal": None}
+    return {"optimal_courses_flown": len(pairs), "mean_ratio_to_time_optimal": sum(a / b for a, b in pairs) / len(pairs),
+            "mean_course_time_s_on_those": sum(a for a, _ in pairs) / len(pairs),
+            "mean_time_optimal_s_on_those": sum(b for _, b in pairs) / len(pairs)}
+
+
 def table3(runs: Path, out: Path, minutes: float, seed: int, samples: int, train: bool, quiet: bool,
-           config: str | None = None) -> dict:
-    """Train (``train``) and evaluate the three runs of Table III; write table3.md and table3.json."""
+           config: str | None = None, optimal: int = OPTIMAL_COURSES) -> dict:
+    """Train (``train``) and evaluate the three runs of Table III; write table3.md and table3.json.
+    The first ``optimal`` test courses are also planned time-optimally, for the ratio of course times."""
+    from droneracing.ppo import checkpoint as ckpt
     from droneracing.ppo.evaluation import evaluate_many
     rows = []
     for name, (safety, curriculum, options) in TABLE3_RUNS.items():
-        run, options = runs / name, _train_options(options)
+        run = runs / name
         if train:
             _train(run, options, minutes, seed, quiet, config)
         _need(run)
         s = evaluate_many(run, random_tracks=samples, seed=seed + 1, out=out / f"eval_{name}")
+        cfg = ckpt.load_config(run)[0]
+        times = optimal_course_times(out, seed + 1, samples, min(optimal, samples), s["thrust_to_weight"],
+                                     cfg.random_gates, float(cfg.gate_size or 1.6)) if optimal else []
         rows.append({"run": name, "safety_reward": safety, "curriculum": curriculum,
                      "crashes_per_1000": s["crashes_per_1000"], "success_rate": s["success_rate"],
                      "incomplete": s["incomplete"], "mean_lap_time_s": s["mean_lap_time_s"],
-                     "paper_crashes_per_1000": PAPER_TABLE3[name], **_trained(run),
-                     "command": _command(run, options, minutes, seed)})
+                     "paper_crashes_per_1000": PAPER_TABLE3[name], **_ratio_to_optimal(s["races"], times),
+                     **_trained(run), "command": _command(run, options, minutes, seed)})
     data = {"table": "III", "test_tracks": samples, "test_seed": seed + 1, "rows": rows,
-            **provenance(seed, {"minutes": minutes, "samples": samples, "universal": UNIVERSAL, "safety": SAFETY})}
+            **provenance(seed, {"minutes": minutes, "samples": samples, "safety": SAFETY})}
     lines = ["# Table III: universal policy on random tracks", "",
              f"{samples} unseen random courses of full complexity (seed {seed + 1}), each flown once from its start "
              "at rest. `incomplete`: neither crashed nor finished within the time limit.", "",
+             f"`x time-optimal`: the policy's course time over the time-optimal planner's, mean over those of the first "
+             f"{min(optimal, samples)} courses the policy finished (how many in brackets).", "",
              "| safety reward | curriculum | crashes / 1000 (ours) | paper | success | incomplete | mean course time (s) "
-             "| trained (min, M steps) |", "|---|---|---|---|---|---|---|---|"]
+             "| x time-optimal | trained (min, M steps) |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lap = f"{r['mean_lap_time_s']:.2f}" if r["mean_lap_time_s"] else "-"
         steps = f"{r['train_steps'] / 1e6:.0f}" if r["train_steps"] else "-"
+        ratio = (f"{r['mean_ratio_to_time_optimal']:.2f} ({r['optimal_courses_flown']})"
+                 if r.get("mean_ratio_to_time_optimal") else "-")
         lines.append(f"| {r['safety_reward']} | {r['curriculum']} | {r['crashes_per_1000']:.0f} | "
                      f"{r['paper_crashes_per_1000']} | {100 * r['success_rate']:.1f}% | {r['incomplete']} | {lap} | "
-                     f"{r['train_minutes']:g}, {steps} |")
+                     f"{ratio} | {r['train_minutes']:g}, {steps} |")
     lines += ["", "Commands:", ""] + [f"- `{r['command']}`" for r in rows]
     _write(out, "table3", data, lines)
     return data
@@ -166,7 +215,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     runs = Path(args.runs or f"runs/{args.table}")
     out = Path(args.out or runs)
     fn = {"table2": table2, "table3": table3}[args.table]
-    data = fn(runs, out, args.minutes, args.seed, args.samples, args.train, args.quiet, args.config)
+    extra = {"optimal": check(args.optimal, at_least(0), "option --optimal")} if args.table == "table3" else {}
+    data = fn(runs, out, args.minutes, args.seed, args.samples, args.train, args.quiet, args.config, **extra)
     print((out / f"{args.table}.md").read_text())
     print(f"wrote {out / (args.table + '.md')}, {out / (args.table + '.json')}")
     return 0 if data else 1
@@ -185,6 +235,8 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the training runs; test tracks use seed + 1 [0]")
     p.add_argument("--config", default=None, metavar="FILE",
                    help="config file every run trains with (train --config); the table's options override it")
+    p.add_argument("--optimal", type=int, default=OPTIMAL_COURSES,
+                   help=f"table3: test courses also planned time-optimally (about 10 s each; 0: none) [{OPTIMAL_COURSES}]")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_with_default_minutes)
     return p

@@ -193,3 +193,13 @@ def test_races_on_circuits_match_the_per_track_evaluation():
         assert not res.success[i]
         if ref.crashed:
             assert res.duration[i] == pytest.approx(ref.t[-1], abs=1e-4)
+
+
+def test_course_time_ratio_counts_only_courses_both_finished():
+    from droneracing.reproduce import _ratio_to_optimal
+    races = [{"success": True, "lap_time_s": 6.0}, {"success": False, "lap_time_s": None},
+             {"success": True, "lap_time_s": 10.0}, {"success": True, "lap_time_s": 9.0}]
+    r = _ratio_to_optimal(races, [4.0, 4.0, 5.0, None])  # the planner failed on course 3
+    assert r["optimal_courses_flown"] == 2 and r["mean_ratio_to_time_optimal"] == pytest.approx((1.5 + 2.0) / 2)
+    assert r["mean_time_optimal_s_on_those"] == pytest.approx(4.5)
+    assert _ratio_to_optimal(races[1:2], [4.0])["mean_ratio_to_time_optimal"] is None

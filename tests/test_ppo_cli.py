@@ -77,5 +77,50 @@ def test_track_settings_apply_under_the_options():
     assert "gamma" not in _track_settings_applied(parse("--track", "alphapilot", "--gamma", "0.97"))
     assert _track_settings_applied(parse("--track", "alphapilot")) == TRACK_SETTINGS["alphapilot"]
     assert _config(parse()) == PPOConfig()  # split_s has no settings of its own
+    universal = _config(parse("--random-tracks"))  # the universal recipe under the options
+    assert universal.hidden == (128, 128) and universal.gamma == Schedule(0.99) and universal.track_sampler == "random"
+    assert _config(parse("--random-tracks", "--hidden", "64,64")).hidden == (64, 64)
+    assert "hidden" not in _track_settings_applied(parse("--random-tracks", "--hidden", "64,64"))
     resumed = PPOConfig(track="alphapilot", gamma=0.95)
     assert _config(parse("--lr", "0.002"), base=resumed) == PPOConfig(track="alphapilot", gamma=0.95, lr=0.002)
+
+
+def test_a_config_file_in_sections_with_schedules(tmp_path):
+    import argparse
+
+    import yaml
+
+    from droneracing.ppo.commands import _config, add_train_parser
+    from droneracing.ppo.config import PPOConfig, Schedule, config_from_dict, config_to_dict
+    from droneracing.validation import InputError
+    exp = tmp_path / "exp.yaml"
+    exp.write_text(yaml.safe_dump({"ppo": {"gamma": {"start": 0.98, "end": 0.99, "start_steps": 1000,
+                                                     "end_steps": 3000}, "num_envs": 256},
+                                   "reward": {"crash_penalty": [10, 5, 0, 2000]}, "evaluation": {"eval_laps": 2}}))
+    parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
+    cfg = _config(parser.parse_args(["--out", "x", "--config", str(exp), "--num-envs", "128"]))
+    assert cfg.num_envs == 128 and cfg.eval_laps == 2  # the option over the file
+    assert cfg.gamma == Schedule(0.98, 0.99, 1000, 3000) and float(cfg.gamma.at(2000)) == pytest.approx(0.985)
+    assert float(cfg.crash_penalty.at(500)) == pytest.approx(8.75)
+    assert config_from_dict(config_to_dict(cfg)) == cfg  # config.json round trip
+    # Older flat files, with the sentinels the schedules replaced, mean the same.
+    old = config_from_dict({"gamma": 0.98, "gamma_final": 0.99, "gamma_start_steps": 1000, "gamma_end_steps": 3000,
+                            "crash_penalty_final": -1.0, "body_rate_steps": 500})
+    assert old.gamma == cfg.gamma and old.crash_penalty == Schedule(5.0)
+    assert old.body_rate == Schedule(0.001, 0.0, 500, 500) and float(old.body_rate.at(500)) == 0.0
+    assert config_from_dict({}) == PPOConfig()
+    with pytest.raises(InputError, match="section 'reward' has no field.*'gamma' is in section 'ppo'"):
+        config_from_dict({"reward": {"gamma": 0.99}}, "exp.yaml")
+    with pytest.raises(InputError, match=r"exp.yaml: field 'gamma': end_steps \(10\) must be >= start_steps"):
+        config_from_dict({"ppo": {"gamma": {"start": 0.98, "end": 0.99, "start_steps": 20, "end_steps": 10}}},
+                         "exp.yaml")
+    with pytest.raises(InputError, match=r"field 'gamma' \(end\) must be a number in \(0, 1\), got 1.5"):
+        config_from_dict({"gamma": [0.98, 1.5, 0, 10]}, "exp.yaml")
+
+
+def test_every_config_field_is_in_exactly_one_section():
+    import dataclasses
+
+    from droneracing.ppo.config import SECTIONS, PPOConfig
+    placed = [name for names in SECTIONS.values() for name in names]
+    assert sorted(placed) == sorted(f.name for f in dataclasses.fields(PPOConfig))

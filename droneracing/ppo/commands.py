@@ -8,7 +8,15 @@ import sys
 from pathlib import Path
 from typing import Callable
 
-from droneracing.ppo.config import SECTIONS, TRACK_SETTINGS, PPOConfig, Schedule, check_config, track_config
+from droneracing.ppo.config import (
+    RANDOM_TRACKS_SETTINGS,
+    SECTIONS,
+    TRACK_SETTINGS,
+    PPOConfig,
+    Schedule,
+    check_config,
+    track_config,
+)
 from droneracing.validation import SEED, InputError, at_least, check, one_line, option, positive, steps, unit
 
 _SKIP = {"track"}
@@ -117,19 +125,23 @@ def _file_config(args: argparse.Namespace) -> dict:
 
 
 def _config(args: argparse.Namespace, base: PPOConfig | None = None) -> PPOConfig:
-    """The options given on top of the --config file, on top of ``base`` (a resumed run's config) or
-    of the track's settings."""
+    """The options given on top of the --config file, on top of ``base`` (a resumed run's config) or,
+    for a new run, of the track's settings (or those of --random-tracks)."""
     overrides = {**_file_config(args), **_overrides(args)}
     track = args.track or overrides.pop("track", None)
     if base is not None:
         return dataclasses.replace(base, **({"track": track} if track else {}), **overrides)
-    return track_config(track or PPOConfig.track, **overrides)
+    preset = RANDOM_TRACKS_SETTINGS if getattr(args, "random_tracks", False) else {}
+    return track_config(track or PPOConfig.track, **{**preset, **overrides})
 
 
 def _track_settings_applied(args: argparse.Namespace) -> dict:
-    """The track's own settings a new run takes because no option overrides them."""
-    overrides = _overrides(args)
-    return {k: v for k, v in TRACK_SETTINGS.get(args.track or PPOConfig.track, {}).items() if k not in overrides}
+    """The settings of the track (or of --random-tracks) a new run takes because neither the --config
+    file nor an option gives them."""
+    given = {**_file_config(args), **_overrides(args)}
+    preset = RANDOM_TRACKS_SETTINGS if getattr(args, "random_tracks", False) else TRACK_SETTINGS.get(
+        args.track or PPOConfig.track, {})
+    return {k: v for k, v in preset.items() if k not in given}
 
 
 def _where(args: argparse.Namespace, base_file: Path | None) -> Callable[[str], str]:
@@ -171,7 +183,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     resumed = args.resume and (Path(args.out) / ckpt.CONFIG).exists()
     applied = {} if resumed else _track_settings_applied(args)
     if applied and not args.quiet:
-        print(f"{cfg.track}: the track's training settings {', '.join(f'{k}={v}' for k, v in applied.items())} "
+        whose = "--random-tracks" if getattr(args, "random_tracks", False) else f"{cfg.track}: the track's"
+        print(f"{whose} training settings {', '.join(f'{k}={_shown(v)}' for k, v in applied.items())} "
               "(options override them)")
     meta = run_training(cfg, args.out, seed=args.seed, minutes=args.minutes, steps=args.steps,
                         resume=args.resume, quiet=args.quiet)

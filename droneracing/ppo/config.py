@@ -293,6 +293,15 @@ TRACK_SETTINGS: dict[str, dict] = {
 them are in docs/experiments.md)."""
 
 
+RANDOM_TRACKS_SETTINGS: dict[str, Any] = {"hidden": (128, 128), "gamma": Schedule(0.99), "max_episode_steps": 1000,
+                                          "pool_success_threshold": 0.8, "crash_speed": 0.3}
+"""What ``droneracing train --random-tracks`` (the universal policy) sets beyond PPOConfig's defaults
+unless a --config file or an option says otherwise: wider networks for many tracks; a 2 s horizon
+and 20 s episodes for 110-150 m courses; the state pool on once 80% of gate encounters are passes
+(on random tracks the running crash ratio of hover starts stays high); a crash cost that grows
+with the speed at impact."""
+
+
 def track_config(track: str, **overrides) -> PPOConfig:
     """PPOConfig for a track: the defaults, then the track's TRACK_SETTINGS, then ``overrides``
     (a number given for a schedule field means a constant)."""
