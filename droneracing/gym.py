@@ -53,6 +53,10 @@ def build(track: str = "split_s", init: str = "start", max_episode_steps: int | 
     if unknown:
         raise ValueError(f"DroneRacing option 'reward': unknown weight(s) {', '.join(map(str, unknown))} "
                          f"(the weights are {', '.join(WEIGHTS)})")
+    for name, value in (reward or {}).items():
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(value):
+            raise ValueError(f"DroneRacing option 'reward': weight {name} must be a finite number, got {value!r}")
     cfg = track_config(str(track), init=init, num_envs=1, max_episode_steps=int(limit))
     track_, quad = track_and_quad(cfg)
     params = build_env_params(cfg, track_, quad)

@@ -56,8 +56,13 @@ def text(name: str, content: str | bytes) -> Callable[[Path], None]:
 
 def config(**change) -> Callable[[Path], None]:
     """Setup writing a run directory {d}/run whose config.json holds a tiny config with ``change``."""
-    ppo = {"track": "split_s", **TINY, **change}
-    return text("run/config.json", json.dumps({"ppo": ppo, "seed": 0}))
+    from droneracing.ppo.config import SECTIONS
+    fields = {"track": "split_s", **TINY, **change}
+    home = {name: section for section, names in SECTIONS.items() for name in names}
+    sections: dict = {}
+    for name, value in fields.items():
+        sections.setdefault(home.get(name, "ppo"), {})[name] = value
+    return text("run/config.json", json.dumps({"config": sections, "seed": 0}))
 
 
 def policy(hidden: tuple[int, ...], cut: int = 0, name: str = "best.msgpack") -> Callable[[Path], None]:
@@ -159,12 +164,13 @@ CASES = [
     Case("config file", "`\"gamma\": 1.5` in config.json, on --resume", ["train", "--out", "{d}/run", "--resume"],
          "config.json: field 'gamma' must be a number in (0, 1), got 1.5", config(gamma=1.5)),
     Case("config file", "an unknown field in config.json", ["evaluate", "{d}/run"],
-         "unknown PPO config field(s) 'speed'", config(speed=3)),
+         "config.json: section 'ppo' has no field(s) 'speed'", config(speed=3)),
     Case("config file", "`\"hidden\": [0]` in config.json", ["evaluate", "{d}/run"],
          "field 'hidden' must be a list of integers >= 1, got [0]", config(hidden=[0])),
     Case("config file", "config.json not JSON", ["evaluate", "{d}/run"], "config.json: not valid JSON",
-         text("run/config.json", "{\"ppo\": ")),
-    Case("config file", "config.json without `ppo`", ["evaluate", "{d}/run"], "config.json: missing field 'ppo'",
+         text("run/config.json", "{\"config\": ")),
+    Case("config file", "config.json without `config`", ["evaluate", "{d}/run"],
+         "config.json: missing field 'config'",
          text("run/config.json", "{\"seed\": 0}")),
     Case("run directory", "`evaluate` of a missing directory", ["evaluate", "{d}/none"], "none: no such run directory"),
     Case("run directory", "`evaluate` of a directory without config.json", ["evaluate", "{d}/run"],
@@ -209,7 +215,16 @@ CASES = [
     Case("config file", "`train --config` of a missing file", [*TRAIN, "--config", "{d}/exp.yaml"],
          "option --config: no such file", creates_nothing="{d}/new"),
     Case("config file", "`train --config` with an unknown field", [*TRAIN, "--config", "{d}/exp.yaml"],
-         "exp.yaml: unknown PPO config field(s) 'speed'", text("exp.yaml", "speed: 3\n"), creates_nothing="{d}/new"),
+         "exp.yaml: unknown config field(s) 'speed'", text("exp.yaml", "speed: 3\n"), creates_nothing="{d}/new"),
+    Case("config file", "`train --config` with a field in the wrong section", [*TRAIN, "--config", "{d}/exp.yaml"],
+         "exp.yaml: section 'reward' has no field(s) 'gamma' ('gamma' is in section 'ppo')",
+         text("exp.yaml", "reward: {gamma: 0.99}\n"), creates_nothing="{d}/new"),
+    Case("config file", "`train --config` with a schedule ending before it starts", [*TRAIN, "--config", "{d}/exp.yaml"],
+         "exp.yaml: field 'crash_penalty': end_steps (10) must be >= start_steps (20)",
+         text("exp.yaml", "reward: {crash_penalty: {start: 10, end: 5, start_steps: 20, end_steps: 10}}\n"),
+         creates_nothing="{d}/new"),
+    Case("option", "`--gamma 0.98,0.99` (a schedule needs four numbers)", [*TRAIN, "--gamma", "0.98,0.99"],
+         "argument --gamma: expected a number or START,END,START_STEPS,END_STEPS", creates_nothing="{d}/new"),
     Case("config file", "`train --config` with `num_envs: 0`", [*TRAIN, "--config", "{d}/exp.yaml"],
          "exp.yaml: field 'num_envs' must be an integer >= 1, got 0", text("exp.yaml", "num_envs: 0\n"),
          creates_nothing="{d}/new"),

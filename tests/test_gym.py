@@ -112,6 +112,8 @@ def test_options_reward_weights_thrust_to_weight_and_bad_values():
         DroneRacingEnv(init="sideways")
     with pytest.raises(ValueError, match="bogus"):
         DroneRacingEnv(reward={"bogus": 1.0})
+    with pytest.raises(ValueError, match="weight safety must be a finite number, got 'high'"):
+        DroneRacingEnv(reward={"safety": "high"})
     with pytest.raises(ValueError, match="max_episode_steps"):
         DroneRacingEnv(max_episode_steps=0)
     with pytest.raises(ValueError, match="unknown track"):

@@ -124,3 +124,11 @@ def test_every_config_field_is_in_exactly_one_section():
     from droneracing.ppo.config import SECTIONS, PPOConfig
     placed = [name for names in SECTIONS.values() for name in names]
     assert sorted(placed) == sorted(f.name for f in dataclasses.fields(PPOConfig))
+
+
+def test_the_settings_tables_in_the_docs_are_those_of_the_code():
+    from pathlib import Path
+
+    from droneracing.ppo.commands import settings_markdown
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "training.md").read_text()
+    assert settings_markdown() in doc, "run python scripts/settings_doc.py"

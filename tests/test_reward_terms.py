@@ -124,6 +124,12 @@ def test_make_train_takes_the_terms_and_their_weights():
     assert float(trainer.env_params.reward.extra["low_altitude"]) == -5.0
 
 
+def test_a_run_records_its_terms_functions_and_weights():
+    from droneracing.ppo.loop import extra_terms_record
+    record = extra_terms_record({"low_altitude": (low_altitude, -5)})
+    assert record == {"low_altitude": {"function": f"{__name__}.low_altitude", "weight": -5.0}}
+
+
 def test_a_term_without_its_weight_or_with_a_taken_name_is_an_error():
     states, actions = random_states(n=2)
     one = jax.tree.map(lambda x: x[0], states)

@@ -92,6 +92,20 @@ def _field_docs() -> dict[str, str]:
     return docs
 
 
+def settings_markdown() -> str:
+    """The table of every config field by section (docs/training.md), from the fields' docstrings."""
+    docs = _field_docs()
+    fields = {f.name: f for f in dataclasses.fields(PPOConfig)}
+    lines = []
+    for section, names in SECTIONS.items():
+        lines += [f"**Section `{section}`**", "", "| option | default | what it does |", "|---|---|---|"]
+        for name in names:
+            text = " ".join(docs.get(name, "").replace("%%", "%").split()).replace("|", "\\|")
+            lines.append(f"| `--{name.replace('_', '-')}` | {_shown(fields[name].default)} | {text} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 def _overrides(args: argparse.Namespace) -> dict:
     """The config fields given as options (the shortcuts --random-tracks and --randomize-gates included)."""
     out = {f.name: getattr(args, f.name) for f in dataclasses.fields(PPOConfig)
@@ -108,6 +122,8 @@ def _file_config(args: argparse.Namespace) -> dict:
     without one."""
     if not getattr(args, "config", None):
         return {}
+    if getattr(args, "_config_fields", None) is not None:  # read and checked once per command
+        return args._config_fields
     import yaml
 
     from droneracing.ppo.checkpoint import run_config_fields
@@ -121,7 +137,8 @@ def _file_config(args: argparse.Namespace) -> dict:
         raise InputError(f"{path}: not valid YAML or JSON: {one_line(str(err))}") from None
     data = run_config_fields(data)  # a run's config.json works too
     cfg = config_from_dict(data, str(path))
-    return {k: getattr(cfg, k) for k in flat_fields(data, str(path))}
+    args._config_fields = {k: getattr(cfg, k) for k in flat_fields(data, str(path))}
+    return args._config_fields
 
 
 def _config(args: argparse.Namespace, base: PPOConfig | None = None) -> PPOConfig:

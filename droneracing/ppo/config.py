@@ -67,6 +67,16 @@ class Schedule:
                          f"got {text!r}")
 
 
+def _as_schedule(value: Any) -> Any:
+    """A schedule's mapping or four-item list as a Schedule (numbers become one in PPOConfig); the
+    values are checked by check_config, which names their source."""
+    if isinstance(value, dict) and "start" in value and set(value) <= {"start", "end", "start_steps", "end_steps"}:
+        return Schedule(**value)
+    if isinstance(value, (list, tuple)) and len(value) == 4:
+        return Schedule(*value)
+    return value
+
+
 def _schedule_from_data(value: Any, rule: Rule, where: str) -> Schedule:
     """A Schedule from a config file's number, mapping or four-item list, each value checked by
     ``rule`` (the steps as step counts, end_steps >= start_steps)."""
@@ -306,8 +316,7 @@ def track_config(track: str, **overrides) -> PPOConfig:
     """PPOConfig for a track: the defaults, then the track's TRACK_SETTINGS, then ``overrides``
     (a number given for a schedule field means a constant)."""
     fields = {"track": track, **TRACK_SETTINGS.get(track, {}), **overrides}
-    return PPOConfig(**{k: _schedule_from_data(v, RULES[k], f"config field '{k}'") if k in SCHEDULES else v
-                        for k, v in fields.items()})
+    return PPOConfig(**{k: _as_schedule(v) if k in SCHEDULES else v for k, v in fields.items()})
 
 
 _STEPS, _WEIGHT = steps(), at_least(0, float)

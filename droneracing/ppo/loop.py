@@ -90,6 +90,13 @@ def _progress(total: float, unit: str, quiet: bool):
                 bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} {unit} [{elapsed}<{remaining}{postfix}]")
 
 
+def extra_terms_record(extra_terms: dict) -> dict:
+    """What config.json keeps of the user's reward terms (code, not config): each term's function, by
+    module and name, and its weight."""
+    return {name: {"function": f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}",
+                   "weight": float(weight)} for name, (fn, weight) in extra_terms.items()}
+
+
 def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float | None = None,
                  steps: int | None = None, resume: bool = False, quiet: bool = False,
                  extra_terms: dict | None = None) -> dict:
@@ -102,6 +109,8 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     remove_stale_temporaries(out)  # left by a writer killed mid-write; the files they were for are whole
     resuming = resume and (out / ckpt.CHECKPOINT).exists()
     extra, prepare_s = {}, 0.0
+    if extra_terms:
+        extra["extra_reward_terms"] = extra_terms_record(extra_terms)
     if cfg.init_trajectory:
         path, prepare_s = starts.prepare(cfg.init_trajectory, out, track, quad, reuse=resuming)
         trainer = make_train(cfg, track, quad, starts.trajectory_starts(path, track, quad), extra_terms=extra_terms)
