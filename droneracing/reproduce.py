@@ -132,7 +132,10 @@ def table3(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
         run = runs / name
         if train:
             _train(run, options, minutes, seed, quiet, config)
-        _need(run)
+        elif not (run / ckpt.CONFIG).exists():  # a table of the runs there are; --train makes the others
+            rows.append({"run": name, "safety_reward": safety, "curriculum": curriculum, "trained": False,
+                         "paper_crashes_per_1000": PAPER_TABLE3[name], "command": _command(run, options, minutes, seed)})
+            continue
         s = evaluate_many(run, random_tracks=samples, seed=seed + 1, out=out / f"eval_{name}")
         cfg = ckpt.load_config(run)[0]
         times = optimal_course_times(out, seed + 1, samples, min(optimal, samples), s["thrust_to_weight"],
@@ -140,7 +143,8 @@ def table3(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
         rows.append({"run": name, "safety_reward": safety, "curriculum": curriculum,
                      "crashes_per_1000": s["crashes_per_1000"], "success_rate": s["success_rate"],
                      "incomplete": s["incomplete"], "mean_lap_time_s": s["mean_lap_time_s"],
-                     "paper_crashes_per_1000": PAPER_TABLE3[name], **_ratio_to_optimal(s["races"], times),
+                     "trained": True, "paper_crashes_per_1000": PAPER_TABLE3[name],
+                     **_ratio_to_optimal(s["races"], times),
                      **_trained(run), "command": _command(run, options, minutes, seed)})
     data = {"table": "III", "test_tracks": samples, "test_seed": seed + 1, "rows": rows,
             **provenance(seed, {"minutes": minutes, "samples": samples, "safety": SAFETY})}
@@ -152,6 +156,10 @@ def table3(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
              "| safety reward | curriculum | crashes / 1000 (ours) | paper | success | incomplete | mean course time (s) "
              "| x time-optimal | trained (min, M steps) |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
+        if not r["trained"]:
+            lines.append(f"| {r['safety_reward']} | {r['curriculum']} | not trained | {r['paper_crashes_per_1000']} "
+                         "| | | | | |")
+            continue
         lap = f"{r['mean_lap_time_s']:.2f}" if r["mean_lap_time_s"] else "-"
         steps = f"{r['train_steps'] / 1e6:.0f}" if r["train_steps"] else "-"
         ratio = (f"{r['mean_ratio_to_time_optimal']:.2f} ({r['optimal_courses_flown']})"

@@ -64,7 +64,7 @@ def test_random_tracks_train_validate_and_race_many(tmp_path, capsys):
     assert "a_split_s.yaml" in printed and "not their files' own" in printed
 
     # Table III from these runs (no training): the table and its JSON, each row with its command.
-    for name in ("safety_curriculum", "curriculum", "plain"):
+    for name in ("safety_curriculum", "plain"):  # one run missing: its row says so
         shutil.copytree(run, tmp_path / "t3" / name, ignore=shutil.ignore_patterns("eval_*"))
     assert main(["reproduce", "table3", "--runs", str(tmp_path / "t3"), "--samples", "6", "--optimal", "2"]) == 0
     table = json.loads((tmp_path / "t3" / "table3.json").read_text())
@@ -73,6 +73,8 @@ def test_random_tracks_train_validate_and_race_many(tmp_path, capsys):
     assert "x time-optimal" in (tmp_path / "t3" / "table3.md").read_text()
     assert [r["paper_crashes_per_1000"] for r in table["rows"]] == [26, 47, 71]
     assert all(r["command"].startswith("droneracing train") for r in table["rows"])
+    assert [r["trained"] for r in table["rows"]] == [True, False, True]
+    assert "| no | yes | not trained | 47 |" in (tmp_path / "t3" / "table3.md").read_text()
     assert "| yes | yes |" in (tmp_path / "t3" / "table3.md").read_text()
 
 
