@@ -46,6 +46,10 @@ def test_random_tracks_train_validate_and_race_many(tmp_path, capsys):
     assert s["crashes_per_1000"] == pytest.approx(1000 * sum(r["crashed"] for r in s["races"]) / 6)
     assert len(_rows(out / "tracks.csv")) == 6 and (out / "races.png").stat().st_size > 10_000
     assert "config" in s and "git" in s
+    assert main(["evaluate", str(run), "--random-tracks", "6", "--seed", "3", "--level", "0"]) == 0  # straight courses
+    straight = json.loads((run / "eval_random_6_seed3_level0" / "summary.json").read_text())
+    assert straight["config"]["level"] == 0.0
+    assert [r["length_m"] for r in straight["races"]] != [r["length_m"] for r in s["races"]]
 
     tracks = tmp_path / "tracks"
     tracks.mkdir()

@@ -224,7 +224,7 @@ def _evaluate(run_dir: Path, laps: int) -> int:
     if (run_dir / ckpt.CONFIG).is_file() and ckpt.load_config(run_dir)[0].track_sampler == "random":
         # its track is a placeholder: race unseen courses instead
         return _evaluate_many(run_dir, argparse.Namespace(tracks=None, random_tracks=1000, randomize_gates=None,
-                                                          samples=1000, seed=1, laps=laps, out=None))
+                                                          samples=1000, seed=1, laps=laps, out=None, level=1.0))
     summary = evaluate_run(run_dir, laps)
     lap = f"{summary['lap_time_s']:.3f} s" if summary["lap_time_s"] else "no complete lap"
     print(f"{summary['track']}: lap time {lap}, laps {summary['lap_times_s']}, crashed {summary['crashed']}, "
@@ -238,7 +238,7 @@ def _evaluate_many(run_dir: Path, args: argparse.Namespace) -> int:
     from droneracing.ppo.evaluation import evaluate_many
     s = evaluate_many(run_dir, tracks_dir=args.tracks, random_tracks=args.random_tracks,
                       randomize_gates=args.randomize_gates, samples=args.samples, seed=args.seed, laps=args.laps,
-                      out=args.out)
+                      out=args.out, level=args.level)
     lap = f"{s['mean_lap_time_s']:.3f} s" if s["mean_lap_time_s"] else "none"
     print(f"{s['evaluation']}: {s['tracks']} tracks, success {100 * s['success_rate']:.1f}%, "
           f"{s['crashes_per_1000']:.1f} crashes per 1000, mean lap of successful races {lap}")
@@ -305,9 +305,11 @@ def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
     many = p.add_mutually_exclusive_group()
     many.add_argument("--tracks", default=None, metavar="DIR", help="race every track file of a directory")
     many.add_argument("--random-tracks", type=int, default=None, metavar="N",
-                      help="race N random courses of full complexity (from --seed)")
+                      help="race N random courses of complexity --level (from --seed)")
     many.add_argument("--randomize-gates", type=float, default=None, metavar="LEVEL",
                       help="race --samples perturbations of the run's track at LEVEL in [0, 1]")
+    p.add_argument("--level", type=float, default=1.0,
+                   help="complexity in [0, 1] of the --random-tracks courses [1: full, the test of Table III]")
     p.add_argument("--samples", type=int, default=1000, help="perturbed tracks for --randomize-gates [1000]")
     p.add_argument("--seed", type=int, default=1, help="seed of the random or perturbed tracks [1]")
     p.add_argument("--out", default=None, help="directory for the results of a many-track evaluation "

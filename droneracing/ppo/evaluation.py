@@ -58,10 +58,10 @@ def load_track_dir(path: str | Path) -> list[tuple[str, object, dict]]:
 
 def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, random_tracks: int | None = None,
                   randomize_gates: float | None = None, samples: int = 1000, seed: int = 1, laps: int = 4,
-                  out: str | Path | None = None, record: int = 100) -> dict:
+                  out: str | Path | None = None, record: int = 100, level: float = 1.0) -> dict:
     """Race the run's best policy on many tracks, each from its start at rest (open courses once,
     circuits for ``laps`` laps), with the quadrotor it was trained for: every track file of
-    ``tracks_dir``, ``random_tracks`` random courses of full complexity, or ``samples``
+    ``tracks_dir``, ``random_tracks`` random courses of complexity ``level``, or ``samples``
     perturbations of the run's track at level ``randomize_gates``. Writes summary.json (the aggregate
     and every race), tracks.csv and a plot to ``out`` (default: a directory in the run); returns the summary."""
     from droneracing import multitrack as mt
@@ -75,6 +75,7 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
     # Options first, then the track files, then the run: a mistake is named before anything slow runs.
     if random_tracks is not None:
         check(random_tracks, at_least(1), "option --random-tracks")
+        check(level, unit(), "option --level")
     if randomize_gates is not None:
         check(randomize_gates, unit(), "option --randomize-gates")
         check(samples, at_least(1), "option --samples")
@@ -94,9 +95,9 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
                 groups.append(([n for n, _, _ in part], stack_tracks([t for _, t, _ in part]),
                                {"file_twr_differs": flag}))
     elif random_tracks is not None:
-        kind = f"random_{random_tracks}_seed{seed}"
+        kind = f"random_{random_tracks}_seed{seed}" + ("" if level == 1.0 else f"_level{level:g}")
         size = float(cfg.gate_size or 1.6)
-        batch = mt.random_tracks(jax.random.PRNGKey(seed), random_tracks, cfg.random_gates, 1.0, size)
+        batch = mt.random_tracks(jax.random.PRNGKey(seed), random_tracks, cfg.random_gates, level, size)
         groups.append(([f"random_{i:04d}" for i in range(random_tracks)], batch, {}))
     else:
         if cfg.track_sampler == "random":
@@ -131,6 +132,7 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
                "thrust_to_weight": round(twr, 4), **mt.aggregate(merged),
                **provenance(seed, {"tracks_dir": None if tracks_dir is None else str(tracks_dir),
                                    "random_tracks": random_tracks, "randomize_gates": randomize_gates,
+                                   "level": level if random_tracks is not None else None,
                                    "samples": samples if randomize_gates is not None else None, "laps": laps,
                                    "perturb_bounds": list(cfg.perturb_bounds), "train_config": config_to_dict(cfg)}),
                "races": all_rows}
