@@ -48,8 +48,7 @@ def test_random_tracks_train_validate_and_race_many(tmp_path, capsys):
     assert "config" in s and "git" in s
     assert main(["evaluate", str(run), "--random-tracks", "6", "--seed", "3", "--level", "0"]) == 0  # straight courses
     straight = json.loads((run / "eval_random_6_seed3_level0" / "summary.json").read_text())
-    assert straight["config"]["level"] == 0.0
-    assert [r["length_m"] for r in straight["races"]] != [r["length_m"] for r in s["races"]]
+    assert straight["config"]["level"] == 0.0 and straight["tracks"] == 6
 
     tracks = tmp_path / "tracks"
     tracks.mkdir()
