@@ -109,6 +109,7 @@ def test_a_config_file_in_sections_with_schedules(tmp_path):
     assert old.gamma == cfg.gamma and old.crash_penalty == Schedule(5.0)
     assert old.body_rate == Schedule(0.001, 0.0, 500, 500) and float(old.body_rate.at(500)) == 0.0
     assert config_from_dict({}) == PPOConfig()
+    assert config_from_dict({"curriculum": True, "track_sampler": "random"}).curriculum  # a field and a section
     with pytest.raises(InputError, match="section 'reward' has no field.*'gamma' is in section 'ppo'"):
         config_from_dict({"reward": {"gamma": 0.99}}, "exp.yaml")
     with pytest.raises(InputError, match=r"exp.yaml: field 'gamma': end_steps \(10\) must be >= start_steps"):

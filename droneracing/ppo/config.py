@@ -318,7 +318,7 @@ def flat_fields(data: Any, source: str = "config") -> dict[str, Any]:
         raise InputError(f"{source} must be a mapping of config sections ({', '.join(SECTIONS)}), got {short(data)}")
     flat: dict[str, Any] = {}
     for key, value in data.items():
-        if key in SECTIONS:
+        if key in SECTIONS and (isinstance(value, dict) or key not in SECTIONS[key]):  # 'curriculum' is both
             if not isinstance(value, dict):
                 raise InputError(f"{source}: section '{key}' must be a mapping of its fields, got {short(value)}")
             stray = sorted(str(k) for k in value if k not in SECTIONS[key])
