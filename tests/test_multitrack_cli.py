@@ -28,8 +28,9 @@ def test_random_tracks_train_validate_and_race_many(tmp_path, capsys):
                                       "curriculum_lower_above": 1.0, "max_episode_steps": 50}))
     assert main(["train", "--random-tracks", "--curriculum", "--config", str(config), "--out", str(run),
                  "--steps", "512", *TINY]) == 0
-    ppo = json.loads((run / "config.json").read_text())["ppo"]
-    assert ppo["track_sampler"] == "random" and ppo["curriculum"] and ppo["max_episode_steps"] == 50  # file + options
+    saved = json.loads((run / "config.json").read_text())["config"]
+    assert saved["env"]["track_sampler"] == "random" and saved["curriculum"]["curriculum"]  # file + options
+    assert saved["env"]["max_episode_steps"] == 50 and saved["ppo"]["gamma"] == 0.99  # the file over the recipe
     evals = _rows(run / "evals.csv")
     assert list(evals[0]) == ["wall_s", "steps", "crash_ratio", "success_rate", "lap_time_s", "gates_passed",
                               "min_margin_m", "level", "best_crash_ratio"]
@@ -86,8 +87,8 @@ def test_gate_randomization_trains_and_races_perturbed_tracks(tmp_path):
     run = tmp_path / "ap"
     assert main(["train", "--track", "alphapilot", "--randomize-gates", "0.5", "--out", str(run), "--steps", "256",
                  *TINY]) == 0
-    ppo = json.loads((run / "config.json").read_text())["ppo"]
-    assert ppo["track_sampler"] == "perturbed" and ppo["track_level"] == 0.5
+    saved = json.loads((run / "config.json").read_text())["config"]
+    assert saved["env"]["track_sampler"] == "perturbed" and saved["env"]["track_level"] == 0.5
     assert main(["evaluate", str(run), "--randomize-gates", "1.0", "--samples", "5", "--laps", "1"]) == 0
     s = json.loads((run / "eval_gates_1_5_seed1" / "summary.json").read_text())
     assert s["tracks"] == 5 and all(r["gates"] == 11 and r["closed"] for r in s["races"])
