@@ -195,8 +195,6 @@ SECTIONS: dict[str, tuple[str, ...]] = {
 """The sections of a config file and of a run's config.json, and the fields of each: PPO, the
 environment (track, quadrotor, starts, track sampler), the reward, the curriculum, the evaluation."""
 
-SCHEDULES = SCHEDULE_FIELDS
-
 TRACK_SETTINGS: dict[str, dict] = {
     "alphapilot": {"gamma": Schedule(0.99), "bounds_margin": 8.0,
                    "crash_penalty": Schedule(10.0, 5.0, 60_000_000, 100_000_000), "total_steps": 300_000_000},
@@ -219,7 +217,7 @@ def track_config(track: str, **overrides) -> PPOConfig:
     """PPOConfig for a track: the defaults, then the track's TRACK_SETTINGS, then ``overrides``
     (a number given for a schedule field means a constant)."""
     fields = {"track": track, **TRACK_SETTINGS.get(track, {}), **overrides}
-    return PPOConfig(**{k: as_schedule(v) if k in SCHEDULES else v for k, v in fields.items()})
+    return PPOConfig(**{k: as_schedule(v) if k in SCHEDULE_FIELDS else v for k, v in fields.items()})
 
 
 _STEPS, _WEIGHT = steps(), at_least(0, float)
@@ -247,8 +245,8 @@ RULES: dict[str, Rule] = {
 
 def _check_values(values: dict[str, Any], where: Callable[[str], str]) -> dict[str, Any]:
     """``values`` with the schedules as Schedule objects, once every value obeys its rule."""
-    check_fields({k: v for k, v in values.items() if k not in SCHEDULES}, RULES, where)
-    return {k: schedule_from_data(v, RULES[k], where(k)) if k in SCHEDULES else v for k, v in values.items()}
+    check_fields({k: v for k, v in values.items() if k not in SCHEDULE_FIELDS}, RULES, where)
+    return {k: schedule_from_data(v, RULES[k], where(k)) if k in SCHEDULE_FIELDS else v for k, v in values.items()}
 
 
 def check_config(cfg: PPOConfig, where: Callable[[str], str] = lambda name: f"config field '{name}'") -> PPOConfig:
