@@ -42,7 +42,8 @@ class RaceResult:
 
 def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, record: bool = False) -> Callable:
     """``race(params, key) -> RaceResult`` (with ``record``: also (positions (T, 3), speeds (T,), live (T,))
-    of the race up to its end); vmap it over ``params.track`` for many tracks."""
+    of the race up to its end); vmap it over ``params.track`` for many tracks. Without ``record`` the
+    rollout stops once the race has ended (vmapped: once every race has), with the same result."""
     env = make_env(dataclasses.replace(env_cfg, init="start", max_steps=num_steps + 1, track_bank=False))
     dt = env_cfg.sim.ctrl_dt
 
@@ -75,7 +76,17 @@ def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, rec
             out = (state.quad.pos, jnp.linalg.norm(state.quad.vel), live) if record else None
             return (nxt, obs2, new), out
 
-        (_, _, acc), trace = jax.lax.scan(body, (state, obs, acc0), jax.random.split(key, num_steps))
+        keys = jax.random.split(key, num_steps)
+        if record:
+            (_, _, acc), trace = jax.lax.scan(body, (state, obs, acc0), keys)
+        else:  # stop when the race has ended: under vmap, when every race of the batch has
+            def cond(c):
+                return (c[0] < num_steps) & ~c[1][2]["done"]
+
+            def step(c):
+                return c[0] + 1, body(c[1], keys[c[0]])[0]
+
+            _, (_, _, acc) = jax.lax.while_loop(cond, step, (jnp.int32(0), (state, obs, acc0)))
         closed = bool(params.track.closed)
         success = ~acc["crashed"] & ((acc["laps"] >= laps) if closed else acc["finished"])
         lap_time = jnp.where(acc["laps"] > 0, acc["lap_sum"] / jnp.maximum(acc["laps"], 1), nan) if closed \

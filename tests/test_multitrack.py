@@ -195,6 +195,20 @@ def test_races_on_circuits_match_the_per_track_evaluation():
             assert res.duration[i] == pytest.approx(ref.t[-1], abs=1e-4)
 
 
+def test_a_race_that_stops_when_all_have_ended_gives_the_full_length_figures():
+    course = _climb_course()
+    climb = lambda s, o, k: jnp.ones(4)  # noqa: E731
+    tracks = stack_tracks([course, course.replace(pos=course.pos.at[1, 0].add(5.0)),
+                           course.replace(pos=course.pos.at[1, 2].add(2000.0))])  # ends early / crashes / times out
+    steps = race_steps(tracks, 1, 6.0, EnvConfig().sim.ctrl_dt)
+    params = make_params(QUAD, course)
+    short = race_many(batched_race(EnvConfig(), params, steps, 1, lambda: climb), (), tracks)
+    full, _ = batched_race(EnvConfig(), params, steps, 1, lambda: climb, record=True)((), tracks)
+    assert list(short.success) == [True, False, False] and list(short.crashed) == [False, True, False]
+    for a, b in zip(jax.tree.leaves(short), jax.tree.leaves(jax.device_get(full))):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_course_time_ratio_counts_only_courses_both_finished():
     from droneracing.reproduce import _ratio_to_optimal
     races = [{"success": True, "lap_time_s": 6.0}, {"success": False, "lap_time_s": None},
