@@ -53,7 +53,7 @@ def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, over
     budget, ratio, paper_cpc, paper_rl = TARGETS[track]
     optimal, reference = time_optimal_lap(track)
     minutes = minutes or budget
-    cfg = track_config(track, **overrides)  # the track's own settings (ppo.config.TRACK_SETTINGS), then --set
+    cfg = track_config(track, **overrides)  # the settings from the track's data (ppo.config.track_settings), then --set
     cfg = resolve_devices(cfg)  # the number of devices is part of the config a resumed run must match
     meta, done_min = {}, 0.0
     if resume and (out / "checkpoint.msgpack").exists():

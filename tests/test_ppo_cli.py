@@ -63,20 +63,21 @@ def test_track_settings_apply_under_the_options():
     import argparse
 
     from droneracing.ppo.commands import _config, _track_settings_applied, add_train_parser
-    from droneracing.ppo.config import TRACK_SETTINGS, PPOConfig, Schedule
+    from droneracing.ppo.config import PPOConfig, Schedule, settings_of_track
 
     sub = argparse.ArgumentParser().add_subparsers()
     parser = add_train_parser(sub)
     def parse(*a):
         return parser.parse_args(["--out", "x", "--quiet", *a])
-    assert TRACK_SETTINGS["alphapilot"]["gamma"] != PPOConfig.gamma
-    assert _config(parse("--track", "alphapilot")).gamma == TRACK_SETTINGS["alphapilot"]["gamma"]
+    alphapilot = settings_of_track("alphapilot")
+    assert alphapilot["gamma"] != PPOConfig.gamma
+    assert _config(parse("--track", "alphapilot")).gamma == alphapilot["gamma"]
     assert _config(parse("--track", "alphapilot", "--gamma", "0.97")).gamma == Schedule(0.97)
     moving = _config(parse("--crash-penalty", "10,5,60000000,100000000")).crash_penalty  # a schedule option
     assert moving == Schedule(10.0, 5.0, 60_000_000, 100_000_000) and float(moving.at(80_000_000)) == 7.5
     assert "gamma" not in _track_settings_applied(parse("--track", "alphapilot", "--gamma", "0.97"))
-    assert _track_settings_applied(parse("--track", "alphapilot")) == TRACK_SETTINGS["alphapilot"]
-    assert _config(parse()) == PPOConfig()  # split_s has no settings of its own
+    assert _track_settings_applied(parse("--track", "alphapilot")) == alphapilot
+    assert _config(parse()) == PPOConfig()  # split_s: its data asks for nothing beyond the defaults
     universal = _config(parse("--random-tracks"))  # the universal recipe under the options
     assert universal.hidden == (128, 128) and universal.gamma == Schedule(0.99) and universal.track_sampler == "random"
     assert _config(parse("--random-tracks", "--hidden", "64,64")).hidden == (64, 64)
@@ -133,3 +134,28 @@ def test_the_settings_tables_in_the_docs_are_those_of_the_code():
     from droneracing.ppo.commands import settings_markdown
     doc = (Path(__file__).resolve().parents[1] / "docs" / "training.md").read_text()
     assert settings_markdown() in doc, "run python scripts/settings_doc.py"
+
+
+def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
+    import yaml
+
+    from droneracing.ppo.config import Schedule, settings_of_track, track_config, track_facts
+    from droneracing.track import TRACK_DIR, get_track
+    data = yaml.safe_load((TRACK_DIR / "alphapilot.yaml").read_text())
+    (tmp_path / "mine.yaml").write_text(yaml.safe_dump(data))
+    assert settings_of_track(str(tmp_path / "mine.yaml")) == settings_of_track("alphapilot")  # a copy: the same
+    track, _ = get_track("alphapilot")
+    facts = track_facts(track, 6.4)
+    assert facts["longest_leg_m"] == pytest.approx(38.5, abs=0.1)
+    assert facts["leg_top_speed_mps"] == pytest.approx((9.81 * (6.4 ** 2 - 1) ** 0.5 * facts["longest_leg_m"]) ** 0.5)
+    own = settings_of_track("alphapilot")
+    assert own["bounds_margin"] == 8.0 and own["gamma"] == Schedule(0.99) and own["total_steps"] == 300_000_000
+    assert settings_of_track("alphapilot", twr=1.5) == {k: v for k, v in own.items() if k != "crash_penalty"}  # slow
+    for scale, expect in ((0.4, {}), (0.8, {"gamma"}), (1.0, set(own))):
+        small = data | {"gates": [g | {"position": [scale * c for c in g["position"]]} for g in data["gates"]],
+                        "start": {"position": [scale * c for c in data["start"]["position"]]}}
+        (tmp_path / "s.yaml").write_text(yaml.safe_dump(small))
+        assert set(settings_of_track(str(tmp_path / "s.yaml"))) >= set(expect)
+        if not expect:
+            assert settings_of_track(str(tmp_path / "s.yaml")) == {}
+    assert track_config("alphapilot", track_sampler="random").gamma == track_config("split_s").gamma

@@ -11,10 +11,10 @@ from typing import Callable
 from droneracing.ppo.config import (
     RANDOM_TRACKS_SETTINGS,
     SECTIONS,
-    TRACK_SETTINGS,
     PPOConfig,
     Schedule,
     check_config,
+    settings_of_track,
     track_config,
 )
 from droneracing.validation import SEED, InputError, at_least, check, one_line, option, positive, steps, unit
@@ -156,15 +156,21 @@ def _track_settings_applied(args: argparse.Namespace) -> dict:
     """The settings of the track (or of --random-tracks) a new run takes because neither the --config
     file nor an option gives them."""
     given = {**_file_config(args), **_overrides(args)}
-    preset = RANDOM_TRACKS_SETTINGS if getattr(args, "random_tracks", False) else TRACK_SETTINGS.get(
-        args.track or PPOConfig.track, {})
-    return {k: v for k, v in preset.items() if k not in given}
+    return {k: v for k, v in _preset(args).items() if k not in given}
+
+
+def _preset(args: argparse.Namespace) -> dict:
+    """RANDOM_TRACKS_SETTINGS with --random-tracks, else the settings of the track (its own data)."""
+    if getattr(args, "random_tracks", False):
+        return RANDOM_TRACKS_SETTINGS
+    track = args.track or _file_config(args).get("track", PPOConfig.track)
+    return settings_of_track(track, _overrides(args).get("twr") or _file_config(args).get("twr", 0.0))
 
 
 def _where(args: argparse.Namespace, base_file: Path | None) -> Callable[[str], str]:
     """Names a config field in messages: as the option given, else as a field of the --config file, else
     of the resumed run's config.json, else as a field of the track's settings."""
-    given, track = _overrides(args), TRACK_SETTINGS.get(args.track or PPOConfig.track, {})
+    given, track = _overrides(args), _preset(args)
     in_file = set(_file_config(args))
     return lambda name: (option(name) if name in given else f"{args.config}: field '{name}'" if name in in_file
                          else f"{base_file}: field '{name}'" if base_file
@@ -200,7 +206,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     resumed = args.resume and (Path(args.out) / ckpt.CONFIG).exists()
     applied = {} if resumed else _track_settings_applied(args)
     if applied and not args.quiet:
-        whose = "--random-tracks" if getattr(args, "random_tracks", False) else f"{cfg.track}: the track's"
+        whose = "--random-tracks" if getattr(args, "random_tracks", False) else f"{cfg.track}: from the track's data,"
         print(f"{whose} training settings {', '.join(f'{k}={_shown(v)}' for k, v in applied.items())} "
               "(options override them)")
     meta = run_training(cfg, args.out, seed=args.seed, minutes=args.minutes, steps=args.steps,
