@@ -1,10 +1,13 @@
-"""``droneracing reproduce table2|table3``: the paper's robustness tables, our figures beside its own.
+"""``droneracing reproduce table1|table2|table3``: the paper's tables, our figures beside its own.
 
 Each table is a set of training runs (one directory each under ``--runs``), evaluated on many
 unseen tracks. ``--train`` trains the runs that are missing or unfinished (resuming them) within
 ``--minutes`` each; without it the existing runs are evaluated as they are. The table is written
 as markdown and JSON, each row with the command that made its run.
 
+* Table I: min-snap, time-optimal and PPO on the three built-in tracks; PPO trained ``--seeds``
+  times per track (3) within its budget (20 / 30 / 45 minutes), each run flown 4 laps from the
+  start at rest; the median, best and worst flying lap over the seeds against the time-optimal lap.
 * Table II: AlphaPilot trained with gate randomization at level 1 (and, for the nominal-lap cost,
   without), raced on ``--samples`` perturbed tracks at levels 0, 0.5, 0.75 and 1.
 * Table III: the universal policy on random tracks with the safety reward and the curriculum, and
@@ -209,6 +212,142 @@ def table2(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
     return data
 
 
+TABLE1_TRACKS = {"split_s": (20.0, 1.05), "alphapilot": (30.0, 1.03), "airsim": (45.0, 1.05)}
+"""Track -> (training minutes per seed, the ratio to the time-optimal lap the median seed must reach)."""
+TABLE1_LAPS = 4
+
+
+def _plans(out: Path, track: str) -> dict:
+    """The summaries of the min-snap and time-optimal plans of a track (``droneracing plan`` with its
+    defaults), planned once into out/plans/<track>_<method>."""
+    from droneracing.cli import build_parser
+    from droneracing.io import read_summary
+    from droneracing.planning.commands import plan_and_fly
+    found = {}
+    for method in ("min-snap", "time-optimal"):
+        where = out / "plans" / f"{track}_{method}"
+        if not (where / "summary.json").exists():
+            plan_and_fly(build_parser().parse_args(["plan", "--method", method, "--track", track, "--out", str(where)]))
+        found[method] = read_summary(where / "summary.json")
+    return found
+
+
+def _raced(run: Path) -> dict:
+    """The 4-lap evaluation of a run's best policy: its summary.json when it is of the run's last
+    checkpoint, else evaluated again."""
+    from droneracing.io import read_summary
+    from droneracing.ppo import checkpoint as ckpt
+    from droneracing.ppo.evaluation import evaluate_run
+    steps = ckpt.load_meta(run).get("steps") if (run / ckpt.CHECKPOINT).exists() else None
+    if (run / "summary.json").exists():
+        s = read_summary(run / "summary.json")
+        if s.get("train_steps") == steps and s.get("laps") == TABLE1_LAPS:
+            return s
+    return evaluate_run(run, TABLE1_LAPS)
+
+
+def _trained_on(run: Path) -> dict | None:
+    """The git state a run was started on (its config.json's)."""
+    from droneracing.ppo import checkpoint as ckpt
+    return ckpt.load_config(run)[1].get("git")
+
+
+def seed_stats(ratios: list[float | None]) -> dict:
+    """Median, best and worst ratio to time-optimal over seeds; None stands for a seed without a
+    crash-free race of every lap and counts as worse than any ratio (a median of None: most failed)."""
+    import math
+    ranked = sorted(ratios, key=lambda r: math.inf if r is None else r)
+    n = len(ranked)
+    if not n:
+        return {"seeds": 0, "crash_free": 0, "median_ratio": None, "best_ratio": None, "worst_ratio": None}
+    mid = ranked[(n - 1) // 2: n // 2 + 1]
+    median = None if any(r is None for r in mid) else sum(mid) / len(mid)
+    return {"seeds": n, "crash_free": sum(r is not None for r in ranked), "median_ratio": median,
+            "best_ratio": ranked[0], "worst_ratio": ranked[-1]}
+
+
+def table1(runs: Path, out: Path, minutes: float | None, seed: int, seeds: int, tracks: list[str], train: bool,
+           quiet: bool, config: str | None = None) -> dict:
+    """Plan both baselines on each track, train (``train``) and race ``seeds`` PPO runs per track
+    (seeds ``seed`` ... ``seed + seeds - 1``); write table1.md and table1.json."""
+    from droneracing.planning.commands import PAPER_TABLE
+    per_track, runs_rows = {}, []
+    for track in tracks:
+        budget, target = TABLE1_TRACKS[track]
+        budget = minutes or budget
+        plans = _plans(out, track)
+        optimal = plans["time-optimal"]["lap_time_s"]
+        ratios = []
+        for k in range(seed, seed + seeds):
+            run = runs / track / f"seed{k}"
+            options = ["--track", track]
+            if train:
+                _train(run, options, budget, k, quiet, config)
+            row = {"track": track, "seed": k, "run": str(run), "command": _command(run, options, budget, k),
+                   "trained": (run / "config.json").exists()}
+            if row["trained"]:
+                s = _raced(run)
+                laps = s.get("lap_times_s") or []
+                ok = not s["crashed"] and len(laps) >= TABLE1_LAPS and s["lap_time_s"] is not None
+                row.update({"lap_time_s": s["lap_time_s"], "lap_times_s": laps, "crashed": bool(s["crashed"]),
+                            "crash_free_race": ok, "ratio_to_time_optimal": s["lap_time_s"] / optimal if ok else None,
+                            "git": _trained_on(run), **_trained(run)})
+                ratios.append(row["ratio_to_time_optimal"])
+            runs_rows.append(row)
+        stats = seed_stats(ratios)
+        met = (stats["seeds"] == seeds and stats["crash_free"] == seeds and stats["median_ratio"] is not None
+               and stats["median_ratio"] <= target)
+        per_track[track] = {"minutes": budget, "target_ratio": target, "met": met, **stats,
+                            "median_lap_s": None if stats["median_ratio"] is None else stats["median_ratio"] * optimal,
+                            "time_optimal_s": optimal, "min_snap_s": plans["min-snap"]["lap_time_s"],
+                            "time_optimal_tracked_s": plans["time-optimal"].get("tracked_lap_time_s"),
+                            "min_snap_tracked_s": plans["min-snap"].get("tracked_lap_time_s"),
+                            "paper": {m: PAPER_TABLE[m][track] for m in ("min-snap", "time-optimal", "ppo")}}
+    data = {"table": "I", "laps": TABLE1_LAPS, "tracks": per_track, "runs": runs_rows,
+            **provenance(seed, {"minutes": minutes, "seeds": seeds, "tracks": tracks})}
+    _write(out, "table1", data, table1_lines(data))
+    return data
+
+
+def table1_lines(data: dict) -> list[str]:
+    """The markdown of Table I: the paper's layout, then the seeds' figures and the runs."""
+    tracks = data["tracks"]
+    def cell(lap, opt):
+        return "-" if lap is None else f"{lap:.2f} ({lap / opt:.3f})"
+    lines = ["# Table I: lap times on the paper's tracks", "",
+             f"Lap time (s), in brackets the ratio to the time-optimal lap on the same track. PPO: the median over "
+             f"seeds of the mean flying lap of {data['laps']} laps from the start at rest (a seed that crashes or does "
+             "not fly every lap counts as the slowest).", "",
+             "| method | " + " | ".join(f"{t} ours | {t} paper" for t in tracks) + " |",
+             "|---|" + "---|---|" * len(tracks)]
+    for method, ours in (("min-snap", "min_snap_s"), ("time-optimal", "time_optimal_s"), ("ppo", "median_lap_s")):
+        cells = []
+        for t in tracks.values():
+            paper = t["paper"][method]
+            cells += [cell(t[ours], t["time_optimal_s"]), f"{paper:.2f} ({paper / t['paper']['time-optimal']:.3f})"]
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    def ratio(r):
+        return "-" if r is None else f"{r:.3f}"
+    lines += ["", "| track | budget (min) | seeds crash-free | median | best | worst | target | met |",
+              "|---|---|---|---|---|---|---|---|"]
+    for name, t in tracks.items():
+        lines.append(f"| {name} | {t['minutes']:g} | {t['crash_free']} of {t['seeds']} | {ratio(t['median_ratio'])} | "
+                     f"{ratio(t['best_ratio'])} | {ratio(t['worst_ratio'])} | {t['target_ratio']} | "
+                     f"{'yes' if t['met'] else 'no'} |")
+    lines += ["", "| track | seed | trained (min, M steps) | laps (s) | x time-optimal | commit | command |",
+              "|---|---|---|---|---|---|---|"]
+    for r in data["runs"]:
+        if not r["trained"]:
+            lines.append(f"| {r['track']} | {r['seed']} | not trained | | | | `{r['command']}` |")
+            continue
+        laps = ", ".join(f"{x:.2f}" for x in r["lap_times_s"]) + (" (crashed)" if r["crashed"] else "")
+        steps = f"{r['train_steps'] / 1e6:.0f}" if r["train_steps"] else "-"
+        commit = ((r.get("git") or {}).get("commit") or "")[:7]
+        lines.append(f"| {r['track']} | {r['seed']} | {r['train_minutes']:g}, {steps} | {laps or '-'} | "
+                     f"{ratio(r['ratio_to_time_optimal'])} | {commit} | `{r['command']}` |")
+    return lines
+
+
 def _write(out: Path, name: str, data: dict, lines: list[str]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / f"{name}.json", data)
@@ -217,26 +356,37 @@ def _write(out: Path, name: str, data: dict, lines: list[str]) -> None:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Regenerate one of the paper's tables."""
-    check(args.minutes, positive(), "option --minutes")
+    if args.minutes is not None:
+        check(args.minutes, positive(), "option --minutes")
     check(args.seed, SEED, "option --seed")
     check(args.samples, at_least(1), "option --samples")
     runs = Path(args.runs or f"runs/{args.table}")
     out = Path(args.out or runs)
-    fn = {"table2": table2, "table3": table3}[args.table]
-    extra = {"optimal": check(args.optimal, at_least(0), "option --optimal")} if args.table == "table3" else {}
-    data = fn(runs, out, args.minutes, args.seed, args.samples, args.train, args.quiet, args.config, **extra)
+    if args.table == "table1":
+        tracks = [t.strip() for t in args.tracks.split(",") if t.strip()]
+        unknown = [t for t in tracks if t not in TABLE1_TRACKS]
+        if unknown or not tracks:
+            raise InputError(f"option --tracks: {args.tracks!r}: give some of {', '.join(TABLE1_TRACKS)}, comma-separated")
+        data = table1(runs, out, args.minutes, args.seed, check(args.seeds, at_least(1), "option --seeds"), tracks,
+                      args.train, args.quiet, args.config)
+    else:
+        fn = {"table2": table2, "table3": table3}[args.table]
+        extra = {"optimal": check(args.optimal, at_least(0), "option --optimal")} if args.table == "table3" else {}
+        data = fn(runs, out, args.minutes, args.seed, args.samples, args.train, args.quiet, args.config, **extra)
     print((out / f"{args.table}.md").read_text())
     print(f"wrote {out / (args.table + '.md')}, {out / (args.table + '.json')}")
     return 0 if data else 1
 
 
 def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
-    """``reproduce table2|table3 [--train] [--minutes M] [--runs DIR] [--out DIR] [--samples N] [--seed S]``."""
-    p = subparsers.add_parser("reproduce", help="regenerate the paper's Table II or III (our figures beside its own)")
-    p.add_argument("table", choices=["table2", "table3"])
+    """``reproduce table1|table2|table3 [--train] [--minutes M] [--runs DIR] [--out DIR] [--samples N] [--seed S]
+    [--seeds N] [--tracks A,B]``."""
+    p = subparsers.add_parser("reproduce", help="regenerate the paper's Table I, II or III (our figures beside its own)")
+    p.add_argument("table", choices=["table1", "table2", "table3"])
     p.add_argument("--train", action="store_true", help="train the table's runs that are missing or unfinished first")
     p.add_argument("--minutes", type=float, default=None,
-                   help="training budget per run [30 for table2, 60 for table3]")
+                   help="training budget per run [table1: 20 / 30 / 45 for Split-S / AlphaPilot / AirSim; "
+                        "table2: 30; table3: 60]")
     p.add_argument("--runs", default=None, help="directory of the table's runs [runs/<table>]")
     p.add_argument("--out", default=None, help="directory for the table and its evaluations [the --runs directory]")
     p.add_argument("--samples", type=int, default=1000, help="test tracks per row [1000]")
@@ -245,6 +395,8 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
                    help="config file every run trains with (train --config); the table's options override it")
     p.add_argument("--optimal", type=int, default=OPTIMAL_COURSES,
                    help=f"table3: test courses also planned time-optimally (about 10 s each; 0: none) [{OPTIMAL_COURSES}]")
+    p.add_argument("--seeds", type=int, default=3, help="table1: training runs per track [3]")
+    p.add_argument("--tracks", default=",".join(TABLE1_TRACKS), help=f"table1: tracks [{','.join(TABLE1_TRACKS)}]")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_with_default_minutes)
     return p
@@ -252,6 +404,6 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
 
 def _with_default_minutes(args: argparse.Namespace) -> int:
     if args.minutes is None:
-        args.minutes = {"table2": 30.0, "table3": 60.0}[args.table]
+        args.minutes = {"table1": None, "table2": 30.0, "table3": 60.0}[args.table]
     return cmd_reproduce(args)
 

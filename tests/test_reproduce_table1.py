@@ -1,0 +1,47 @@
+"""``droneracing reproduce table1``: both planners and the PPO seeds of a track, tabulated."""
+
+import json
+
+import pytest
+
+from droneracing.cli import main
+from droneracing.reproduce import seed_stats
+
+TINY = ["--num-envs", "16", "--num-steps", "8", "--num-minibatches", "2", "--num-epochs", "1", "--hidden", "16,16",
+        "--eval-every", "2", "--eval-laps", "1", "--eval-max-lap-s", "3", "--quiet", "--no-evaluate"]
+
+
+def test_seed_statistics_count_a_failed_seed_as_the_slowest():
+    assert seed_stats([1.02, None, 1.04]) == {"seeds": 3, "crash_free": 2, "median_ratio": 1.04, "best_ratio": 1.02,
+                                              "worst_ratio": None}
+    assert seed_stats([1.0, None, None])["median_ratio"] is None  # most seeds failed
+    assert seed_stats([1.0, 1.1])["median_ratio"] == pytest.approx(1.05)
+    assert seed_stats([1.0, None])["median_ratio"] is None
+    assert seed_stats([])["median_ratio"] is None
+
+
+@pytest.mark.slow
+def test_table1_plans_both_baselines_and_tabulates_the_seeds(tmp_path, capsys):
+    runs = tmp_path / "t1"
+    assert main(["train", "--track", "split_s", "--out", str(runs / "split_s" / "seed0"), "--steps", "256",
+                 *TINY]) == 0
+    assert main(["reproduce", "table1", "--runs", str(runs), "--tracks", "split_s", "--seeds", "2"]) == 0
+    data = json.loads((runs / "table1.json").read_text())
+    split = data["tracks"]["split_s"]
+    assert 5.0 < split["time_optimal_s"] < split["min_snap_s"] and split["paper"]["ppo"] == 6.50
+    assert [r["trained"] for r in data["runs"]] == [True, False] and data["runs"][1]["seed"] == 1
+    assert data["runs"][0]["command"].startswith("droneracing train --out")
+    assert data["runs"][0]["git"] is not None and data["runs"][0]["train_steps"] >= 256
+    assert split["seeds"] == 1 and not split["met"]  # a seed missing: the target is not met
+    text = (runs / "table1.md").read_text()
+    assert "| min-snap |" in text and "| split_s | 1 | not trained |" in text and "6.50 (1.052)" in text
+    planned = (runs / "plans" / "split_s_time-optimal" / "summary.json").stat().st_mtime
+    assert main(["reproduce", "table1", "--runs", str(runs), "--tracks", "split_s", "--seeds", "1"]) == 0
+    assert (runs / "plans" / "split_s_time-optimal" / "summary.json").stat().st_mtime == planned  # planned once
+    assert json.loads((runs / "table1.json").read_text())["tracks"]["split_s"]["seeds"] == 1
+    assert "Table I" in capsys.readouterr().out
+
+
+def test_table1_names_a_wrong_track_option(capsys):
+    assert main(["reproduce", "table1", "--tracks", "split_s,moon"]) == 2
+    assert "option --tracks" in capsys.readouterr().err
