@@ -14,15 +14,16 @@ from pathlib import Path
 
 from droneracing.devices import split_cpu
 from droneracing.io import provenance, write_json
+from droneracing.planning.commands import PAPER_TABLE
 from droneracing.ppo.checkpoint import load_meta, run_config_fields
 from droneracing.ppo.config import config_to_dict, track_config
 from droneracing.ppo.evaluation import evaluate_run
 from droneracing.ppo.loop import run_training
 from droneracing.ppo.train import resolve_devices
+from droneracing.reproduce import TABLE1_TRACKS
 
 # track: (minutes budget, allowed ratio to time-optimal, paper time-optimal s, paper RL s)
-TARGETS = {"split_s": (20.0, 1.05, 6.18, 6.50), "alphapilot": (30.0, 1.03, 8.06, 8.14),
-           "airsim": (45.0, 1.05, 11.40, 11.82)}
+TARGETS = {t: (*TABLE1_TRACKS[t], PAPER_TABLE["time-optimal"][t], PAPER_TABLE["ppo"][t]) for t in TABLE1_TRACKS}
 
 PLANNERS = Path(__file__).parent / "results" / "planners_builtin.json"
 
