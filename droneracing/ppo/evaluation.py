@@ -43,6 +43,10 @@ def evaluate_run(run_dir: str | Path, laps: int = 4) -> dict:
     return full
 
 
+GRID = 12
+"""Races drawn in the grid of ``evaluate --tracks / --random-tracks``."""
+
+
 def load_track_dir(path: str | Path) -> list[tuple[str, object, dict]]:
     """(file name, Track, metadata) of every track file (.yaml, .yml) in a directory, sorted by name;
     an InputError naming the directory if it has none, a TrackError naming a file that is invalid."""
@@ -109,6 +113,8 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
         groups.append(([f"perturbed_{i:04d}" for i in range(samples)], batch, {}))
     out = Path(out) if out is not None else Path(run_dir) / f"eval_{kind}"
     out.mkdir(parents=True, exist_ok=True)
+    if randomize_gates is None:
+        record = min(record, GRID)  # only the grid's races are drawn
     all_rows, results, shown = [], [], []
     for names, tracks, extra in groups:
         steps = mt.race_steps(tracks, laps, cfg.eval_max_lap_s, trainer.env.cfg.sim.ctrl_dt)
@@ -143,7 +149,7 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
         plot_perturbed(unpad_track(trainer.env_params.track), [t for t, *_ in shown], [tr for _, tr, *_ in shown],
                        out / "races.png", title=f"{len(shown)} races, gate randomization {randomize_gates:g}: {agg}")
     else:
-        grid = shown[:12]
+        grid = shown[:GRID]
         plot_track_grid([t for t, *_ in grid], [tr for _, tr, *_ in grid],
                         [f"{n}{'' if ok else ' (x)'}" for _, _, n, ok in grid], out / "races.png",
                         title=f"{kind}: {agg}")
