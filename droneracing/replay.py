@@ -125,9 +125,27 @@ def _read_path(csv: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return d["t"], np.stack([d["px"], d["py"], d["pz"]], axis=1), speed
 
 
+def _no_single_race(directory: Path) -> None:
+    """A ValueError saying where the races of a training run without a summary.json are."""
+    import json
+    try:
+        sampler = json.loads((directory / "config.json").read_text()).get("config", {}).get("env", {}).get(
+            "track_sampler", "fixed")
+    except (ValueError, AttributeError, OSError):
+        sampler = "fixed"
+    if sampler == "random":
+        evals = sorted(p.name for p in directory.glob("eval_*") if p.is_dir())
+        where = f"its races are drawn in {directory}/{evals[0]}/races.png" if evals else \
+            f"race it on many courses with droneracing evaluate {directory} --random-tracks 100"
+        raise ValueError(f"{directory}: trained on random tracks, it has no one race to replay; {where}")
+    raise ValueError(f"{directory}: no summary.json here yet; droneracing evaluate {directory} writes it")
+
+
 def load_run(directory: str | Path, tracked: bool = False, track: Track | None = None) -> tuple[Run, Track, dict]:
     """Read a run or plan directory; ``tracked``: a plan's closed-loop flight instead of the plan."""
     directory = Path(directory)
+    if not (directory / "summary.json").exists() and (directory / "config.json").exists():
+        _no_single_race(directory)
     summary = read_summary(directory / "summary.json")
     if "method" not in summary:
         raise ValueError(f"{directory / 'summary.json'}: lacks field 'method'")

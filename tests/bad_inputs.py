@@ -238,6 +238,8 @@ CASES = [
          creates_nothing="{d}/new"),
     Case("run directory", "`compare` of a directory without summary.json", ["compare", "{d}/none"],
          "no summary.json here"),
+    Case("run directory", "`replay` of a run trained on random tracks", ["replay", "{d}/run", "--out", "{d}/r.html"],
+         "trained on random tracks, it has no one race to replay", config(track_sampler="random"), "{d}/r.html"),
     Case("run directory", "`compare` of a summary.json holding a list", ["compare", "{d}/s"],
          "summary.json: must hold a JSON object", text("s/summary.json", "[1, 2]")),
     Case("run directory", "`compare` of a summary.json with a lap time of 'fast'", ["compare", "{d}/s"],
