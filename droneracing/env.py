@@ -16,7 +16,7 @@ from flax import struct
 from jax import Array
 
 from droneracing.dynamics import QuadParams, QuadState, SimConfig, hover_state, linear_acceleration, make_step
-from droneracing.gates import gate_events
+from droneracing.gates import GATE_CRASHES, gate_events
 from droneracing.math import quat_from_yaw
 from droneracing.observation import GATE_FRAME_OBS_SIZE, GATE_OBS_SIZE, QUAD_OBS_SIZE, observe
 from droneracing.rewards import (
@@ -130,6 +130,7 @@ class StepInfo:
     lap_completed: Array
     lap_time: Array
     crashed: Array
+    crash_kind: Array  # () int, why it crashed: an index of CRASHES (0: it did not)
     finished: Array
     final_obs: Array
     final_state: EnvState
@@ -260,6 +261,12 @@ def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams, t: Track) -
     return quad, next_gate, use_demo, t
 
 
+CRASHES = (*GATE_CRASHES, "ground", "out of bounds")
+"""Why a step crashed (StepInfo.crash_kind indexes it): a gate's (droneracing.gates.GATE_CRASHES),
+below the ground, or beyond ``bounds_margin`` of the box of the gates and the start."""
+GROUND, OUT_OF_BOUNDS = CRASHES.index("ground"), CRASHES.index("out of bounds")
+
+
 def _out_of_bounds(track: Track, pos: Array, margin: float) -> Array:
     pts = jnp.concatenate([track.pos, track.start_pos[None]])
     lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
@@ -305,7 +312,9 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
         quad = sim_step(params.quad, state.quad, action_to_thrust(params.quad, action))
         p0, p1 = state.quad.pos, quad.pos
         event = gate_events(track, gate, p0, p1, cfg.frame_width, cfg.miss_is_crash)
-        crashed = event.crashed | _out_of_bounds(track, p1, cfg.bounds_margin)
+        kind = jnp.where(event.crashed, event.kind, jnp.where(p1[2] < 0.0, GROUND, jnp.where(
+            _out_of_bounds(track, p1, cfg.bounds_margin), OUT_OF_BOUNDS, 0)))
+        crashed = kind > 0
         passed = event.passed & ~crashed
         centre, normal, size = track.pos[gate], track.normal[gate], track.size[gate]
         d_plane, d_axis = gate_distances(p1, centre, normal)
@@ -331,7 +340,7 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
             time=(state.steps + 1) * dt, steps=state.steps + 1, from_trajectory=state.from_trajectory,
             track=state.track)
         terms = terms.replace(extra=extra_values(cfg.extra_terms, params, state, new, action))
-        return new, terms, (passed, lap_done, crashed, finished, event)
+        return new, terms, (passed, lap_done, crashed, finished, event.replace(kind=kind))
 
     def step(key: Array, params: EnvParams, state: EnvState, action: Array):
         """Returns (state, obs, reward, terminated, truncated, info); finished episodes restart."""
@@ -346,7 +355,8 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
         info = StepInfo(terms=terms, gate_passed=passed, gate_index=state.next_gate, gate_offset=event.offset,
                         cross_time=(state.steps + event.frac) * dt,
                         lap_completed=lap_done, lap_time=new.last_lap_time,
-                        crashed=crashed, finished=finished, final_obs=final_obs, final_state=new)
+                        crashed=crashed, crash_kind=event.kind, finished=finished, final_obs=final_obs,
+                        final_state=new)
         return next_state, obs, total_reward(params.reward, terms), terminated, truncated, info
 
     return Env(cfg=cfg, reset=reset, step=step, observe=observe_state, reset_to=reset_to)

@@ -8,6 +8,9 @@ from jax import Array
 
 from droneracing.track import Track
 
+GATE_CRASHES = ("none", "gate frame", "missed gate", "gate backwards")
+"""The gate crashes of :class:`GateEvent`'s ``kind``, in order of precedence after "none"."""
+
 
 @struct.dataclass
 class GateEvent:
@@ -15,6 +18,7 @@ class GateEvent:
 
     passed: Array  # () bool: crossed the target gate's opening in the traversal direction
     crashed: Array  # () bool: hit a gate frame, or crossed the target opening backwards
+    kind: Array  # () int: why it crashed, an index of GATE_CRASHES (0: it did not)
     frac: Array  # () fraction in [0, 1] of the segment where the target gate's plane was crossed
     offset: Array  # (2,) m, (y, z) of that crossing in the target gate's frame
 
@@ -50,7 +54,8 @@ def gate_events(track: Track, target: Array, p0: Array, p1: Array, frame_width: 
     in_frame = (~in_opening) & (extent <= half + frame_width)
     is_target = jnp.arange(track.capacity) == target
     passed = jnp.any(is_target & forward & in_opening)
-    crashed = jnp.any((forward | backward) & in_frame) | jnp.any(is_target & backward & in_opening)
-    if miss_is_crash:
-        crashed = crashed | jnp.any(is_target & forward & ~in_opening)
-    return GateEvent(passed=passed, crashed=crashed, frac=frac[target], offset=yz[target])
+    frame = jnp.any((forward | backward) & in_frame)
+    backwards = jnp.any(is_target & backward & in_opening)
+    missed = jnp.any(is_target & forward & ~in_opening) if miss_is_crash else jnp.bool_(False)
+    kind = jnp.select([frame, missed, backwards], [1, 2, 3], 0)
+    return GateEvent(passed=passed, crashed=kind > 0, kind=kind, frac=frac[target], offset=yz[target])

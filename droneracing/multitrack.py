@@ -19,7 +19,7 @@ import numpy as np
 from flax import struct
 from jax import Array
 
-from droneracing.env import EnvConfig, EnvParams, make_env
+from droneracing.env import CRASHES, EnvConfig, EnvParams, make_env
 from droneracing.evaluate import Policy
 from droneracing.generate import perturb_track, random_track
 from droneracing.track import Track
@@ -34,6 +34,7 @@ class RaceResult:
 
     success: Array  # () bool: no crash, and the course finished (open) or every lap flown (circuit)
     crashed: Array  # () bool
+    crash_kind: Array  # () int, why it crashed: an index of droneracing.env.CRASHES (0: it did not)
     lap_time: Array  # () s: course time from the start at rest (open) or mean flying lap (circuit); nan if none
     gates_passed: Array  # () int
     min_margin: Array  # () m, least distance between the drone and a gate's frame at a crossing; nan if none
@@ -50,7 +51,7 @@ def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, rec
     def race(params: EnvParams, key: Array):
         state, obs = env.reset(key, params)
         nan = jnp.float32(jnp.nan)
-        acc0 = dict(done=jnp.bool_(False), crashed=jnp.bool_(False), finished=jnp.bool_(False), laps=jnp.int32(0),
+        acc0 = dict(done=jnp.bool_(False), crashed=jnp.bool_(False), kind=jnp.int32(0), finished=jnp.bool_(False), laps=jnp.int32(0),
                     lap_sum=jnp.float32(0.0), course_time=nan, gates=jnp.int32(0), margin=jnp.float32(jnp.inf),
                     end=jnp.float32(num_steps * dt))
 
@@ -67,6 +68,7 @@ def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, rec
             finished = live & info.finished
             ends = live & (info.crashed | finished | (bool(params.track.closed) & (laps_done >= laps)))
             new = dict(done=acc["done"] | ends, crashed=acc["crashed"] | (live & info.crashed),
+                       kind=jnp.where(live & info.crashed, info.crash_kind, acc["kind"]),
                        finished=acc["finished"] | finished, laps=laps_done,
                        lap_sum=acc["lap_sum"] + jnp.where(lap, info.lap_time, 0.0),
                        course_time=jnp.where(finished & ~info.crashed, info.cross_time, acc["course_time"]),
@@ -91,7 +93,7 @@ def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, rec
         success = ~acc["crashed"] & ((acc["laps"] >= laps) if closed else acc["finished"])
         lap_time = jnp.where(acc["laps"] > 0, acc["lap_sum"] / jnp.maximum(acc["laps"], 1), nan) if closed \
             else acc["course_time"]
-        result = RaceResult(success=success, crashed=acc["crashed"], lap_time=lap_time, gates_passed=acc["gates"],
+        result = RaceResult(success=success, crashed=acc["crashed"], crash_kind=acc["kind"], lap_time=lap_time, gates_passed=acc["gates"],
                             min_margin=jnp.where(acc["gates"] > 0, acc["margin"], nan), duration=acc["end"])
         return (result, trace) if record else result
 
@@ -132,16 +134,19 @@ def race_many(fn: Callable, policy_args: tuple, tracks: Track, batch: int = 250)
 
 
 def aggregate(result: RaceResult) -> dict:
-    """Success rate, crashes per 1000, mean lap time of successful races, margins, gates."""
+    """Success rate, crashes per 1000 and how many of each kind, mean lap time of successful races,
+    margins, gates."""
     ok = np.asarray(result.success, bool)
     n = len(ok)
     laps = np.asarray(result.lap_time, float)[ok]
     margin = np.asarray(result.min_margin, float)
     margin = margin[np.isfinite(margin)]
+    kinds = np.asarray(result.crash_kind)
     return {"tracks": int(n), "success_rate": float(ok.mean()) if n else None,
             "crashes": int(np.asarray(result.crashed).sum()),
             "crashes_per_1000": float(1000.0 * np.asarray(result.crashed).mean()) if n else None,
             "incomplete": int((~ok & ~np.asarray(result.crashed, bool)).sum()),
+            "crash_kinds": {name: int((kinds == i).sum()) for i, name in enumerate(CRASHES) if i and (kinds == i).any()},
             "crash_ratio": float(1.0 - ok.mean()) if n else None,
             "mean_lap_time_s": float(laps.mean()) if len(laps) else None,
             "mean_gates_passed": float(np.mean(result.gates_passed)) if n else None,
@@ -160,7 +165,7 @@ def perturbed_tracks(key: Array, n: int, track: Track, level: float, bounds) -> 
 
 
 def rows(result: RaceResult, names: list[str] | None = None, extra: dict[str, list] | None = None) -> list[dict]:
-    """One dict per race (the CSV rows): index, name, success, crashed, lap time, gates, margin, duration."""
+    """One dict per race (the CSV rows): index, name, success, crashed, why, lap time, gates, margin, duration."""
     n = len(np.asarray(result.success))
     def num(v):
         v = float(v)
@@ -169,6 +174,7 @@ def rows(result: RaceResult, names: list[str] | None = None, extra: dict[str, li
     for i in range(n):
         row = {"index": i, "name": names[i] if names else f"track_{i:04d}",
                "success": bool(result.success[i]), "crashed": bool(result.crashed[i]),
+               "crash": CRASHES[int(result.crash_kind[i])] if result.crashed[i] else "",
                "lap_time_s": num(result.lap_time[i]), "gates_passed": int(result.gates_passed[i]),
                "min_margin_m": num(result.min_margin[i]), "duration_s": num(result.duration[i])}
         for k, v in (extra or {}).items():

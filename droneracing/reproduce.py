@@ -145,8 +145,8 @@ def table3(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
                                      cfg.random_gates, float(cfg.gate_size or 1.6)) if optimal else []
         rows.append({"run": name, "safety_reward": safety, "curriculum": curriculum,
                      "crashes_per_1000": s["crashes_per_1000"], "success_rate": s["success_rate"],
-                     "incomplete": s["incomplete"], "mean_lap_time_s": s["mean_lap_time_s"],
-                     "trained": True, "paper_crashes_per_1000": PAPER_TABLE3[name],
+                     "incomplete": s["incomplete"], "crash_kinds": s["crash_kinds"],
+                     "mean_lap_time_s": s["mean_lap_time_s"], "trained": True, "paper_crashes_per_1000": PAPER_TABLE3[name],
                      **_ratio_to_optimal(s["races"], times),
                      **_trained(run), "command": _command(run, options, minutes, seed)})
     data = {"table": "III", "test_tracks": samples, "test_seed": seed + 1, "rows": rows,
@@ -170,6 +170,9 @@ def table3(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
         lines.append(f"| {r['safety_reward']} | {r['curriculum']} | {r['crashes_per_1000']:.0f} | "
                      f"{r['paper_crashes_per_1000']} | {100 * r['success_rate']:.1f}% | {r['incomplete']} | {lap} | "
                      f"{ratio} | {r['train_minutes']:g}, {steps} |")
+    kinds = [f"- {r['safety_reward']} / {r['curriculum']}: " + (", ".join(f"{n} {k}" for k, n in r["crash_kinds"].items())
+                                                                 or "none") for r in rows if r["trained"]]
+    lines += ["", "Crashes by kind (safety reward / curriculum):", "", *kinds]
     lines += ["", "Commands:", ""] + [f"- `{r['command']}`" for r in rows]
     _write(out, "table3", data, lines)
     return data

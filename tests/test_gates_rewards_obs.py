@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from droneracing.dynamics import QuadState
-from droneracing.gates import gate_events
+from droneracing.gates import GATE_CRASHES, gate_events
 from droneracing.math import quat_from_yaw
 from droneracing.observation import observe, observe_gates, spherical
 from droneracing.rewards import (
@@ -50,7 +50,7 @@ def test_beside_the_gate_is_neither_pass_nor_crash():
 
 def test_flying_past_the_target_is_a_crash_when_asked():
     e = events([-0.5, 3.0, 2.0], [0.5, 3.0, 2.0], miss_is_crash=True)
-    assert not bool(e.passed) and bool(e.crashed)
+    assert not bool(e.passed) and bool(e.crashed) and GATE_CRASHES[int(e.kind)] == "missed gate"
     e = events([-0.5, 0.3, 2.0], [0.5, 0.3, 2.0], miss_is_crash=True)  # through the opening: fine
     assert bool(e.passed) and not bool(e.crashed)
     e = events([10.0, -0.5, 5.0], [10.0, 0.5, 5.0], target=0, miss_is_crash=True)  # past a non-target gate
@@ -58,20 +58,20 @@ def test_flying_past_the_target_is_a_crash_when_asked():
 
 
 def test_grazing_the_frame_crashes():
-    e = events([-0.5, 0.9, 2.0], [0.5, 0.9, 2.0])  # 0.9 m: beyond the 0.8 m half-opening, inside frame
-    assert not bool(e.passed) and bool(e.crashed)
+    e = events([-0.5, 0.9, 2.0], [0.5, 0.9, 2.0], miss_is_crash=True)  # beyond the 0.8 m half-opening, in the frame
+    assert not bool(e.passed) and bool(e.crashed) and GATE_CRASHES[int(e.kind)] == "gate frame"
     e = events([-0.5, 0.0, 2.0 + 1.05], [0.5, 0.0, 2.0 + 1.05])  # top bar
     assert bool(e.crashed)
 
 
 def test_backwards_through_the_target_crashes():
     e = events([0.5, 0.0, 2.0], [-0.5, 0.0, 2.0])
-    assert not bool(e.passed) and bool(e.crashed)
+    assert not bool(e.passed) and bool(e.crashed) and GATE_CRASHES[int(e.kind)] == "gate backwards"
 
 
 def test_not_reaching_the_plane_does_nothing():
     e = events([-1.0, 0.0, 2.0], [-0.1, 0.0, 2.0])
-    assert not bool(e.passed) and not bool(e.crashed)
+    assert not bool(e.passed) and not bool(e.crashed) and int(e.kind) == 0
 
 
 def test_frames_of_other_gates_are_obstacles_but_openings_are_not():

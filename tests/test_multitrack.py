@@ -12,7 +12,7 @@ from droneracing.dynamics import paper_quad
 from droneracing.env import EnvConfig, make_env, make_params
 from droneracing.evaluate import evaluate
 from droneracing.generate import PrimitiveBounds, course_is_valid, perturb_track, random_track
-from droneracing.multitrack import aggregate, batched_race, race_many, race_steps
+from droneracing.multitrack import aggregate, batched_race, race_many, race_steps, rows
 from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.tracks import next_level, pick_final_episodes
 from droneracing.track import TrackError, get_track, make_track, pad_track, stack_tracks, track_length, unpad_track
@@ -207,6 +207,22 @@ def test_a_race_that_stops_when_all_have_ended_gives_the_full_length_figures():
     assert list(short.success) == [True, False, False] and list(short.crashed) == [False, True, False]
     for a, b in zip(jax.tree.leaves(short), jax.tree.leaves(jax.device_get(full))):
         np.testing.assert_array_equal(a, b)
+
+
+def test_each_crash_is_named():
+    course = _climb_course()
+    up = course.rot[0]
+    beside = make_track([[0, 0, 4.0], [0, 30.0, 4.0]], rot=np.stack([up, np.eye(3)]), start_pos=[0, 0, 1.0],
+                        start_yaw=0.0, closed=False)  # gate 2's plane is never crossed: up and out of the box
+    tracks = stack_tracks([course, course.replace(pos=course.pos.at[1, 0].add(5.0)), beside,
+                           course.replace(pos=course.pos.at[1, 0].add(1.0))])
+    steps = race_steps(tracks, 1, 6.0, EnvConfig().sim.ctrl_dt)
+    params = make_params(QUAD, course)
+    climb = race_many(batched_race(EnvConfig(), params, steps, 1, lambda: lambda s, o, k: jnp.ones(4)), (), tracks)
+    fall = race_many(batched_race(EnvConfig(), params, steps, 1, lambda: lambda s, o, k: -jnp.ones(4)), (), tracks)
+    assert [r["crash"] for r in rows(climb)] == ["", "missed gate", "out of bounds", "gate frame"]
+    assert {r["crash"] for r in rows(fall)} == {"ground"}
+    assert aggregate(climb)["crash_kinds"] == {"gate frame": 1, "missed gate": 1, "out of bounds": 1}
 
 
 def test_course_time_ratio_counts_only_courses_both_finished():

@@ -248,6 +248,8 @@ def _evaluate_many(run_dir: Path, args: argparse.Namespace) -> int:
     lap = f"{s['mean_lap_time_s']:.3f} s" if s["mean_lap_time_s"] else "none"
     print(f"{s['evaluation']}: {s['tracks']} tracks, success {100 * s['success_rate']:.1f}%, "
           f"{s['crashes_per_1000']:.1f} crashes per 1000, mean lap of successful races {lap}")
+    if s["crash_kinds"]:
+        print("crashes: " + ", ".join(f"{n} {kind}" for kind, n in s["crash_kinds"].items()))
     flagged = [r["name"] for r in s["races"] if r.get("file_twr_differs")]
     if flagged:
         print(f"flown at thrust-to-weight {s['thrust_to_weight']:g}, not their files' own: {', '.join(flagged)}")
