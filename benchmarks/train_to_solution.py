@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
+import sys
 from pathlib import Path
 
 from droneracing.devices import split_cpu
@@ -64,7 +66,8 @@ def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, over
         meta = load_meta(out)
         done_min = meta["wall_s"] / 60.0
     if minutes > done_min:
-        meta = run_training(cfg, out, seed=seed, minutes=minutes - done_min, resume=resume)
+        meta = run_training(cfg, out, seed=seed, minutes=minutes - done_min, resume=resume,
+                            command=shlex.join(["python", "benchmarks/train_to_solution.py", *sys.argv[1:]]))
     summary = evaluate_run(out, laps)
     lap = summary["lap_time_s"]
     result = {"track": track, "minutes": minutes, "train_steps": summary.get("train_steps"), "lap_time_s": lap,

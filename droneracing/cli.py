@@ -88,7 +88,9 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``droneracing`` command."""
     from droneracing.devices import split_cpu
     split_cpu()  # one CPU device per core: training splits its envs over them
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
+    args.argv = argv  # recorded by the runs it makes
     try:
         code = args.func(args)
     except (ValueError, OSError) as err:  # InputError, TrackError; unreadable or unwritable files

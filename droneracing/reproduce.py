@@ -47,6 +47,14 @@ TABLE2_RUNS = {"randomized": ["--track", "alphapilot", "--randomize-gates", "1.0
 
 
 def _command(run: Path, options: list[str], minutes: float, seed: int) -> str:
+    """The commands that trained the run (config.json's ``commands``, joined by '; '), else the one
+    ``--train`` would run."""
+    try:
+        made = json.loads((run / "config.json").read_text()).get("commands")
+    except (OSError, ValueError, AttributeError):
+        made = None
+    if made:
+        return "; ".join(made)
     return shlex.join(["droneracing", "train", "--out", str(run), "--minutes", f"{minutes:g}", "--seed", str(seed),
                        "--no-evaluate", *options])
 
@@ -62,7 +70,9 @@ def _train(run: Path, options: list[str], minutes: float, seed: int, quiet: bool
     argv = ["train", "--out", str(run), "--minutes", f"{minutes - done / 60:g}", "--seed", str(seed), "--no-evaluate",
             *(["--resume"] if (run / ckpt.CHECKPOINT).exists() else []), *(["--config", config] if config else []),
             *options, *(["--quiet"] if quiet else [])]
-    cmd_train(build_parser().parse_args(argv))
+    args = build_parser().parse_args(argv)
+    args.argv = argv
+    cmd_train(args)
 
 
 def _need(run: Path) -> None:

@@ -44,6 +44,9 @@ def test_train_and_evaluate_write_every_file(tmp_path):
     r = _cli("train", "--out", str(run), "--resume", "--steps", "256", "--quiet", "--no-evaluate")
     assert r.returncode == 0, r.stderr
     assert json.loads((run / "checkpoint.json").read_text())["steps"] >= steps + 256
+    made = json.loads((run / "config.json").read_text())["commands"]  # every command that trained it
+    assert made == [f"droneracing train --track split_s --out {run} --steps 512 --quiet {' '.join(TINY)}",
+                    f"droneracing train --out {run} --resume --steps 256 --quiet --no-evaluate"]
     r = _cli("evaluate", str(run), "--laps", "1")
     assert r.returncode == 0 and "lap time" in r.stdout, r.stderr
 

@@ -30,7 +30,10 @@ def test_table1_plans_both_baselines_and_tabulates_the_seeds(tmp_path, capsys):
     split = data["tracks"]["split_s"]
     assert 5.0 < split["time_optimal_s"] < split["min_snap_s"] and split["paper"]["ppo"] == 6.50
     assert [r["trained"] for r in data["runs"]] == [True, False] and data["runs"][1]["seed"] == 1
-    assert data["runs"][0]["command"].startswith("droneracing train --out")
+    made = json.loads((runs / "split_s" / "seed0" / "config.json").read_text())["commands"]
+    assert len(made) == 1 and made[0].startswith("droneracing train --track split_s --out") and "--steps 256" in made[0]
+    assert data["runs"][0]["command"] == made[0]  # the command that made the run
+    assert data["runs"][1]["command"].startswith("droneracing train --out")  # the one --train would run
     assert data["runs"][0]["git"] is not None and data["runs"][0]["train_steps"] >= 256
     assert split["seeds"] == 1 and not split["met"]  # a seed missing: the target is not met
     text = (runs / "table1.md").read_text()

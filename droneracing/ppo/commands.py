@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import shlex
 import sys
 from pathlib import Path
 from typing import Callable
@@ -209,8 +210,10 @@ def cmd_train(args: argparse.Namespace) -> int:
         whose = "--random-tracks" if getattr(args, "random_tracks", False) else f"{cfg.track}: from the track's data,"
         print(f"{whose} training settings {', '.join(f'{k}={_shown(v)}' for k, v in applied.items())} "
               "(options override them)")
+    argv = getattr(args, "argv", None)
     meta = run_training(cfg, args.out, seed=args.seed, minutes=args.minutes, steps=args.steps,
-                        resume=args.resume, quiet=args.quiet)
+                        resume=args.resume, quiet=args.quiet,
+                        command=shlex.join(["droneracing", *argv]) if argv is not None else None)
     best = meta.get("best_lap_time_s")
     if cfg.track_sampler != "fixed":
         v = meta.get("best_validation") or {}

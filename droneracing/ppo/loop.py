@@ -99,9 +99,11 @@ def extra_terms_record(extra_terms: dict) -> dict:
 
 def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float | None = None,
                  steps: int | None = None, resume: bool = False, quiet: bool = False,
-                 extra_terms: dict | None = None) -> dict:
+                 extra_terms: dict | None = None, command: str | None = None) -> dict:
     """Train until the wall-clock or step budget is spent (or Ctrl-C); returns the best evaluation.
-    ``extra_terms``: the user's reward terms, {name: (fn, weight)}, passed to make_train."""
+    ``extra_terms``: the user's reward terms, {name: (fn, weight)}, passed to make_train;
+    ``command``: the command line that asked for this, added to config.json's ``commands`` (every
+    command that trained the run, the first made it)."""
     out = Path(out)
     cfg = check_run(cfg, out, seed, minutes, steps, resume)
     track, quad = track_and_quad(cfg)
@@ -114,7 +116,7 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     if cfg.init_trajectory:
         path, prepare_s = starts.prepare(cfg.init_trajectory, out, track, quad, reuse=resuming)
         trainer = make_train(cfg, track, quad, starts.trajectory_starts(path, track, quad), extra_terms=extra_terms)
-        extra = {"init_trajectory_file": path.name, "init_trajectory_states": int(trainer.env_params.demo.count)}
+        extra.update(init_trajectory_file=path.name, init_trajectory_states=int(trainer.env_params.demo.count))
         if not quiet:
             made = f", made in {prepare_s:.1f} s" if prepare_s else ""
             print(f"starts from {extra['init_trajectory_states']} states of {path}{made}")
@@ -130,6 +132,8 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
         if best is not None:  # best.msgpack is derived from the checkpoint: rewrite it from there
             ckpt.save_policy(out / ckpt.BEST, *best)
     ts = place(trainer, ts)
+    commands = ckpt.load_config(out)[1].get("commands", []) if resuming else []
+    extra["commands"] = [*commands, *([command] if command else [])]
     ckpt.save_config(out, cfg, {"seed": meta["seed"], "observation_normalization": "running",
                                 "devices": [str(d) for d in jax.local_devices()[:cfg.num_devices]], **extra})
     if cfg.track_sampler != "random":  # the nominal track as flown (gate sizes and thrust-to-weight included)
