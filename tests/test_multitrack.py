@@ -233,3 +233,18 @@ def test_course_time_ratio_counts_only_courses_both_finished():
     assert r["optimal_courses_flown"] == 2 and r["mean_ratio_to_time_optimal"] == pytest.approx((1.5 + 2.0) / 2)
     assert r["mean_time_optimal_s_on_those"] == pytest.approx(4.5)
     assert _ratio_to_optimal(races[1:2], [4.0])["mean_ratio_to_time_optimal"] is None
+
+
+def test_the_evaluation_of_a_run_on_perturbed_tracks_flies_its_nominal_track():
+    import dataclasses
+
+    from droneracing.ppo.report import make_evaluator
+    from droneracing.ppo.train import make_train
+    cfg = PPOConfig(track="alphapilot", track_sampler="perturbed", track_level=1.0, num_envs=16, num_steps=8,
+                    hidden=(16, 16), eval_max_lap_s=2.0)
+    perturbed = make_train(cfg)
+    ts = perturbed.init(jax.random.PRNGKey(0))
+    fixed = make_train(dataclasses.replace(cfg, track_sampler="fixed"))
+    ro_p, _ = make_evaluator(perturbed, 1)(ts.net_params, ts.stats)
+    ro_f, _ = make_evaluator(fixed, 1)(ts.net_params, ts.stats)
+    np.testing.assert_array_equal(ro_p.states, ro_f.states)  # the same policy on the same (nominal) track

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 from pathlib import Path
 from typing import Callable
@@ -20,8 +21,9 @@ from droneracing.track import Track
 
 
 def make_evaluator(trainer: Trainer, laps: int) -> Callable:
-    """``evaluate_policy(net_params, stats) -> (Rollout, summary)``; the rollout is compiled once."""
-    cfg, env_cfg = trainer.cfg, trainer.env.cfg
+    """``evaluate_policy(net_params, stats) -> (Rollout, summary)`` on the run's nominal track (also for
+    runs trained on perturbed tracks: the bank they drew from is left out); compiled once."""
+    cfg, env_cfg = trainer.cfg, dataclasses.replace(trainer.env.cfg, track_bank=False)
     max_time = cfg.eval_max_lap_s * (laps + 1)
     num_steps = int(math.ceil(max_time / env_cfg.sim.ctrl_dt))
 
@@ -31,7 +33,7 @@ def make_evaluator(trainer: Trainer, laps: int) -> Callable:
         return make_rollout(env_cfg, policy, num_steps)(env_params, key)
 
     def evaluate_policy(net_params, stats) -> tuple[Rollout, dict]:
-        params = trainer.env_params
+        params = trainer.env_params.replace(bank=None)
         ro = evaluate(env_cfg, params, None, laps=laps, max_time=max_time,
                       rollout_fn=lambda p, k: run(net_params, stats, p, k))
         return ro, summarize(ro, laps)
