@@ -38,7 +38,7 @@ SAFETY = {"safety": 0.1}
 TABLE3_RUNS = {
     "safety_curriculum": ("yes", "yes", ["--random-tracks", "--curriculum", "--safety", str(SAFETY["safety"])]),
     "curriculum": ("no", "yes", ["--random-tracks", "--curriculum", "--safety", "0"]),
-    "plain": ("no", "no", ["--random-tracks", "--safety", "0"]),
+    "plain": ("no", "no", ["--random-tracks", "--curriculum", "false", "--safety", "0"]),
 }
 """Run name -> (safety reward, curriculum, train options) of Table III."""
 TABLE2_RUNS = {"randomized": ["--track", "alphapilot", "--randomize-gates", "1.0"],
@@ -46,7 +46,7 @@ TABLE2_RUNS = {"randomized": ["--track", "alphapilot", "--randomize-gates", "1.0
 """Run name -> train options of Table II."""
 
 
-def _command(run: Path, options: list[str], minutes: float, seed: int) -> str:
+def _command(run: Path, options: list[str], minutes: float, seed: int, config: str | None = None) -> str:
     """The commands that trained the run (config.json's ``commands``, joined by '; '), else the one
     ``--train`` would run."""
     try:
@@ -56,7 +56,7 @@ def _command(run: Path, options: list[str], minutes: float, seed: int) -> str:
     if made:
         return "; ".join(made)
     return shlex.join(["droneracing", "train", "--out", str(run), "--minutes", f"{minutes:g}", "--seed", str(seed),
-                       "--no-evaluate", *options])
+                       "--no-evaluate", *(["--config", config] if config else []), *options])
 
 
 def _train(run: Path, options: list[str], minutes: float, seed: int, quiet: bool, config: str | None) -> None:
@@ -72,13 +72,19 @@ def _train(run: Path, options: list[str], minutes: float, seed: int, quiet: bool
             *options, *(["--quiet"] if quiet else [])]
     args = build_parser().parse_args(argv)
     args.argv = argv
-    cmd_train(args)
+    if cmd_train(args) == 130:  # Ctrl-C: the run resumes from its checkpoint; the table waits
+        raise KeyboardInterrupt
+
+
+def _has_policy(run: Path) -> bool:
+    """Whether a run has a checkpoint (a run killed before its first one has only config.json)."""
+    from droneracing.ppo import checkpoint as ckpt
+    return (run / ckpt.CHECKPOINT).exists()
 
 
 def _need(run: Path) -> None:
-    from droneracing.ppo import checkpoint as ckpt
-    if not (run / ckpt.CONFIG).exists():
-        raise InputError(f"{run}: no training run there; give --train to train it (or --runs DIR where the runs are)")
+    if not _has_policy(run):
+        raise InputError(f"{run}: no trained run there; give --train to train it (or --runs DIR where the runs are)")
 
 
 def _trained(run: Path) -> dict:
@@ -145,9 +151,10 @@ def table3(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
         run = runs / name
         if train:
             _train(run, options, minutes, seed, quiet, config)
-        elif not (run / ckpt.CONFIG).exists():  # a table of the runs there are; --train makes the others
+        elif not _has_policy(run):  # a table of the runs there are; --train makes the others
             rows.append({"run": name, "safety_reward": safety, "curriculum": curriculum, "trained": False,
-                         "paper_crashes_per_1000": PAPER_TABLE3[name], "command": _command(run, options, minutes, seed)})
+                         "paper_crashes_per_1000": PAPER_TABLE3[name],
+                         "command": _command(run, options, minutes, seed, config)})
             continue
         s = evaluate_many(run, random_tracks=samples, seed=seed + 1, out=out / f"eval_{name}")
         cfg = ckpt.load_config(run)[0]
@@ -158,7 +165,7 @@ def table3(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
                      "incomplete": s["incomplete"], "crash_kinds": s["crash_kinds"],
                      "mean_lap_time_s": s["mean_lap_time_s"], "trained": True, "paper_crashes_per_1000": PAPER_TABLE3[name],
                      **_ratio_to_optimal(s["races"], times),
-                     **_trained(run), "command": _command(run, options, minutes, seed)})
+                     **_trained(run), "command": _command(run, options, minutes, seed, config)})
     data = {"table": "III", "test_tracks": samples, "test_seed": seed + 1, "rows": rows,
             **provenance(seed, {"minutes": minutes, "samples": samples, "safety": SAFETY})}
     lines = ["# Table III: universal policy on random tracks", "",
@@ -203,12 +210,13 @@ def table2(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
         rows.append({"level": level, "mean_lap_time_s": s["mean_lap_time_s"], "crashes_per_1000": s["crashes_per_1000"],
                      "success_rate": s["success_rate"], "paper_mean_lap_time_s": paper_lap,
                      "paper_crashes_per_1000": paper_crashes})
-    nominal = {name: evaluate_run(runs / name)["lap_time_s"] for name in TABLE2_RUNS}
+    raced = {name: evaluate_run(runs / name) for name in TABLE2_RUNS}
+    nominal = {name: None if s["crashed"] else s["lap_time_s"] for name, s in raced.items()}  # a crash has no lap
     cost = (100 * (nominal["randomized"] / nominal["nominal"] - 1)
             if nominal["randomized"] and nominal["nominal"] else None)
     data = {"table": "II", "samples": samples, "test_seed": seed + 1, "rows": rows, "nominal_lap_s": nominal,
             "nominal_cost_pct": cost, "paper_nominal_cost_pct": PAPER_TABLE2_NOMINAL_COST,
-            "runs": {name: {**_trained(runs / name), "command": _command(runs / name, o, minutes, seed)}
+            "runs": {name: {**_trained(runs / name), "command": _command(runs / name, o, minutes, seed, config)}
                      for name, o in TABLE2_RUNS.items()},
             **provenance(seed, {"minutes": minutes, "samples": samples})}
     lines = ["# Table II: gate randomization on AlphaPilot", "",
@@ -241,8 +249,17 @@ def _plans(out: Path, track: str) -> dict:
         where = out / "plans" / f"{track}_{method}"
         if not (where / "summary.json").exists():
             plan_and_fly(build_parser().parse_args(["plan", "--method", method, "--track", track, "--out", str(where)]))
-        found[method] = read_summary(where / "summary.json")
+        s = read_summary(where / "summary.json")
+        lap = s.get("lap_time_s")
+        if s.get("solver_status") not in PLANNED or not isinstance(lap, (int, float)) or not lap > 0:
+            raise InputError(f"{where / 'summary.json'}: the {method} plan of {track} did not converge (solver status "
+                             f"{s.get('solver_status')!r}, lap {lap!r}); see `droneracing plan --help`")
+        found[method] = s
     return found
+
+
+PLANNED = ("ok", "Solve_Succeeded", "Solved_To_Acceptable_Level")
+"""Solver statuses of a converged plan (min-snap's own, IPOPT's)."""
 
 
 def _raced(run: Path) -> dict:
@@ -254,7 +271,7 @@ def _raced(run: Path) -> dict:
     steps = ckpt.load_meta(run).get("steps") if (run / ckpt.CHECKPOINT).exists() else None
     if (run / "summary.json").exists():
         s = read_summary(run / "summary.json")
-        if s.get("train_steps") == steps and s.get("laps") == TABLE1_LAPS:
+        if s.get("train_steps") == steps and s.get("laps_requested") == TABLE1_LAPS:
             return s
     return evaluate_run(run, TABLE1_LAPS)
 
@@ -296,8 +313,8 @@ def table1(runs: Path, out: Path, minutes: float | None, seed: int, seeds: int, 
             options = ["--track", track]
             if train:
                 _train(run, options, budget, k, quiet, config)
-            row = {"track": track, "seed": k, "run": str(run), "command": _command(run, options, budget, k),
-                   "trained": (run / "config.json").exists()}
+            row = {"track": track, "seed": k, "run": str(run), "command": _command(run, options, budget, k, config),
+                   "trained": _has_policy(run)}
             if row["trained"]:
                 s = _raced(run)
                 laps = s.get("lap_times_s") or []
@@ -305,7 +322,7 @@ def table1(runs: Path, out: Path, minutes: float | None, seed: int, seeds: int, 
                 row.update({"lap_time_s": s["lap_time_s"], "lap_times_s": laps, "crashed": bool(s["crashed"]),
                             "crash_free_race": ok, "ratio_to_time_optimal": s["lap_time_s"] / optimal if ok else None,
                             "git": _trained_on(run), **_trained(run)})
-                ratios.append(row["ratio_to_time_optimal"])
+            ratios.append(row.get("ratio_to_time_optimal"))  # an untrained seed counts as failed
             runs_rows.append(row)
         stats = seed_stats(ratios)
         met = (stats["seeds"] == seeds and stats["crash_free"] == seeds and stats["median_ratio"] is not None

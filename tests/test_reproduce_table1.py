@@ -35,12 +35,14 @@ def test_table1_plans_both_baselines_and_tabulates_the_seeds(tmp_path, capsys):
     assert data["runs"][0]["command"] == made[0]  # the command that made the run
     assert data["runs"][1]["command"].startswith("droneracing train --out")  # the one --train would run
     assert data["runs"][0]["git"] is not None and data["runs"][0]["train_steps"] >= 256
-    assert split["seeds"] == 1 and not split["met"]  # a seed missing: the target is not met
+    assert split["seeds"] == 2 and split["crash_free"] <= 1 and not split["met"]  # a seed missing counts as failed
     text = (runs / "table1.md").read_text()
     assert "| min-snap |" in text and "| split_s | 1 | not trained |" in text and "6.50 (1.052)" in text
     planned = (runs / "plans" / "split_s_time-optimal" / "summary.json").stat().st_mtime
+    raced = (runs / "split_s" / "seed0" / "summary.json").stat().st_mtime
     assert main(["reproduce", "table1", "--runs", str(runs), "--tracks", "split_s", "--seeds", "1"]) == 0
     assert (runs / "plans" / "split_s_time-optimal" / "summary.json").stat().st_mtime == planned  # planned once
+    assert (runs / "split_s" / "seed0" / "summary.json").stat().st_mtime == raced  # raced once per checkpoint
     assert json.loads((runs / "table1.json").read_text())["tracks"]["split_s"]["seeds"] == 1
     assert "Table I" in capsys.readouterr().out
 
@@ -48,3 +50,31 @@ def test_table1_plans_both_baselines_and_tabulates_the_seeds(tmp_path, capsys):
 def test_table1_names_a_wrong_track_option(capsys):
     assert main(["reproduce", "table1", "--tracks", "split_s,moon"]) == 2
     assert "option --tracks" in capsys.readouterr().err
+
+
+def test_a_plan_that_did_not_converge_is_named_not_tabulated(tmp_path, capsys):
+    where = tmp_path / "plans" / "split_s_min-snap"
+    where.mkdir(parents=True)
+    (where / "summary.json").write_text(json.dumps({"lap_time_s": None, "solver_status": "Maximum_Iterations_Exceeded"}))
+    assert main(["reproduce", "table1", "--runs", str(tmp_path), "--tracks", "split_s"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "did not converge" in err[0] and "Maximum_Iterations_Exceeded" in err[0]
+
+
+def test_ctrl_c_in_training_stops_the_table(tmp_path, monkeypatch, capsys):
+    import droneracing.ppo.loop as loop
+    calls = []
+    monkeypatch.setattr(loop, "run_training", lambda *a, **k: calls.append(a) or {"interrupted": True})
+    assert main(["reproduce", "table3", "--train", "--runs", str(tmp_path), "--minutes", "1", "--quiet"]) == 130
+    assert len(calls) == 1 and "interrupted" in capsys.readouterr().err  # not the other runs, and no evaluation
+
+
+def test_a_run_killed_before_its_first_checkpoint_is_not_trained(tmp_path):
+    for name in ("safety_curriculum", "curriculum", "plain"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "config.json").write_text("{}")  # what a run has before its first checkpoint
+    assert main(["reproduce", "table3", "--runs", str(tmp_path), "--config", "exp.yaml"]) == 0
+    rows = json.loads((tmp_path / "table3.json").read_text())["rows"]
+    assert [r["trained"] for r in rows] == [False, False, False]
+    assert all("--config exp.yaml" in r["command"] for r in rows)
+    assert "--curriculum false" in rows[2]["command"]  # the plain row says so, whatever a config file holds
