@@ -41,7 +41,7 @@ TABLE3_RUNS = {
     "plain": ("no", "no", ["--random-tracks", "--curriculum", "false", "--safety", "0"]),
 }
 """Run name -> (safety reward, curriculum, train options) of Table III."""
-TABLE2_RUNS = {"randomized": ["--track", "alphapilot", "--randomize-gates", "1.0"],
+TABLE2_RUNS = {"randomized": ["--track", "alphapilot", "--randomize-gates", "1.0", "--curriculum"],
                "nominal": ["--track", "alphapilot"]}
 """Run name -> train options of Table II."""
 

@@ -93,3 +93,16 @@ def test_gate_randomization_trains_and_races_perturbed_tracks(tmp_path):
     s = json.loads((run / "eval_gates_1_5_seed1" / "summary.json").read_text())
     assert s["tracks"] == 5 and all(r["gates"] == 11 and r["closed"] for r in s["races"])
     assert (run / "eval_gates_1_5_seed1" / "races.png").is_file()
+
+    # Table II from a randomized and a nominal run (no training): four levels, the nominal cost.
+    t2 = tmp_path / "t2"
+    shutil.copytree(run, t2 / "randomized", ignore=shutil.ignore_patterns("eval_*"))
+    assert main(["train", "--track", "alphapilot", "--out", str(t2 / "nominal"), "--steps", "256", *TINY]) == 0
+    assert main(["reproduce", "table2", "--runs", str(t2), "--samples", "3"]) == 0
+    table = json.loads((t2 / "table2.json").read_text())
+    assert [r["level"] for r in table["rows"]] == [0.0, 0.5, 0.75, 1.0]
+    assert [r["paper_crashes_per_1000"] for r in table["rows"]] == [0, 0, 2, 25]
+    assert all(r["crashes_per_1000"] in (0.0, 1000 / 3, 2000 / 3, 1000.0) for r in table["rows"])  # of 3 tracks
+    assert set(table["nominal_lap_s"]) == {"randomized", "nominal"}
+    assert table["runs"]["nominal"]["command"].startswith("droneracing train --track alphapilot")
+    assert "| 0.75 |" in (t2 / "table2.md").read_text()
