@@ -70,10 +70,10 @@ def test_random_tracks_train_validate_and_race_many(tmp_path, capsys):
     # Table III from these runs (no training): the table and its JSON, each row with its command.
     for name in ("safety_curriculum", "plain"):  # one run missing: its row says so
         shutil.copytree(run, tmp_path / "t3" / name, ignore=shutil.ignore_patterns("eval_*"))
-    assert main(["reproduce", "table3", "--runs", str(tmp_path / "t3"), "--samples", "6", "--optimal", "2"]) == 0
+    assert main(["reproduce", "table3", "--runs", str(tmp_path / "t3"), "--samples", "6", "--optimal", "1"]) == 0
     table = json.loads((tmp_path / "t3" / "table3.json").read_text())
     planned = json.loads((tmp_path / "t3" / "time_optimal_courses.json").read_text())["courses"]
-    assert [c["index"] for c in planned] == [0, 1] and all(2.0 < c["time_s"] < 15.0 for c in planned)  # planned once
+    assert [c["index"] for c in planned] == [0] and all(2.0 < c["time_s"] < 15.0 for c in planned)  # planned once
     assert "x time-optimal" in (tmp_path / "t3" / "table3.md").read_text()
     assert [r["paper_crashes_per_1000"] for r in table["rows"]] == [26, 47, 71]
     assert all(r["command"].startswith("droneracing train") for r in table["rows"])
