@@ -64,16 +64,15 @@ def _train(run: Path, options: list[str], minutes: float, seed: int, quiet: bool
     from droneracing.cli import build_parser
     from droneracing.ppo import checkpoint as ckpt
     from droneracing.ppo.commands import cmd_train
-    done = ckpt.load_meta(run).get("wall_s", 0.0) if (run / ckpt.CHECKPOINT).exists() else 0.0
+    done = ckpt.load_meta(run).get("wall_s", 0.0) if _has_policy(run) else 0.0
     if done >= 60 * minutes - 1:
         return
     argv = ["train", "--out", str(run), "--minutes", f"{minutes - done / 60:g}", "--seed", str(seed), "--no-evaluate",
-            *(["--resume"] if (run / ckpt.CHECKPOINT).exists() else []), *(["--config", config] if config else []),
+            *(["--resume"] if _has_policy(run) else []), *(["--config", config] if config else []),
             *options, *(["--quiet"] if quiet else [])]
     args = build_parser().parse_args(argv)
     args.argv = argv
-    if cmd_train(args) == 130:  # Ctrl-C: the run resumes from its checkpoint; the table waits
-        raise KeyboardInterrupt
+    cmd_train(args)  # Ctrl-C raises KeyboardInterrupt through here: the table waits for a rerun
 
 
 def _has_policy(run: Path) -> bool:
@@ -89,7 +88,7 @@ def _need(run: Path) -> None:
 
 def _trained(run: Path) -> dict:
     from droneracing.ppo import checkpoint as ckpt
-    meta = ckpt.load_meta(run) if (run / ckpt.CHECKPOINT).exists() else {}
+    meta = ckpt.load_meta(run) if _has_policy(run) else {}
     return {"train_steps": meta.get("steps"), "train_minutes": round(meta.get("wall_s", 0.0) / 60, 2),
             "best_found_at_steps": meta.get("best_steps")}
 
@@ -268,7 +267,7 @@ def _raced(run: Path) -> dict:
     from droneracing.io import read_summary
     from droneracing.ppo import checkpoint as ckpt
     from droneracing.ppo.evaluation import evaluate_run
-    steps = ckpt.load_meta(run).get("steps") if (run / ckpt.CHECKPOINT).exists() else None
+    steps = ckpt.load_meta(run).get("steps") if _has_policy(run) else None
     if (run / "summary.json").exists():
         s = read_summary(run / "summary.json")
         if s.get("train_steps") == steps and s.get("laps_requested") == TABLE1_LAPS:

@@ -64,7 +64,11 @@ def test_a_plan_that_did_not_converge_is_named_not_tabulated(tmp_path, capsys):
 def test_ctrl_c_in_training_stops_the_table(tmp_path, monkeypatch, capsys):
     import droneracing.ppo.loop as loop
     calls = []
-    monkeypatch.setattr(loop, "run_training", lambda *a, **k: calls.append(a) or {"interrupted": True})
+
+    def interrupted(*a, **k):
+        calls.append(a)
+        raise KeyboardInterrupt  # what run_training does on Ctrl-C, after keeping its checkpoint
+    monkeypatch.setattr(loop, "run_training", interrupted)
     assert main(["reproduce", "table3", "--train", "--runs", str(tmp_path), "--minutes", "1", "--quiet"]) == 130
     assert len(calls) == 1 and "interrupted" in capsys.readouterr().err  # not the other runs, and no evaluation
 

@@ -214,8 +214,6 @@ def cmd_train(args: argparse.Namespace) -> int:
     meta = run_training(cfg, args.out, seed=args.seed, minutes=args.minutes, steps=args.steps,
                         resume=args.resume, quiet=args.quiet,
                         command=shlex.join(["droneracing", *argv]) if argv is not None else None)
-    if meta.get("interrupted"):
-        return 130  # the shell's code for Ctrl-C: no evaluation, and a caller stops too
     best = meta.get("best_lap_time_s")
     if cfg.track_sampler != "fixed":
         v = meta.get("best_validation") or {}

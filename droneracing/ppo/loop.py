@@ -100,8 +100,8 @@ def extra_terms_record(extra_terms: dict) -> dict:
 def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float | None = None,
                  steps: int | None = None, resume: bool = False, quiet: bool = False,
                  extra_terms: dict | None = None, command: str | None = None) -> dict:
-    """Train until the wall-clock or step budget is spent (or Ctrl-C); returns the best evaluation
-    (with ``interrupted: True`` after a Ctrl-C).
+    """Train until the wall-clock or step budget is spent; returns the best evaluation. Ctrl-C
+    keeps the last checkpoint and raises KeyboardInterrupt on to the caller.
     ``extra_terms``: the user's reward terms, {name: (fn, weight)}, passed to make_train;
     ``command``: the command line that asked for this, added to config.json's ``commands`` (every
     command that trained the run, the first made it)."""
@@ -158,7 +158,6 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     budget_s = wall0 - prepare_s + minutes * 60 if minutes else None
     bar = _progress(budget_s - wall0 if budget_s else (steps or cfg.total_steps), "s" if budget_s else "steps", quiet)
     t0 = time.time()
-    interrupted = False
     try:
         while True:
             wall = wall0 + time.time() - t0
@@ -197,13 +196,13 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
             bar.set_postfix_str(f"{row['steps_per_s']:.0f} steps/s, lap {lap:.2f} s, crash {row['episode/crash_ratio']:.2f}, "
                                 f"{status}")
     except KeyboardInterrupt:  # the last checkpoint stands: a state saved now would lack its logs and evaluation
-        interrupted = True
         print(f"\ninterrupted: {out} resumes from its checkpoint at {ckpt.load_meta(out).get('steps', 0)} steps"
               if (out / ckpt.CHECKPOINT).exists() else f"\ninterrupted before the first checkpoint in {out}")
+        raise  # the command line's main turns it into exit status 130; a caller stops too
     finally:
         bar.close()
         tb.close()
-    return {**meta, "interrupted": True} if interrupted else meta
+    return meta
 
 
 def _nominal(trainer, meta: dict):
