@@ -10,6 +10,7 @@ from its start at rest: open courses once, circuits for ``laps`` flying laps.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Callable
 
@@ -154,14 +155,23 @@ def aggregate(result: RaceResult) -> dict:
 
 
 def random_tracks(key: Array, n: int, num_gates: int, level: float, size: float) -> Track:
-    """``n`` random courses of one level, batched."""
-    return jax.jit(jax.vmap(lambda k: random_track(k, num_gates, level, size=size)))(jax.random.split(key, n))
+    """``n`` random courses of one level, batched (compiled once per n and gate count)."""
+    return _random_batch(key, jnp.float32(level), jnp.float32(size), n=n, num_gates=num_gates)
 
 
 def perturbed_tracks(key: Array, n: int, track: Track, level: float, bounds) -> Track:
-    """``n`` perturbations of one track at one level, batched."""
-    bounds = tuple(float(b) for b in bounds)
-    return jax.jit(jax.vmap(lambda k: perturb_track(k, track, level, bounds)))(jax.random.split(key, n))
+    """``n`` perturbations of one track at one level, batched (compiled once per n and track shape)."""
+    return _perturbed_batch(key, track, jnp.float32(level), jnp.asarray(bounds, jnp.float32), n=n)
+
+
+@functools.partial(jax.jit, static_argnames=("n", "num_gates"))
+def _random_batch(key: Array, level: Array, size: Array, *, n: int, num_gates: int) -> Track:
+    return jax.vmap(lambda k: random_track(k, num_gates, level, size=size))(jax.random.split(key, n))
+
+
+@functools.partial(jax.jit, static_argnames=("n",))
+def _perturbed_batch(key: Array, track: Track, level: Array, bounds: Array, *, n: int) -> Track:
+    return jax.vmap(lambda k: perturb_track(k, track, level, bounds))(jax.random.split(key, n))
 
 
 def rows(result: RaceResult, names: list[str] | None = None, extra: dict[str, list] | None = None) -> list[dict]:

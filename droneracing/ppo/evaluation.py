@@ -119,20 +119,24 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
     for names, tracks, extra in groups:
         steps = mt.race_steps(tracks, laps, cfg.eval_max_lap_s, trainer.env.cfg.sim.ctrl_dt)
         args = (net_params, stats)
-        fn = mt.batched_race(trainer.env.cfg, trainer.env_params, steps, laps, policy_from(trainer))
-        result = mt.race_many(fn, args, tracks)
+        traced = None
+        if len(shown) < record:  # the races drawn, recorded (when they are all, their results are the group's)
+            part = jax.tree.map(lambda x: x[:record - len(shown)], tracks)
+            rec = mt.batched_race(trainer.env.cfg, trainer.env_params, steps, laps, policy_from(trainer), record=True)
+            traced, (pos, speed, live) = jax.device_get(rec(args, part))
+            shown += [(unpad_track(jax.tree.map(lambda x, i=i: x[i], part)), (pos[i], speed[i], live[i]), names[i],
+                       bool(traced.success[i])) for i in range(part.pos.shape[0])]
+        if traced is not None and len(traced.success) == len(names):
+            result = jax.tree.map(np.asarray, traced)
+        else:
+            fn = mt.batched_race(trainer.env.cfg, trainer.env_params, steps, laps, policy_from(trainer))
+            result = mt.race_many(fn, args, tracks)
         results.append(result)
         lengths = [round(track_length(unpad_track(jax.tree.map(lambda x: x[i], tracks))), 2) for i in range(len(names))]
         count = tracks.pos.shape[-2] if tracks.count is None else tracks.count  # batched: num_gates is not per track
         gates = [int(n) for n in np.broadcast_to(np.asarray(count), (len(names),))]
         all_rows += mt.rows(result, names, {"gates": gates, "length_m": lengths,
                                             "closed": [bool(tracks.closed)] * len(names), **extra})
-        if len(shown) < record:
-            part = jax.tree.map(lambda x: x[:record - len(shown)], tracks)
-            rec = mt.batched_race(trainer.env.cfg, trainer.env_params, steps, laps, policy_from(trainer), record=True)
-            _, (pos, speed, live) = jax.device_get(rec(args, part))
-            shown += [(unpad_track(jax.tree.map(lambda x, i=i: x[i], part)), (pos[i], speed[i], live[i]), names[i],
-                       bool(result.success[i])) for i in range(part.pos.shape[0])]
     merged = jax.tree.map(lambda *x: np.concatenate(x), *results)
     summary = {"run": str(run_dir), "policy_file": source, "evaluation": kind, "laps_on_circuits": laps,
                "thrust_to_weight": round(twr, 4), **mt.aggregate(merged),

@@ -223,13 +223,17 @@ RANDOM_TWR = 6.4
 """Thrust-to-weight ratio of the quadrotor on random tracks, unless cfg.twr says otherwise (the paper's)."""
 
 
+_random_course = jax.jit(random_track, static_argnums=(1,))
+"""random_track compiled (one compile per gate count, kept in JAX's persistent cache), not op by op."""
+
+
 def track_and_quad(cfg: PPOConfig) -> tuple[Track, QuadParams]:
     """cfg's nominal track and the paper's quadrotor at cfg.twr, else the track's thrust-to-weight
     ratio (3.3 if it has none). On random tracks the nominal track is one random course of full
     complexity (it fixes the gate count and size) and the ratio is 6.4 unless cfg.twr is set.
     cfg.gate_size, if set, replaces every gate's size."""
     if cfg.track_sampler == "random":
-        track = random_track(jax.random.PRNGKey(0), cfg.random_gates, 1.0, size=cfg.gate_size or DEFAULT_GATE_SIZE)
+        track = _random_course(jax.random.PRNGKey(0), cfg.random_gates, 1.0, size=cfg.gate_size or DEFAULT_GATE_SIZE)
         return track, paper_quad(cfg.twr or RANDOM_TWR)
     track, meta = get_track(cfg.track)
     if cfg.gate_size:
