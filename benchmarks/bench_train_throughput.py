@@ -42,7 +42,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--updates", type=int, default=10, help="updates per timed chunk")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--sweep", action="store_true", help="also time other num_envs / network sizes")
+    parser.add_argument("--sweep", action="store_true", help="also time one device, other num_envs, network sizes and epochs")
     parser.add_argument("--samplers", action="store_true",
                         help="time the track samplers instead: fixed Split-S and AlphaPilot, perturbed AlphaPilot, "
                              "random courses (12 gates)")
@@ -60,7 +60,7 @@ def main() -> None:
         configs += [dataclasses.replace(base, num_devices=1)]
         configs += [dataclasses.replace(base, num_envs=n) for n in (256, 1024, 2048)]
         configs += [dataclasses.replace(base, hidden=h) for h in ((32, 32), (128, 128))]
-        configs += [dataclasses.replace(base, num_epochs=4)]
+        configs += [dataclasses.replace(base, num_epochs=e) for e in (1, 3, 4)]  # the share of the minibatch epochs
     rows = []
     for cfg in configs:
         row = measure(cfg, args.updates, args.repeats)

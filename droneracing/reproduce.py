@@ -276,9 +276,12 @@ def _raced(run: Path) -> dict:
 
 
 def _trained_on(run: Path) -> dict | None:
-    """The git state a run was started on (its config.json's)."""
+    """The git state a run was started on (the first of config.json's ``trained_on``; its ``git``, the
+    last training's, in runs written before that list)."""
     from droneracing.ppo import checkpoint as ckpt
-    return ckpt.load_config(run)[1].get("git")
+    data = ckpt.load_config(run)[1]
+    first = (data.get("trained_on") or [None])[0]
+    return {k: v for k, v in first.items() if k != "from_steps"} if isinstance(first, dict) else data.get("git")
 
 
 def seed_stats(ratios: list[float | None]) -> dict:

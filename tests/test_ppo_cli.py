@@ -47,6 +47,8 @@ def test_train_and_evaluate_write_every_file(tmp_path):
     made = json.loads((run / "config.json").read_text())["commands"]  # every command that trained it
     assert made == [f"droneracing train --track split_s --out {run} --steps 512 --quiet {' '.join(TINY)}",
                     f"droneracing train --out {run} --resume --steps 256 --quiet --no-evaluate"]
+    trained_on = json.loads((run / "config.json").read_text())["trained_on"]  # the tree of each, and where
+    assert [t["from_steps"] for t in trained_on] == [0, steps] and all("commit" in t for t in trained_on)
     r = _cli("evaluate", str(run), "--laps", "1")
     assert r.returncode == 0 and "lap time" in r.stdout, r.stderr
 

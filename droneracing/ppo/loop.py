@@ -12,7 +12,7 @@ import jax
 import numpy as np
 
 from droneracing import starts
-from droneracing.io import atomic_write_text, remove_stale_temporaries, write_json
+from droneracing.io import atomic_write_text, git_state, remove_stale_temporaries, write_json
 from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig, check_config
 from droneracing.ppo.report import better_validation, is_nominal, make_evaluator, make_validator
@@ -133,8 +133,11 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
         if best is not None:  # best.msgpack is derived from the checkpoint: rewrite it from there
             ckpt.save_policy(out / ckpt.BEST, *best)
     ts = place(trainer, ts)
-    commands = ckpt.load_config(out)[1].get("commands", []) if resuming else []
-    extra["commands"] = [*commands, *([command] if command else [])]
+    before = ckpt.load_config(out)[1] if resuming else {}
+    extra["commands"] = [*before.get("commands", []), *([command] if command else [])]
+    # config.json's "git" is the tree of this (last) training; "trained_on" has one per training, first to last.
+    extra["trained_on"] = [*before.get("trained_on", [before["git"]] if "git" in before else []),
+                           {**git_state(), "from_steps": int(ts.steps)}]
     ckpt.save_config(out, cfg, {"seed": meta["seed"], "observation_normalization": "running",
                                 "devices": [str(d) for d in jax.local_devices()[:cfg.num_devices]], **extra})
     if cfg.track_sampler != "random":  # the nominal track as flown (gate sizes and thrust-to-weight included)
