@@ -213,6 +213,8 @@ CASES = [
          "options --random-tracks and --randomize-gates exclude each other", creates_nothing="{d}/new"),
     Case("many tracks", "`train --curriculum` on a fixed track", [*TRAIN, "--curriculum"],
          "option --curriculum (True) needs perturbed or random tracks", creates_nothing="{d}/new"),
+    Case("many tracks", "`train --pool-per-gate` on random tracks", [*TRAIN, "--random-tracks", "--pool-per-gate"],
+         "option --pool-per-gate (True) needs a fixed track", creates_nothing="{d}/new"),
     Case("many tracks", "`train --track-level 1.2`", [*TRAIN, "--random-tracks", "--track-level", "1.2"],
          "option --track-level must be a number in [0, 1], got 1.2", creates_nothing="{d}/new"),
     Case("option", "`reproduce table1 --tracks split_s,moon`", ["reproduce", "table1", "--runs", "{d}/t1", "--tracks",

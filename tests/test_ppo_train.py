@@ -10,7 +10,7 @@ import pytest
 from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig, Schedule
 from droneracing.ppo.networks import make_policy
-from droneracing.ppo.train import crash_penalty, discount, make_chunk, make_train
+from droneracing.ppo.train import crash_penalty, discount, make_chunk, make_train, per_gate_pool
 from droneracing.track import make_track
 
 TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=1, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 2)
@@ -108,6 +108,46 @@ def test_pool_switches_on_by_gate_success_or_rare_crashes():
     on = dataclasses.replace(two, pool_success_threshold=-1.0)
     _, metrics = jax.jit(make_train(on).train)(jax.random.PRNGKey(0))
     np.testing.assert_allclose(metrics["pool/prob"], [0.0, on.pool_prob])  # refilled and on after update 1
+
+
+def _marked(values):
+    """QuadStates whose x position is ``values`` (T, E): a state's identity, to follow it into the pool."""
+    from droneracing.dynamics import hover_state, paper_quad
+    pos = jnp.stack([jnp.asarray(values, jnp.float32), jnp.zeros(np.shape(values)), jnp.zeros(np.shape(values))], -1)
+    one = hover_state(paper_quad(), jnp.zeros(3), jnp.asarray([1.0, 0.0, 0.0, 0.0]))
+    return jax.tree.map(lambda x: jnp.broadcast_to(x, np.shape(values) + x.shape), one).replace(pos=pos)
+
+
+def test_the_per_gate_pool_gives_each_gate_its_share_and_keeps_gates_not_reached():
+    from droneracing.dynamics import paper_quad
+    from droneracing.env import empty_pool
+    # A rollout (T=4, E=6) that reached gates 0 and 1 of 3, gate 1 only once; x marks each state (= its index).
+    gates = jnp.asarray([[0, 0, 0, 0, 0, 1], [0] * 6, [0] * 6, [0] * 6], jnp.int32)
+    quads = _marked(np.arange(24, dtype=np.float32).reshape(4, 6))
+    pool = empty_pool(paper_quad(), 9)
+    quad, nxt = per_gate_pool(jax.random.PRNGKey(0), pool, quads, gates, 3)
+    want = np.arange(9) % 3
+    x, nxt = np.asarray(quad.pos[:, 0]).astype(int), np.asarray(nxt)
+    gate_of = np.asarray(gates).reshape(-1)
+    assert np.all(nxt == gate_of[x])  # each slot's next gate is its state's
+    assert np.all(nxt[want == 1] == 1) and np.all(x[want == 1] == 5)  # gate 1's share: its one state
+    assert np.all(nxt[want == 0] == 0)
+    # Gate 2, never reached and with nothing kept, takes any state; kept states survive a rollout without it.
+    earlier = pool.replace(quad=_marked(np.full(9, 100.0)), next_gate=jnp.asarray(want, jnp.int32), count=jnp.int32(9))
+    quad, nxt = per_gate_pool(jax.random.PRNGKey(1), earlier, quads, gates, 3)
+    x = np.asarray(quad.pos[:, 0]).astype(int)
+    assert np.all(x[want == 2] == 100) and np.all(np.asarray(nxt)[want == 2] == 2)
+    assert np.all(x[want != 2] < 24)  # the gates reached take this rollout's states
+
+
+def test_training_with_the_per_gate_pool_fills_it_per_gate():
+    on = dataclasses.replace(TINY, pool_success_threshold=-1.0, pool_per_gate=True)
+    trainer = make_train(on)
+    ts, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(0))
+    np.testing.assert_allclose(metrics["pool/prob"], [0.0, on.pool_prob])
+    slots = np.arange(on.num_envs) % int(trainer.env_params.track.capacity)
+    # Slot i is gate i mod 7's wherever the rollout flew towards that gate (16 envs over Split-S's 7 segments).
+    assert np.mean(np.asarray(ts.env_params.pool.next_gate) == slots) >= 0.5
 
 
 def test_checkpoint_round_trip_gives_identical_actions(trained, tmp_path):

@@ -122,6 +122,11 @@ class PPOConfig:
     """... or while the fraction of gate encounters that are passes (passes / (passes + crashes))
     is above this (1: never). With hover starts nearly every episode ends in a crash, so the crash
     criterion alone may never switch the pool on."""
+    pool_per_gate: bool = False
+    """Balance the pool over the gates (not in the paper; fixed tracks): an equal share of its states
+    for each gate as the next one, drawn from the rollout's states before that gate; a gate the
+    rollout did not reach keeps its earlier states. Otherwise the pool is drawn from all the rollout's
+    states alike, so the segments flown most start the most episodes."""
     track_sampler: str = "fixed"
     """What each environment flies: 'fixed' (the track), 'perturbed' (the track with every gate
     displaced uniformly within track_level x perturb_bounds: the paper's gate randomization) or
@@ -186,7 +191,8 @@ SECTIONS: dict[str, tuple[str, ...]] = {
             "min_log_std", "reward_scale", "total_steps"),
     "env": ("track", "twr", "gate_size", "max_episode_steps", "gate_frame_obs", "num_gates_observed", "init",
             "bounds_margin", "init_trajectory", "init_trajectory_prob", "pool_prob", "pool_crash_threshold",
-            "pool_success_threshold", "track_sampler", "track_level", "perturb_bounds", "random_gates", "track_bank"),
+            "pool_success_threshold", "pool_per_gate", "track_sampler", "track_level", "perturb_bounds",
+            "random_gates", "track_bank"),
     "reward": ("progress", "approach", "body_rate", "safety", "d_max", "crash", "crash_penalty", "crash_speed",
                "gate_bonus", "gate_scale"),
     "curriculum": ("curriculum", "curriculum_start", "curriculum_step", "curriculum_raise_below",
@@ -284,6 +290,7 @@ RULES: dict[str, Rule] = {
     "gate_scale": positive(), "safety": _WEIGHT, "d_max": _WEIGHT, "crash": _WEIGHT, "crash_penalty": _WEIGHT,
     "crash_speed": _WEIGHT, "gate_bonus": _WEIGHT, "init_trajectory": Rule(str), "init_trajectory_prob": unit(),
     "pool_prob": unit(), "pool_crash_threshold": Rule(float), "pool_success_threshold": Rule(float),
+    "pool_per_gate": Rule(bool),
     "eval_every": at_least(1), "eval_laps": at_least(1), "eval_max_lap_s": positive(),
     "track_sampler": Rule(str, choices=("fixed", "perturbed", "random")), "track_level": unit(),
     "perturb_bounds": Rule(list, lo=0, hi=100), "random_gates": at_least(2), "twr": at_least(0, float),
@@ -313,6 +320,8 @@ def check_config(cfg: PPOConfig, where: Callable[[str], str] = lambda name: f"co
         raise InputError(f"{named('gate_size')} must be 0 (the track's) or in (0, 100] m")
     if cfg.curriculum and cfg.track_sampler == "fixed":
         raise InputError(f"{named('curriculum')} needs perturbed or random tracks (option --track-sampler)")
+    if cfg.pool_per_gate and cfg.track_sampler != "fixed":
+        raise InputError(f"{named('pool_per_gate')} needs a fixed track (its gates are not the same on other tracks)")
     if cfg.init_trajectory and cfg.track_sampler != "fixed":
         raise InputError(f"{named('init_trajectory')} needs a fixed track (its states belong to one track)")
     if cfg.curriculum_lower_above < cfg.curriculum_raise_below:

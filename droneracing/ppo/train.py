@@ -145,7 +145,9 @@ def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, ga
     and each pooled state keeps that track."""
     quads, gates = pooled
     pool = env_params.pool
-    if final is None:
+    if final is None and cfg.pool_per_gate:
+        quad, next_gate = per_gate_pool(key, pool, quads, gates, env_params.track.capacity)
+    elif final is None:
         flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), (quads, gates))
         idx = jax.random.randint(key, (cfg.num_envs,), 0, flat[1].shape[0])
         quad, next_gate = jax.tree.map(lambda x: x[idx], flat)
@@ -160,6 +162,31 @@ def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, ga
                         prob=jnp.where(enabled, cfg.pool_prob, 0.0).astype(jnp.float32))
     demo = env_params.demo.replace(prob=jnp.where(enabled, cfg.init_trajectory_prob, 0.0).astype(jnp.float32))
     return env_params.replace(pool=pool, demo=demo)
+
+
+def per_gate_pool(key: Array, pool, quads, gates: Array, num_gates: int):
+    """(quad states, next gates) of a pool balanced over the gates: slot i holds a state whose next
+    gate is i mod num_gates, drawn uniformly from this rollout's states with that next gate (``quads``,
+    ``gates``: (T, E, ...)), else the slot's previous state if it was one, else any state of the rollout.
+    So every gate starts about as many pooled episodes, and a gate the rollout did not reach keeps
+    the states it had."""
+    flat_q = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), quads)
+    flat_g = gates.reshape(-1)
+    n, slots = flat_g.shape[0], pool.next_gate.shape[0]
+    k_order, k_pick, k_any = jax.random.split(key, 3)
+    order = jnp.lexsort((jax.random.uniform(k_order, (n,)), flat_g))  # by gate, at random within a gate
+    count = jnp.bincount(flat_g, length=num_gates)
+    start = jnp.cumsum(count) - count
+    want = jnp.arange(slots) % num_gates
+    have = count[want] > 0
+    pick = order[start[want] + jnp.minimum((jax.random.uniform(k_pick, (slots,)) * count[want]).astype(jnp.int32),
+                                           jnp.maximum(count[want] - 1, 0))]
+    keep = ~have & (pool.next_gate == want) & (jnp.arange(slots) < pool.count)
+    anyone = jax.random.randint(k_any, (slots,), 0, n)
+    idx = jnp.where(have, pick, anyone)
+    quad = jax.tree.map(lambda new, old: jnp.where(keep.reshape((-1,) + (1,) * (new.ndim - 1)), old, new),
+                        jax.tree.map(lambda x: x[idx], flat_q), pool.quad)
+    return quad, jnp.where(keep, pool.next_gate, flat_g[idx])
 
 
 def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
