@@ -119,15 +119,15 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
     for names, tracks, extra in groups:
         steps = mt.race_steps(tracks, laps, cfg.eval_max_lap_s, trainer.env.cfg.sim.ctrl_dt)
         args = (net_params, stats)
-        traced = None
+        recorded = None
         if len(shown) < record:  # the races drawn, recorded (when they are all, their results are the group's)
             part = jax.tree.map(lambda x: x[:record - len(shown)], tracks)
             rec = mt.batched_race(trainer.env.cfg, trainer.env_params, steps, laps, policy_from(trainer), record=True)
-            traced, (pos, speed, live) = jax.device_get(rec(args, part))
+            recorded, (pos, speed, live) = jax.device_get(rec(args, part))
             shown += [(unpad_track(jax.tree.map(lambda x, i=i: x[i], part)), (pos[i], speed[i], live[i]), names[i],
-                       bool(traced.success[i])) for i in range(part.pos.shape[0])]
-        if traced is not None and len(traced.success) == len(names):
-            result = jax.tree.map(np.asarray, traced)
+                       bool(recorded.success[i])) for i in range(part.pos.shape[0])]
+        if recorded is not None and len(recorded.success) == len(names):
+            result = jax.tree.map(np.asarray, recorded)
         else:
             fn = mt.batched_race(trainer.env.cfg, trainer.env_params, steps, laps, policy_from(trainer))
             result = mt.race_many(fn, args, tracks)
