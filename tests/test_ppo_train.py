@@ -123,7 +123,8 @@ def test_the_per_gate_pool_gives_each_gate_its_share_and_keeps_gates_not_reached
     from droneracing.env import empty_pool
     # A rollout (T=4, E=6) that reached gates 0 and 1 of 3, gate 1 only once; x marks each state (= its index).
     gates = jnp.asarray([[0, 0, 0, 0, 0, 1], [0] * 6, [0] * 6, [0] * 6], jnp.int32)
-    quads = _marked(np.arange(24, dtype=np.float32).reshape(4, 6))
+    quads = _marked(np.arange(24, dtype=np.float32))  # flattened as the rollout's (T * E) states
+    gates = gates.reshape(-1)
     pool = empty_pool(paper_quad(), 9)
     quad, nxt = per_gate_pool(jax.random.PRNGKey(0), pool, quads, gates, 3)
     want = np.arange(9) % 3

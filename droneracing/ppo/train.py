@@ -145,12 +145,13 @@ def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, ga
     and each pooled state keeps that track."""
     quads, gates = pooled
     pool = env_params.pool
-    if final is None and cfg.pool_per_gate:
-        quad, next_gate = per_gate_pool(key, pool, quads, gates, env_params.track.capacity)
-    elif final is None:
-        flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), (quads, gates))
-        idx = jax.random.randint(key, (cfg.num_envs,), 0, flat[1].shape[0])
-        quad, next_gate = jax.tree.map(lambda x: x[idx], flat)
+    if final is None:
+        flat_q, flat_g = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), (quads, gates))
+        if cfg.pool_per_gate:
+            quad, next_gate = per_gate_pool(key, pool, flat_q, flat_g, env_params.track.capacity)
+        else:
+            idx = jax.random.randint(key, (cfg.num_envs,), 0, flat_g.shape[0])
+            quad, next_gate = jax.tree.map(lambda x: x[idx], (flat_q, flat_g))
     else:
         step, env = pick_final_episodes(key, done, cfg.num_envs)
         quads = jax.tree.map(lambda x, f: jnp.concatenate([x, f[None]]), quads, final.quad)
@@ -164,14 +165,12 @@ def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, ga
     return env_params.replace(pool=pool, demo=demo)
 
 
-def per_gate_pool(key: Array, pool, quads, gates: Array, num_gates: int):
+def per_gate_pool(key: Array, pool, flat_q, flat_g: Array, num_gates: int):
     """(quad states, next gates) of a pool balanced over the gates: slot i holds a state whose next
-    gate is i mod num_gates, drawn uniformly from this rollout's states with that next gate (``quads``,
-    ``gates``: (T, E, ...)), else the slot's previous state if it was one, else any state of the rollout.
-    So every gate starts about as many pooled episodes, and a gate the rollout did not reach keeps
-    the states it had."""
-    flat_q = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), quads)
-    flat_g = gates.reshape(-1)
+    gate is i mod num_gates, drawn uniformly from this rollout's states with that next gate (``flat_q``,
+    ``flat_g``: (N, ...), the rollout's states and their next gates), else the slot's previous state
+    if it was one, else any state of the rollout. So every gate starts about as many pooled episodes,
+    and a gate the rollout did not reach keeps the states it had."""
     n, slots = flat_g.shape[0], pool.next_gate.shape[0]
     k_order, k_pick, k_any = jax.random.split(key, 3)
     order = jnp.lexsort((jax.random.uniform(k_order, (n,)), flat_g))  # by gate, at random within a gate
