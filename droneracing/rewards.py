@@ -31,18 +31,19 @@ class RewardParams:
     crash_speed: Array  # () s, times the speed at a crash: paid on every crash (not in the paper)
     gate_bonus: Array  # () constant earned on every gate passed (not in the paper)
     d_max: Array  # () m, distance to the gate plane below which the safety reward acts
+    funnel: Array  # () k, factor on the squared off-axis distance in the approach reward (1: Euclidean)
     extra: dict[str, Array] = struct.field(default_factory=dict)  # name -> () weight of a user's term
 
 
 def reward_params(progress=1.0, safety=0.0, body_rate=0.0, crash=1.0, d_max=2.5, approach=0.0, crash_penalty=0.0,
-                  gate_bonus=0.0, crash_speed=0.0, extra: dict[str, float] | None = None) -> RewardParams:
+                  gate_bonus=0.0, crash_speed=0.0, funnel=1.0, extra: dict[str, float] | None = None) -> RewardParams:
     """RewardParams from plain numbers (the defaults are the paper's reward without its optional terms);
     ``extra``: the weights of user terms by name."""
     def f(v):
         return jnp.asarray(v, jnp.float32)
     return RewardParams(progress=f(progress), approach=f(approach), safety=f(safety), body_rate=f(body_rate),
                         crash=f(crash), crash_penalty=f(crash_penalty), crash_speed=f(crash_speed),
-                        gate_bonus=f(gate_bonus), d_max=f(d_max), extra={k: f(v) for k, v in (extra or {}).items()})
+                        gate_bonus=f(gate_bonus), d_max=f(d_max), funnel=f(funnel), extra={k: f(v) for k, v in (extra or {}).items()})
 
 
 ExtraTerm = Callable[..., Array]
@@ -108,15 +109,32 @@ def progress_reward(p_prev: Array, p: Array, g1: Array, g2: Array) -> Array:
     return path_progress(p, g1, g2) - path_progress(p_prev, g1, g2)
 
 
-def approach_reward(p_prev: Array, p: Array, centre: Array) -> Array:
-    """r_a = |p_{t-1} - g| - |p_t - g|: how much closer to the next gate's centre the step came.
+def funnel_distance(p: Array, centre: Array, normal: Array, funnel: Array) -> Array:
+    """sqrt(a^2 + k o^2): the distance to the gate centre with the off-axis part o (from the gate's
+    normal axis; a along it) weighted by k = ``funnel``; k = 1 is the Euclidean distance |p - g|."""
+    rel = p - centre
+    r2 = jnp.dot(rel, rel)
+    off2 = jnp.maximum(r2 - jnp.dot(rel, normal) ** 2, 0.0)
+    # k = 1 takes the Euclidean norm itself, so that the default reward is exactly |p - g|.
+    return jnp.where(funnel == 1.0, jnp.linalg.norm(rel), jnp.sqrt(jnp.maximum(r2 + (funnel - 1.0) * off2, 0.0)))
+
+
+def approach_reward(p_prev: Array, p: Array, centre: Array, normal: Array | None = None,
+                    funnel: Array | float = 1.0) -> Array:
+    """r_a = D(p_{t-1}) - D(p_t): how much closer to the next gate's centre the step came, in the
+    distance D = sqrt(a^2 + k o^2) (:func:`funnel_distance`; k = ``funnel``, 1 by default: |p - g|).
 
     Not in the paper: a potential-based alternative to the projection progress. Both telescope to
     the same total per segment, but the projection's gradient points along the segment whatever
     the drone's offset, while this one points at the gate centre, so aiming is rewarded at every
-    step instead of only by the pass-or-crash outcome at the gate plane.
+    step instead of only by the pass-or-crash outcome at the gate plane. With k > 1 the level sets
+    of D are ellipsoids drawn out along the gate's normal (a funnel): closing the offset from the
+    gate's axis pays sqrt(k) times more per metre than closing along it, so the steepest way in
+    lines up with the axis first (paths o ~ a^k) and arrives along the normal instead of obliquely.
     """
-    return jnp.linalg.norm(p_prev - centre) - jnp.linalg.norm(p - centre)
+    if normal is None:
+        return jnp.linalg.norm(p_prev - centre) - jnp.linalg.norm(p - centre)
+    return funnel_distance(p_prev, centre, normal, funnel) - funnel_distance(p, centre, normal, funnel)
 
 
 def safety_reward(d_p: Array, d_n: Array, d_max: Array, gate_size: Array) -> Array:

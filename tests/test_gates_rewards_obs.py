@@ -104,6 +104,23 @@ def test_approach_reward_is_the_decrease_of_the_distance_to_the_gate():
     assert float(progress_reward(jnp.array([-4.0, 3.0, 2.0]), jnp.array([-3.0, 3.0, 2.0]), g1, g)) == pytest.approx(1.0)
 
 
+def test_approach_funnel_pays_more_for_lining_up_with_the_gate_axis():
+    g, n = jnp.array([0.0, 0.0, 2.0]), jnp.array([1.0, 0.0, 0.0])
+    p0 = jnp.array([-4.0, 3.0, 2.0])
+    along, sideways = jnp.array([-3.0, 3.0, 2.0]), jnp.array([-4.0, 2.0, 2.0])
+    # k = 1 is the Euclidean distance, exactly
+    for p1 in (along, sideways):
+        assert float(approach_reward(p0, p1, g, n, 1.0)) == float(approach_reward(p0, p1, g))
+    # k = 1: 5 - sqrt(18) = 0.757 along the axis beats 5 - sqrt(20) = 0.528 towards it
+    assert float(approach_reward(p0, along, g, n, 1.0)) == pytest.approx(5.0 - 18 ** 0.5, rel=1e-6)
+    # k = 4: sqrt(16 + 36) - sqrt(9 + 36) = 0.503 along, sqrt(52) - sqrt(16 + 16) = 1.554 towards the axis
+    assert float(approach_reward(p0, along, g, n, 4.0)) == pytest.approx(52 ** 0.5 - 45 ** 0.5, rel=1e-6)
+    assert float(approach_reward(p0, sideways, g, n, 4.0)) == pytest.approx(52 ** 0.5 - 32 ** 0.5, rel=1e-6)
+    # on the axis the funnel changes nothing, behind the gate as in front of it
+    assert float(approach_reward(jnp.array([-4.0, 0.0, 2.0]), jnp.array([-3.0, 0.0, 2.0]), g, n, 4.0)) == pytest.approx(1.0)
+    assert float(approach_reward(jnp.array([4.0, 0.0, 2.0]), jnp.array([3.0, 0.0, 2.0]), g, n, 4.0)) == pytest.approx(1.0)
+
+
 def test_safety_reward_hand_computed():
     # d_p = 1.0 from the plane, d_max = 2: f = 0.5, v = max(0.5 * 1.6 / 6, 0.05) = 0.13333
     # d_n = 0.4: r = -0.25 (1 - exp(-0.5 0.16 / 0.13333)) = -0.25 (1 - exp(-0.6)) = -0.112797

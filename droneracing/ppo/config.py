@@ -80,6 +80,11 @@ class PPOConfig:
     """Weight of the paper's path-progress reward (projection onto the segment between gates)."""
     approach: float = 1.0
     """Weight of the gate-approach reward (decrease of the distance to the next gate's centre)."""
+    approach_funnel: float = 1.0
+    """Factor k on the squared distance from the gate's axis in the approach reward's distance
+    sqrt(along^2 + k off-axis^2) (not in the paper): 1 is the Euclidean distance; k > 1 pays more
+    for lining up with the gate's axis than for closing in along it, so that gates are entered
+    along their normal rather than obliquely."""
     body_rate: Schedule = Schedule(0.001, 0.0, 10_000_000, 10_000_000)
     """Weight b of the body-rate penalty |omega|^2: the paper's, only in an initial stage (0.001 for
     the first 10 M environment steps, 0 after)."""
@@ -193,7 +198,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
             "bounds_margin", "init_trajectory", "init_trajectory_prob", "pool_prob", "pool_crash_threshold",
             "pool_success_threshold", "pool_per_gate", "track_sampler", "track_level", "perturb_bounds",
             "random_gates", "track_bank"),
-    "reward": ("progress", "approach", "body_rate", "safety", "d_max", "crash", "crash_penalty", "crash_speed",
+    "reward": ("progress", "approach", "approach_funnel", "body_rate", "safety", "d_max", "crash", "crash_penalty", "crash_speed",
                "gate_bonus", "gate_scale"),
     "curriculum": ("curriculum", "curriculum_start", "curriculum_step", "curriculum_raise_below",
                    "curriculum_lower_above"),
@@ -286,7 +291,8 @@ RULES: dict[str, Rule] = {
     "rotor_modes_noise": Rule(bool), "min_log_std": Rule(float), "reward_scale": positive(),
     "total_steps": steps(1), "max_episode_steps": steps(1), "gate_frame_obs": Rule(bool),
     "num_gates_observed": at_least(1), "init": Rule(str, choices=("distributed", "start")),
-    "bounds_margin": positive(), "progress": _WEIGHT, "approach": _WEIGHT, "body_rate": _WEIGHT,
+    "bounds_margin": positive(), "progress": _WEIGHT, "approach": _WEIGHT, "approach_funnel": _WEIGHT,
+    "body_rate": _WEIGHT,
     "gate_scale": positive(), "safety": _WEIGHT, "d_max": _WEIGHT, "crash": _WEIGHT, "crash_penalty": _WEIGHT,
     "crash_speed": _WEIGHT, "gate_bonus": _WEIGHT, "init_trajectory": Rule(str), "init_trajectory_prob": unit(),
     "pool_prob": unit(), "pool_crash_threshold": Rule(float), "pool_success_threshold": Rule(float),

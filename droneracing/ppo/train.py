@@ -99,7 +99,8 @@ def build_env_params(cfg: PPOConfig, track: Track, quad: QuadParams, starts: tup
     track sampler, a first bank of cfg.track_bank tracks at the initial level."""
     reward = reward_params(progress=cfg.progress, approach=cfg.approach, safety=cfg.safety,
                            body_rate=cfg.body_rate.start, crash=cfg.crash, crash_penalty=cfg.crash_penalty.start,
-                           crash_speed=cfg.crash_speed, gate_bonus=cfg.gate_bonus, d_max=cfg.d_max)
+                           crash_speed=cfg.crash_speed, gate_bonus=cfg.gate_bonus, d_max=cfg.d_max,
+                           funnel=cfg.approach_funnel)
     demo = None if starts is None else demo_pool(*starts, 0.0)  # drawn once the pool is on (refresh_pool)
     sampler = make_sampler(cfg, track)
     bank = None if sampler is None else draw_bank(sampler, jax.random.PRNGKey(0), jnp.float32(initial_level(cfg)),
