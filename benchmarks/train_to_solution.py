@@ -18,9 +18,10 @@ from droneracing.devices import split_cpu
 from droneracing.io import provenance, write_json
 from droneracing.planning.commands import PAPER_TABLE
 from droneracing.ppo.checkpoint import load_meta, run_config_fields
-from droneracing.ppo.config import config_to_dict, track_config
+from droneracing.ppo.config import config_to_dict
 from droneracing.ppo.evaluation import evaluate_run
 from droneracing.ppo.loop import run_training
+from droneracing.ppo.recipe import track_config
 from droneracing.ppo.train import resolve_devices
 from droneracing.reproduce import TABLE1_TRACKS
 
@@ -56,7 +57,7 @@ def run(track: str, minutes: float | None, out: Path, seed: int, laps: int, over
     budget, ratio, paper_cpc, paper_rl = TARGETS[track]
     optimal, reference = time_optimal_lap(track)
     minutes = minutes or budget
-    cfg = track_config(track, **overrides)  # the settings from the track's data (ppo.config.track_settings), then --set
+    cfg = track_config(track, **overrides)  # the settings from the track's data (ppo.recipe.track_settings), then --set
     cfg = resolve_devices(cfg)  # the number of devices is part of the config a resumed run must match
     meta, done_min = {}, 0.0
     if resume and (out / "checkpoint.msgpack").exists():

@@ -25,7 +25,7 @@ from gymnasium.vector.utils import batch_space
 from jax import Array
 
 from droneracing.env import Env, EnvConfig, EnvParams, EnvState, make_env
-from droneracing.ppo.config import track_config
+from droneracing.ppo.recipe import track_config
 from droneracing.ppo.train import build_env_params, env_config, track_and_quad
 from droneracing.rewards import reward_params
 from droneracing.track import Track

@@ -14,8 +14,8 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from droneracing.ppo.config import track_config
 from droneracing.ppo.loop import run_training
+from droneracing.ppo.recipe import track_config
 from droneracing.ppo.report import read_csv
 from droneracing.validation import one_line
 

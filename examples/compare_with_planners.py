@@ -15,9 +15,9 @@ from pathlib import Path
 
 from droneracing.cli import build_parser
 from droneracing.planning.commands import compare_runs, plan_and_fly
-from droneracing.ppo.config import track_config
 from droneracing.ppo.evaluation import evaluate_run
 from droneracing.ppo.loop import run_training
+from droneracing.ppo.recipe import track_config
 from droneracing.track import get_track
 from droneracing.validation import one_line
 

@@ -12,9 +12,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from droneracing.ppo.config import track_config
 from droneracing.ppo.evaluation import evaluate_run
 from droneracing.ppo.loop import run_training
+from droneracing.ppo.recipe import track_config
 from droneracing.validation import one_line
 
 # Gate centres in metres (world frame, z up); yaw_deg is the heading of the traversal direction

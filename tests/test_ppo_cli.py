@@ -68,7 +68,8 @@ def test_track_settings_apply_under_the_options():
     import argparse
 
     from droneracing.ppo.commands import _config, _track_settings_applied, add_train_parser
-    from droneracing.ppo.config import PPOConfig, Schedule, settings_of_track
+    from droneracing.ppo.config import PPOConfig, Schedule
+    from droneracing.ppo.recipe import settings_of_track
 
     sub = argparse.ArgumentParser().add_subparsers()
     parser = add_train_parser(sub)
@@ -144,7 +145,8 @@ def test_the_settings_tables_in_the_docs_are_those_of_the_code():
 def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
     import yaml
 
-    from droneracing.ppo.config import Schedule, settings_of_track, track_config, track_facts
+    from droneracing.ppo.config import Schedule
+    from droneracing.ppo.recipe import settings_of_track, track_config, track_facts
     from droneracing.track import TRACK_DIR, get_track
     data = yaml.safe_load((TRACK_DIR / "alphapilot.yaml").read_text())
     (tmp_path / "mine.yaml").write_text(yaml.safe_dump(data))

@@ -9,15 +9,8 @@ import sys
 from pathlib import Path
 from typing import Callable
 
-from droneracing.ppo.config import (
-    RANDOM_TRACKS_SETTINGS,
-    SECTIONS,
-    PPOConfig,
-    Schedule,
-    check_config,
-    settings_of_track,
-    track_config,
-)
+from droneracing.ppo.config import SECTIONS, PPOConfig, Schedule, check_config
+from droneracing.ppo.recipe import RANDOM_TRACKS_SETTINGS, settings_of_track, track_config
 from droneracing.validation import SEED, InputError, at_least, check, one_line, option, positive, steps, unit
 
 _SKIP = {"track"}

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any, Callable
 
-from droneracing.ppo.schedule import Schedule, as_schedule, schedule_from_data
+from droneracing.ppo.schedule import Schedule, schedule_from_data
 from droneracing.validation import MAX_STEPS, InputError, Rule, at_least, check_fields, positive, short, steps, unit
 
 SCHEDULE_FIELDS = ("gamma", "body_rate", "gate_scale", "crash_penalty")
@@ -206,81 +205,6 @@ SECTIONS: dict[str, tuple[str, ...]] = {
 }
 """The sections of a config file and of a run's config.json, and the fields of each: PPO, the
 environment (track, quadrotor, starts, track sampler), the reward, the curriculum, the evaluation."""
-
-LONG_COURSE_M = 100.0
-"""Courses (a lap, or start to finish) longer than this train with a 2 s horizon (discount 0.99)."""
-FAST_LEG_MPS = 40.0
-"""Tracks whose longest leg can be flown faster than this start with a doubled crash penalty."""
-LONG_ANNEAL_M = 200.0
-"""Courses longer than this anneal the learning rate over 300 M steps instead of 200 M."""
-
-
-def track_facts(track, thrust_to_weight: float) -> dict[str, float]:
-    """What the rule of :func:`track_settings` reads off a track: its length (m; a lap, or start to
-    finish), its longest leg (m; gate to gate, and start to the first gate on open courses) and the
-    top speed of that leg (m/s), sqrt(a L) with a = g sqrt(TWR^2 - 1), the speed reached at half
-    the leg by full-thrust acceleration, braking over the other half."""
-    import numpy as np
-
-    from droneracing.track import track_length
-    pos = np.asarray(track.pos)
-    pts = np.concatenate([pos, pos[:1]]) if track.closed else np.concatenate([np.asarray(track.start_pos)[None], pos])
-    leg = float(np.max(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
-    accel = 9.81 * math.sqrt(max(thrust_to_weight ** 2 - 1.0, 0.0))
-    return {"length_m": track_length(track), "longest_leg_m": leg, "leg_top_speed_mps": math.sqrt(accel * leg)}
-
-
-def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
-    """The settings a fixed (or perturbed) track trains with where they differ from PPOConfig's
-    defaults, from the track's own data by one rule, the same for built-in tracks and track files:
-
-    - a course longer than LONG_COURSE_M: discount 0.99 (a 2 s horizon, default 0.98);
-    - a crash box of a fifth of the longest leg beyond the gates' box, rounded up to a metre,
-      where that exceeds the default 5 m (room to swing wide out of fast legs);
-    - a top speed of the longest leg above FAST_LEG_MPS: crash penalty 10, falling to 5 between
-      60 M and 100 M steps (so that passing fast gates is learned before speed is);
-    - a course longer than LONG_ANNEAL_M: the learning rate annealed over 300 M steps.
-
-    On the paper's tracks: Split-S (68 m, 14 m leg, 21 m/s) takes the defaults; AlphaPilot (235 m,
-    38.5 m leg, 49 m/s) and AirSim (426 m, 97 m leg, 77 m/s) take all four (crash box 8 and 20 m)."""
-    facts = track_facts(track, thrust_to_weight)
-    out: dict[str, Any] = {}
-    if facts["length_m"] > LONG_COURSE_M:
-        out["gamma"] = Schedule(0.99)
-    margin = float(math.ceil(facts["longest_leg_m"] / 5.0))
-    if margin > PPOConfig.bounds_margin:
-        out["bounds_margin"] = margin
-    if facts["leg_top_speed_mps"] > FAST_LEG_MPS:
-        out["crash_penalty"] = Schedule(10.0, 5.0, 60_000_000, 100_000_000)
-    if facts["length_m"] > LONG_ANNEAL_M:
-        out["total_steps"] = 300_000_000
-    return out
-
-
-def settings_of_track(name: str, twr: float = 0.0) -> dict[str, Any]:
-    """:func:`track_settings` of a built-in track or track file, at thrust-to-weight ``twr`` (0: the
-    file's, else 3.3); TrackError naming the file if it is invalid."""
-    from droneracing.track import get_track
-    track, meta = get_track(name)
-    return track_settings(track, twr or meta.get("thrust_to_weight", 3.3))
-
-
-RANDOM_TRACKS_SETTINGS: dict[str, Any] = {"hidden": (128, 128), "gamma": Schedule(0.99), "max_episode_steps": 1000,
-                                          "pool_success_threshold": 0.8, "crash_speed": 0.3}
-"""What ``droneracing train --random-tracks`` (the universal policy) sets beyond PPOConfig's defaults
-unless a --config file or an option says otherwise: wider networks for many tracks; a 2 s horizon
-and 20 s episodes for 110-150 m courses; the state pool on once 80% of gate encounters are passes
-(on random tracks the running crash ratio of hover starts stays high); a crash cost that grows
-with the speed at impact."""
-
-
-def track_config(track: str, **overrides) -> PPOConfig:
-    """PPOConfig for a track: the defaults, then the track's own settings (:func:`track_settings`,
-    none on random tracks), then ``overrides`` (a number given for a schedule field means a constant)."""
-    own = {} if overrides.get("track_sampler") == "random" else settings_of_track(track, overrides.get("twr", 0.0))
-    fields = {"track": track, **own, **overrides}
-    return PPOConfig(**{k: as_schedule(v) if k in SCHEDULE_FIELDS else v for k, v in fields.items()})
-
 
 _STEPS, _WEIGHT = steps(), at_least(0, float)
 RULES: dict[str, Rule] = {
