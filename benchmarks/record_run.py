@@ -1,0 +1,87 @@
+"""A training run's result file: what it learned, when, and everything that made it.
+
+Reads a run directory (config.json, evals.csv, summary.json of `droneracing evaluate RUN`) and
+writes one JSON with the run's commands, the git state of every training of it, its config,
+versions and seed, the evaluations made during training and a summary of them: how many passed
+every gate, how many flew a lap, how many were crash-free races of all their laps, the best lap,
+and the final evaluation.
+
+    python benchmarks/record_run.py runs/airsim --what "AirSim, seed 0, ..." --out benchmarks/results/x.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime
+import json
+import sys
+from pathlib import Path
+
+from droneracing.io import write_json
+from droneracing.track import get_track
+from droneracing.validation import InputError, one_line
+
+
+def _float(text: str) -> float | None:
+    return float(text) if text not in ("", None) else None
+
+
+def summarize(run: Path) -> dict:
+    """The record of run directory ``run`` (InputError naming the file if one is missing)."""
+    for name in ("config.json", "evals.csv"):
+        if not (run / name).is_file():
+            raise InputError(f"{run / name}: not found (is {run} a training run directory?)")
+    meta = json.loads((run / "config.json").read_text())
+    cfg = meta["config"]
+    laps = cfg["evaluation"]["eval_laps"]
+    with open(run / "evals.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    if "gates_passed" not in (rows[0] if rows else {}):
+        raise InputError(f"{run / 'evals.csv'}: no 'gates_passed' column (a fixed-track run's evaluations are needed)")
+    track, _ = get_track(str(run / "track.yaml") if (run / "track.yaml").is_file() else cfg["env"]["track"])
+    gates = int(track.num_gates)
+    evals = [{"steps": int(r["steps"]), "wall_s": round(float(r["wall_s"]), 1), "gates_passed": int(r["gates_passed"]),
+              "laps_completed": int(r["laps_completed"]), "crashed": int(r["crashed"]),
+              "lap_time_s": _float(r["lap_time_s"])} for r in rows]
+    all_gates = [e for e in evals if e["gates_passed"] >= gates]
+    races = [e for e in evals if not e["crashed"] and e["laps_completed"] >= laps]
+    laps_flown = [e["lap_time_s"] for e in evals if e["laps_completed"] > 0 and e["lap_time_s"] is not None]
+    result = {"train_steps": evals[-1]["steps"] if evals else 0, "train_wall_s": evals[-1]["wall_s"] if evals else 0.0,
+              "evaluations": len(evals), "gates": gates, "eval_laps": laps,
+              "evaluations_passing_every_gate": len(all_gates),
+              "first_every_gate_at_steps": all_gates[0]["steps"] if all_gates else None,
+              "evaluations_with_a_lap": sum(e["laps_completed"] > 0 for e in evals),
+              "crash_free_races": len(races), "first_race_at_steps": races[0]["steps"] if races else None,
+              "best_lap_time_s": min(laps_flown) if laps_flown else None}
+    if (run / "summary.json").is_file():
+        s = json.loads((run / "summary.json").read_text())
+        result["final_evaluation"] = {k: s.get(k) for k in ("laps_completed", "crashed", "gates_passed", "lap_time_s",
+                                                            "lap_times_s", "duration_s", "safety_margin_m")}
+    first = (meta.get("trained_on") or [meta.get("git")])[0]
+    return {"result": result, "commands": meta.get("commands", []), "trained_on": meta.get("trained_on"),
+            "git": first, "config": cfg, "versions": meta.get("versions"), "seed": meta.get("seed"),
+            "devices": meta.get("devices"), "evaluations": evals}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("run", help="training run directory")
+    parser.add_argument("--what", required=True, help="one sentence: what the run tests")
+    parser.add_argument("--machine", default="2-core CPU, 2 JAX CPU devices")
+    parser.add_argument("--out", required=True, help="result file to write (JSON)")
+    args = parser.parse_args(argv)
+    try:
+        record = summarize(Path(args.run))
+    except InputError as err:
+        print(f"record_run: {one_line(err)}", file=sys.stderr)
+        return 2
+    record = {"what": args.what, "date": datetime.date.today().isoformat(), "machine": args.machine, **record}
+    write_json(Path(args.out), record)
+    print(json.dumps(record["result"], indent=1))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
