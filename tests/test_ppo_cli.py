@@ -157,8 +157,15 @@ def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
     assert facts["leg_top_speed_mps"] == pytest.approx((9.81 * (6.4 ** 2 - 1) ** 0.5 * facts["longest_leg_m"]) ** 0.5)
     own = settings_of_track("alphapilot")
     assert own["bounds_margin"] == 8.0 and own["gamma"] == Schedule(0.99) and own["total_steps"] == 300_000_000
-    assert settings_of_track("alphapilot", twr=1.5) == {k: v for k, v in own.items() if k != "crash_penalty"}  # slow
-    for scale, expect in ((0.4, {}), (0.8, {"gamma"}), (1.0, set(own))):
+    slow = settings_of_track("alphapilot", twr=1.5)  # 11 m/s^2: no fast leg, but 3.7 s on the longest
+    assert slow == {**{k: v for k, v in own.items() if k != "crash_penalty"}, "gamma": Schedule(0.995),
+                    "approach_funnel": 4.0}
+    assert facts["leg_time_s"] == pytest.approx(2 * facts["longest_leg_m"] / facts["leg_top_speed_mps"])
+    assert own["gamma"] == Schedule(0.99) and "approach_funnel" not in own  # a 1.6 s leg: the 2 s horizon
+    airsim = settings_of_track("airsim")  # a 97 m leg, 2.5 s at full thrust: the 4 s horizon and the funnel
+    assert airsim["gamma"] == Schedule(0.995) and airsim["approach_funnel"] == 4.0
+    assert track_config("airsim").approach_funnel == 4.0 and track_config("airsim", approach_funnel=1.0).approach_funnel == 1.0
+    for scale, expect in ((0.4, {}), (0.8, {"gamma"}), (1.0, set(own)), (1.7, set(own) | {"approach_funnel"})):
         small = data | {"gates": [g | {"position": [scale * c for c in g["position"]]} for g in data["gates"]],
                         "start": {"position": [scale * c for c in data["start"]["position"]]}}
         (tmp_path / "s.yaml").write_text(yaml.safe_dump(small))

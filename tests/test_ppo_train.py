@@ -110,6 +110,22 @@ def test_pool_switches_on_by_gate_success_or_rare_crashes():
     np.testing.assert_allclose(metrics["pool/prob"], [0.0, on.pool_prob])  # refilled and on after update 1
 
 
+def test_the_pool_stays_on_within_its_hysteresis():
+    from droneracing.ppo.train import refresh_pool
+    cfg = dataclasses.replace(TINY, pool_hysteresis=0.2)
+    params = make_train(cfg).env_params
+    pooled = (_marked(np.zeros((TINY.num_steps, TINY.num_envs))), jnp.zeros((TINY.num_steps, TINY.num_envs), jnp.int32))
+
+    def prob(crash_ratio, was, c=cfg):
+        before = params.replace(pool=params.pool.replace(prob=jnp.float32(was)))
+        return float(refresh_pool(jax.random.PRNGKey(0), before, pooled, jnp.float32(crash_ratio), jnp.float32(0.0),
+                                  c).pool.prob)
+    on = cfg.pool_prob
+    assert prob(0.45, 0.0) == on and prob(0.6, 0.0) == 0.0  # switched on below the threshold only
+    assert prob(0.6, on) == on and prob(0.75, on) == 0.0  # once on, off only beyond threshold + hysteresis
+    assert prob(0.6, on, TINY) == 0.0  # without hysteresis: off at the threshold
+
+
 def _marked(values):
     """QuadStates whose x position is ``values`` (T, E): a state's identity, to follow it into the pool."""
     from droneracing.dynamics import hover_state, paper_quad

@@ -122,6 +122,10 @@ class PPOConfig:
     """Probability that a reset draws from the pool of states of earlier rollouts, once enabled."""
     pool_crash_threshold: float = 0.5
     """The pool is enabled while the running fraction of episodes ending in a crash is below this."""
+    pool_hysteresis: float = 0.0
+    """Once on, the pool stays on until that fraction exceeds pool_crash_threshold plus this (not in
+    the paper): a crash ratio hovering at the threshold no longer switches the pool (and the
+    trajectory starts) on and off from one update to the next. 0: on and off at the threshold."""
     pool_success_threshold: float = 1.0
     """... or while the fraction of gate encounters that are passes (passes / (passes + crashes))
     is above this (1: never). With hover starts nearly every episode ends in a crash, so the crash
@@ -195,7 +199,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
             "min_log_std", "reward_scale", "total_steps"),
     "env": ("track", "twr", "gate_size", "max_episode_steps", "gate_frame_obs", "num_gates_observed", "init",
             "bounds_margin", "init_trajectory", "init_trajectory_prob", "pool_prob", "pool_crash_threshold",
-            "pool_success_threshold", "pool_per_gate", "track_sampler", "track_level", "perturb_bounds",
+            "pool_hysteresis", "pool_success_threshold", "pool_per_gate", "track_sampler", "track_level", "perturb_bounds",
             "random_gates", "track_bank"),
     "reward": ("progress", "approach", "approach_funnel", "body_rate", "safety", "d_max", "crash", "crash_penalty", "crash_speed",
                "gate_bonus", "gate_scale"),
@@ -219,7 +223,8 @@ RULES: dict[str, Rule] = {
     "body_rate": _WEIGHT,
     "gate_scale": positive(), "safety": _WEIGHT, "d_max": _WEIGHT, "crash": _WEIGHT, "crash_penalty": _WEIGHT,
     "crash_speed": _WEIGHT, "gate_bonus": _WEIGHT, "init_trajectory": Rule(str), "init_trajectory_prob": unit(),
-    "pool_prob": unit(), "pool_crash_threshold": Rule(float), "pool_success_threshold": Rule(float),
+    "pool_prob": unit(), "pool_crash_threshold": Rule(float), "pool_hysteresis": at_least(0, float),
+    "pool_success_threshold": Rule(float),
     "pool_per_gate": Rule(bool),
     "eval_every": at_least(1), "eval_laps": at_least(1), "eval_max_lap_s": positive(),
     "track_sampler": Rule(str, choices=("fixed", "perturbed", "random")), "track_level": unit(),

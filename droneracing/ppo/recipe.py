@@ -15,13 +15,19 @@ FAST_LEG_MPS = 40.0
 """Tracks whose longest leg can be flown faster than this start with a doubled crash penalty."""
 LONG_ANNEAL_M = 200.0
 """Courses longer than this anneal the learning rate over 300 M steps instead of 200 M."""
+LONG_LEG_S = 2.0
+"""Tracks whose longest leg takes longer than this at full thrust train with a 4 s horizon
+(discount 0.995, where the long-course rule's 0.99 is 2 s) and the approach funnel k = 4."""
+LONG_LEG_FUNNEL = 4.0
+"""The approach funnel of the long-leg rule (``approach_funnel``; 1 is the Euclidean distance)."""
 
 
 def track_facts(track, thrust_to_weight: float) -> dict[str, float]:
     """What the rule of :func:`track_settings` reads off a track: its length (m; a lap, or start to
-    finish), its longest leg (m; gate to gate, and start to the first gate on open courses) and the
-    top speed of that leg (m/s), sqrt(a L) with a = g sqrt(TWR^2 - 1), the speed reached at half
-    the leg by full-thrust acceleration, braking over the other half."""
+    finish), its longest leg l (m; gate to gate, and start to the first gate on open courses), the
+    top speed of that leg (m/s), sqrt(a l) with a = g sqrt(TWR^2 - 1), the speed reached at half
+    the leg by full-thrust acceleration, braking over the other half, and the leg's flight time
+    that way (s), 2 sqrt(l / a) (infinite where the quadrotor cannot accelerate sideways)."""
     import numpy as np
 
     from droneracing.track import track_length
@@ -29,7 +35,8 @@ def track_facts(track, thrust_to_weight: float) -> dict[str, float]:
     pts = np.concatenate([pos, pos[:1]]) if track.closed else np.concatenate([np.asarray(track.start_pos)[None], pos])
     leg = float(np.max(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
     accel = 9.81 * math.sqrt(max(thrust_to_weight ** 2 - 1.0, 0.0))
-    return {"length_m": track_length(track), "longest_leg_m": leg, "leg_top_speed_mps": math.sqrt(accel * leg)}
+    return {"length_m": track_length(track), "longest_leg_m": leg, "leg_top_speed_mps": math.sqrt(accel * leg),
+            "leg_time_s": 2.0 * math.sqrt(leg / accel) if accel > 0 else math.inf}
 
 
 def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
@@ -37,17 +44,25 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
     defaults, from the track's own data by one rule, the same for built-in tracks and track files:
 
     - a course longer than LONG_COURSE_M: discount 0.99 (a 2 s horizon, default 0.98);
+    - a longest leg whose flight time exceeds LONG_LEG_S: discount 0.995 instead (a 4 s horizon,
+      so that the reward at the leg's end is in sight from its start) and the approach funnel
+      LONG_LEG_FUNNEL (line up with the gate's axis on the way in);
     - a crash box of a fifth of the longest leg beyond the gates' box, rounded up to a metre,
       where that exceeds the default 5 m (room to swing wide out of fast legs);
     - a top speed of the longest leg above FAST_LEG_MPS: crash penalty 10, falling to 5 between
       60 M and 100 M steps (so that passing fast gates is learned before speed is);
     - a course longer than LONG_ANNEAL_M: the learning rate annealed over 300 M steps.
 
-    On the paper's tracks: Split-S (68 m, 14 m leg, 21 m/s) takes the defaults; AlphaPilot (235 m,
-    38.5 m leg, 49 m/s) and AirSim (426 m, 97 m leg, 77 m/s) take all four (crash box 8 and 20 m)."""
+    On the paper's tracks: Split-S (68 m, 14 m leg, 21 m/s, 1.3 s) takes the defaults; AlphaPilot
+    (235 m, 38.5 m leg, 49 m/s, 1.6 s) the discount 0.99, crash box 8 m, penalty schedule and 300 M
+    anneal; AirSim (426 m, 97 m leg, 77 m/s, 2.5 s) the long-leg discount and funnel with the
+    other three (crash box 20 m)."""
     facts = track_facts(track, thrust_to_weight)
     out: dict[str, Any] = {}
-    if facts["length_m"] > LONG_COURSE_M:
+    if facts["leg_time_s"] > LONG_LEG_S:
+        out["gamma"] = Schedule(0.995)
+        out["approach_funnel"] = LONG_LEG_FUNNEL
+    elif facts["length_m"] > LONG_COURSE_M:
         out["gamma"] = Schedule(0.99)
     margin = float(math.ceil(facts["longest_leg_m"] / 5.0))
     if margin > PPOConfig.bounds_margin:

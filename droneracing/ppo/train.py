@@ -138,7 +138,8 @@ def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, ga
                  cfg: PPOConfig, final=None, done: Array | None = None) -> EnvParams:
     """Fill the state pool with states drawn from this rollout; enable it once crashes are rare
     (running crash ratio below pool_crash_threshold) or gates are passed reliably (this rollout's
-    passes / (passes + crashes) above pool_success_threshold). Trajectory starts (cfg.init_trajectory)
+    passes / (passes + crashes) above pool_success_threshold), and keep it on while the crash ratio
+    stays below pool_crash_threshold + pool_hysteresis. Trajectory starts (cfg.init_trajectory)
     switch on and off with the pool.
 
     With a track per environment, the states are drawn from each env's last episode (``done``: (T, E)
@@ -159,7 +160,9 @@ def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, ga
         gates = jnp.concatenate([gates, final.next_gate[None]])
         quad, next_gate = jax.tree.map(lambda x: x[step, env], quads), gates[step, env]
         pool = pool.replace(track=jax.tree.map(lambda x: x[env], final.track))
-    enabled = (crash_ema < cfg.pool_crash_threshold) | (gate_success > cfg.pool_success_threshold)
+    was_on = env_params.pool.prob > 0
+    enabled = ((crash_ema < cfg.pool_crash_threshold) | (gate_success > cfg.pool_success_threshold)
+               | (was_on & (crash_ema < cfg.pool_crash_threshold + cfg.pool_hysteresis)))
     pool = pool.replace(quad=quad, next_gate=next_gate, count=jnp.int32(cfg.num_envs),
                         prob=jnp.where(enabled, cfg.pool_prob, 0.0).astype(jnp.float32))
     demo = env_params.demo.replace(prob=jnp.where(enabled, cfg.init_trajectory_prob, 0.0).astype(jnp.float32))
