@@ -161,7 +161,7 @@ def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
     assert slow == {**{k: v for k, v in own.items() if k != "crash_penalty"}, "gamma": Schedule(0.995),
                     "approach_funnel": 4.0}
     assert facts["leg_time_s"] == pytest.approx(2 * facts["longest_leg_m"] / facts["leg_top_speed_mps"])
-    assert own["gamma"] == Schedule(0.99) and "approach_funnel" not in own  # a 1.6 s leg: the 2 s horizon
+    assert "approach_funnel" not in own  # a 1.6 s leg: the 2 s horizon (gamma 0.99, above)
     airsim = settings_of_track("airsim")  # a 97 m leg, 2.5 s at full thrust: the 4 s horizon and the funnel
     assert airsim["gamma"] == Schedule(0.995) and airsim["approach_funnel"] == 4.0
     assert track_config("airsim").approach_funnel == 4.0 and track_config("airsim", approach_funnel=1.0).approach_funnel == 1.0
