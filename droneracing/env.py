@@ -101,6 +101,12 @@ class EnvParams:
     bank: Track | None = None  # batched (K, ...): tracks drawn from at resets (EnvConfig.track_bank); else None
 
 
+START_KINDS = ("hover", "pool", "trajectory")
+"""Where an episode starts (EnvState.start indexes it): hovering at a segment centre or at the race
+start, a state of the pool of earlier rollouts, or a state of a given trajectory (EnvParams.demo)."""
+HOVER, POOL, TRAJECTORY = range(len(START_KINDS))
+
+
 @struct.dataclass
 class EnvState:
     """State of one racing episode."""
@@ -114,7 +120,7 @@ class EnvState:
     last_lap_time: Array  # () s, duration of the last completed lap (0 before the first)
     time: Array  # () s since the episode started
     steps: Array  # () int, control steps taken
-    from_trajectory: Array  # () bool, the episode started from a state of params.demo
+    start: Array  # () int, where the episode started: HOVER, POOL or TRAJECTORY (START_KINDS)
     track: Track | None = None  # the track this episode flies (EnvConfig.track_bank); None: params.track
 
 
@@ -207,17 +213,17 @@ def previous_centre(track: Track, next_gate: Array) -> Array:
     return prev if track.closed else jnp.where(next_gate == 0, track.start_pos, prev)
 
 
-def _initial_state(params: EnvParams, quad: QuadState, next_gate: Array, from_trajectory: Array,
+def _initial_state(params: EnvParams, quad: QuadState, next_gate: Array, start: Array,
                    track: Track | None = None) -> EnvState:
     z, zi = jnp.float32(0.0), jnp.int32(0)
     return EnvState(quad=quad, acc=jnp.zeros(3), next_gate=jnp.asarray(next_gate, jnp.int32), gates_passed=zi,
                     laps=zi, lap_start=jnp.float32(-1.0), last_lap_time=z, time=z, steps=zi,
-                    from_trajectory=jnp.asarray(from_trajectory, bool), track=track)
+                    start=jnp.asarray(start, jnp.int32), track=track)
 
 
 def _start_quad(key: Array, params: EnvParams, t: Track) -> tuple:
     hover = hover_state(params.quad, t.start_pos, quat_from_yaw(t.start_yaw))
-    return hover, jnp.int32(0), jnp.bool_(False), t
+    return hover, jnp.int32(0), jnp.int32(HOVER), t
 
 
 def _select(pred: Array, a, b):
@@ -227,8 +233,8 @@ def _select(pred: Array, a, b):
 def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams, t: Track) -> tuple:
     """A trajectory state with probability demo.prob; else with probability pool.prob a pooled
     state, else hovering around a random segment centre of track ``t``. Returns (quad, next gate,
-    from the trajectory, the track of the state: the pooled state's, params.track for a trajectory
-    state, else ``t``)."""
+    start kind, the track of the state: the pooled state's, params.track for a trajectory state,
+    else ``t``)."""
     pool, demo = params.pool, params.demo
     k_gate, k_pos, k_yaw, k_use, k_pick = jax.random.split(key, 5)
     # One draw in num_gates + 1 is the race start itself (at rest, heading at gate 1): evaluations
@@ -258,7 +264,8 @@ def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams, t: Track) -
     if pool.track is not None:
         t = _select(use_demo, params.track, _select(use_pool, jax.tree.map(lambda x: x[pick], pool.track), t))
     next_gate = jnp.where(use_demo, demo.next_gate[pick_demo], jnp.where(use_pool, pool.next_gate[pick], gate))
-    return quad, next_gate, use_demo, t
+    start = jnp.where(use_demo, TRAJECTORY, jnp.where(use_pool, POOL, HOVER)).astype(jnp.int32)
+    return quad, next_gate, start, t
 
 
 CRASHES = (*GATE_CRASHES, "ground", "out of bounds")
@@ -298,9 +305,9 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
                        cfg.gate_frame_obs)
 
     def reset_to(params: EnvParams, quad: QuadState, next_gate: Array,
-                 from_trajectory: Array = False, track: Track | None = None) -> tuple[EnvState, Array]:
+                 start: Array = 0, track: Track | None = None) -> tuple[EnvState, Array]:
         # Pooled starts are in flight: their observed acceleration is not zero.
-        state = _initial_state(params, quad, next_gate, from_trajectory, track).replace(
+        state = _initial_state(params, quad, next_gate, start, track).replace(
             acc=linear_acceleration(params.quad, quad, cfg.sim.drag))
         return state, observe_state(params, state)
 
@@ -337,7 +344,7 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
             next_gate=jnp.where(passed, (gate + 1) % track.num_gates, gate),
             gates_passed=state.gates_passed + passed, laps=state.laps + lap_done,
             lap_start=jnp.where(passed & (gate == 0), t_cross, state.lap_start), last_lap_time=lap_time,
-            time=(state.steps + 1) * dt, steps=state.steps + 1, from_trajectory=state.from_trajectory,
+            time=(state.steps + 1) * dt, steps=state.steps + 1, start=state.start,
             track=state.track)
         terms = terms.replace(extra=extra_values(cfg.extra_terms, params, state, new, action))
         return new, terms, (passed, lap_done, crashed, finished, event.replace(kind=kind))

@@ -215,6 +215,39 @@ def test_checkpoint_without_a_newer_field_resumes_with_the_configs_value(trained
     np.testing.assert_array_equal(restored.env_state.quad.pos, ts.env_state.quad.pos)
 
 
+def test_checkpoint_with_the_old_trajectory_flag_resumes_with_start_kinds(trained, tmp_path):
+    from flax import serialization
+
+    from droneracing.env import HOVER, TRAJECTORY
+    trainer, ts, _ = trained
+    old = serialization.to_state_dict(ts)
+    flags = np.arange(TINY.num_envs) % 3 == 0
+    del old["env_state"]["start"]
+    old["env_state"]["from_trajectory"] = flags  # as written before EnvState.start
+    (tmp_path / ckpt.CHECKPOINT).write_bytes(serialization.msgpack_serialize(old))
+    restored = ckpt.load_state(tmp_path, trainer.init(jax.random.PRNGKey(5)))
+    np.testing.assert_array_equal(restored.env_state.start, np.where(flags, TRAJECTORY, HOVER))
+
+
+def test_the_pool_switch_counts_hover_starts_only():
+    from droneracing.env import HOVER, POOL, TRAJECTORY
+    from droneracing.ppo.train import rollout_metrics
+    from droneracing.rewards import RewardTerms
+    params = make_train(TINY).env_params
+    # 6 episode ends: hover (crash, crash, done), pool (crash, crash), trajectory (crash); 2 passes by hover.
+    start = jnp.asarray([HOVER, HOVER, HOVER, POOL, POOL, TRAJECTORY])
+    crashed = jnp.asarray([True, True, False, True, True, True])
+    done = jnp.ones(6, bool)
+    passed = jnp.asarray([False, True, True, True, True, False])
+    terms = RewardTerms(**{f: jnp.zeros(6) for f in ("progress", "approach", "safety", "body_rate", "crash",
+                                                     "collision", "impact", "gate")})
+    m = rollout_metrics(params, (terms, crashed, done, done, jnp.zeros(6), passed, start), TINY)
+    assert float(m["episode/crash_ratio_hover"]) == pytest.approx(2 / 3)
+    assert float(m["episode/crash_ratio"]) == pytest.approx(4 / 5)  # all but the trajectory's
+    assert float(m["episode/gate_success_hover"]) == pytest.approx(2 / 4)  # 2 passes, 2 crashes
+    assert float(m["episode/count_hover"]) == 3.0
+
+
 def test_an_update_takes_the_weights_of_its_own_config(trained):
     # A state trained with one config and updated by a trainer of another (as on --resume with changed
     # options) rolls out with the new weights, not with those carried in the state.

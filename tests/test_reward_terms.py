@@ -110,7 +110,7 @@ def test_the_term_is_logged_as_reward_name():
     params = params_with({"low_altitude": 3.0, "climb": 2.0})
     reward, info, done, _ = STEP_EXTRA(params, states, actions)
     logged = (info.terms, info.crashed, done, info.lap_completed, info.lap_time, info.gate_passed,
-              states.from_trajectory)
+              states.start)
     m = rollout_metrics(params, logged, PPOConfig())
     assert float(m["reward/climb"]) == pytest.approx(2.0 * float(info.terms.extra["climb"].mean()), rel=1e-5)
     assert float(m["reward/low_altitude"]) == pytest.approx(3.0 * float(info.terms.extra["low_altitude"].mean()),

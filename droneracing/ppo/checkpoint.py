@@ -10,6 +10,7 @@ import jax
 import numpy as np
 from flax import serialization
 
+from droneracing.env import HOVER, TRAJECTORY
 from droneracing.io import atomic_write_bytes, provenance, write_json
 from droneracing.ppo.config import PPOConfig, config_from_dict, config_to_dict
 from droneracing.ppo.networks import RunningStats
@@ -66,7 +67,18 @@ def load_state(run_dir: str | Path, template):
         saved = saved["state"]
     if not isinstance(saved, dict):
         raise ValueError(f"{path}: not a training checkpoint")
-    return _restore(path, template, _fill_missing(saved, serialization.to_state_dict(template)))
+    return _restore(path, template, _fill_missing(_renamed(saved), serialization.to_state_dict(template)))
+
+
+def _renamed(saved: dict) -> dict:
+    """``saved`` with fields renamed since it was written: EnvState.from_trajectory (a bool) became
+    EnvState.start (a start kind), trajectory starts TRAJECTORY and the others HOVER."""
+    env = saved.get("env_state")
+    if not isinstance(env, dict) or "from_trajectory" not in env or "start" in env:
+        return saved
+    env = dict(env)
+    env["start"] = np.where(np.asarray(env.pop("from_trajectory")), TRAJECTORY, HOVER).astype(np.int32)
+    return {**saved, "env_state": env}
 
 
 def _read(path: Path):

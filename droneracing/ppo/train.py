@@ -26,6 +26,8 @@ from jax import Array
 
 from droneracing.dynamics import QuadParams, paper_quad
 from droneracing.env import (
+    HOVER,
+    TRAJECTORY,
     Env,
     EnvConfig,
     EnvParams,
@@ -70,7 +72,7 @@ class TrainState:
     key: Array
     update: Array  # () int, updates done
     steps: Array  # () int, environment steps done
-    crash_ema: Array  # () running fraction of finished episodes that ended in a crash
+    crash_ema: Array  # () running fraction of finished episodes started hovering that ended in a crash
     level: Array  # () level of the perturbed or random tracks drawn (cfg.track_sampler; the curriculum moves it)
 
 
@@ -126,7 +128,7 @@ def rollout(key: Array, env: Env, model: ActorCritic, ts: TrainState, cfg: PPOCo
                         value=value, reward=reward * cfg.reward_scale, terminated=term, truncated=trunc,
                         final_value=final_value)
         logged = (info.terms, info.crashed, term | trunc, info.lap_completed, info.lap_time, info.gate_passed,
-                  env_state.from_trajectory)
+                  env_state.start)
         return (nxt, obs2), (tr, obs, logged, (env_state.quad, env_state.next_gate))
 
     (env_state, obs), (tr, raw_obs, logged, pooled) = jax.lax.scan(
@@ -139,8 +141,9 @@ def refresh_pool(key: Array, env_params: EnvParams, pooled, crash_ema: Array, ga
     """Fill the state pool with states drawn from this rollout; enable it once crashes are rare
     (running crash ratio below pool_crash_threshold) or gates are passed reliably (this rollout's
     passes / (passes + crashes) above pool_success_threshold), and keep it on while the crash ratio
-    stays below pool_crash_threshold + pool_hysteresis. Trajectory starts (cfg.init_trajectory)
-    switch on and off with the pool.
+    stays below pool_crash_threshold + pool_hysteresis. Both count episodes started hovering only
+    (``crash_ema``, ``gate_success``: see :func:`rollout_metrics`). Trajectory starts
+    (cfg.init_trajectory) switch on and off with the pool.
 
     With a track per environment, the states are drawn from each env's last episode (``done``: (T, E)
     episode ends; ``final``: the env states after the rollout), whose track is the env's final one,
@@ -196,9 +199,12 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
     """Per-update means: weighted reward terms, crash ratio, lap time of laps completed, gate rate.
 
     Episodes started from trajectory states (cfg.init_trajectory) are counted apart: they crash far
-    more often, and counted in, they would keep the crash ratio that switches the pool on high.
+    more often, and counted in, they would keep the crash ratio high. The crash ratio and gate
+    success of episodes started hovering (``*_hover``) are what switch the state pool
+    (:func:`refresh_pool`): measured over all episodes, the pool's own starts would move them.
     """
-    terms, crashed, done, lap_done, lap_time, gate_passed, shown = logged
+    terms, crashed, done, lap_done, lap_time, gate_passed, start = logged
+    shown, hover = start == TRAJECTORY, start == HOVER
     m = {f"reward/{name}": v.mean() for name, v in weighted_terms(env_params.reward, terms).items()}
     m["reward/total"] = sum(m.values())
     own, shown_done = done & ~shown, done & shown
@@ -213,6 +219,10 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
     encounters = passes + (crashed & ~shown).sum()
     m["episode/gate_success"] = passes / jnp.maximum(encounters, 1)
     m["episode/gate_crash_ratio"] = jnp.where(encounters > 0, 1.0 - m["episode/gate_success"], 1.0)
+    hover_done, hover_crashes, hover_passes = done & hover, (crashed & hover).sum(), (gate_passed & hover).sum()
+    m["episode/count_hover"] = hover_done.sum().astype(jnp.float32)
+    m["episode/crash_ratio_hover"] = hover_crashes / jnp.maximum(hover_done.sum(), 1)
+    m["episode/gate_success_hover"] = hover_passes / jnp.maximum(hover_passes + hover_crashes, 1)
     m["weights/body_rate"] = env_params.reward.body_rate
     m["weights/crash_penalty"] = env_params.reward.crash_penalty
     m["weights/gate_size_m"] = (env_params.track if env_params.bank is None else env_params.bank).size.mean()
@@ -340,9 +350,9 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         net_params, opt_state, loss_stats = update_epochs(k_sgd, ts.net_params, ts.opt_state, batch, model.apply, tx,
                                                           cfg, axis_name)
         metrics = {**rollout_metrics(ts.env_params, logged, cfg), **loss_stats, "weights/gamma": gamma}
-        crash_ema = jnp.where(metrics["episode/count"] > 0,
-                              0.9 * ts.crash_ema + 0.1 * metrics["episode/crash_ratio"], ts.crash_ema)
-        env_params = refresh_pool(k_pool, ts.env_params, pooled, crash_ema, metrics["episode/gate_success"], cfg,
+        crash_ema = jnp.where(metrics["episode/count_hover"] > 0,
+                              0.9 * ts.crash_ema + 0.1 * metrics["episode/crash_ratio_hover"], ts.crash_ema)
+        env_params = refresh_pool(k_pool, ts.env_params, pooled, crash_ema, metrics["episode/gate_success_hover"], cfg,
                                   final, logged[2])
         level = next_level(cfg, ts.level, metrics["episode/gate_crash_ratio"])
         if sampler is not None:
