@@ -121,14 +121,15 @@ class PPOConfig:
     pool_prob: float = 0.5
     """Probability that a reset draws from the pool of states of earlier rollouts, once enabled."""
     pool_crash_threshold: float = 0.5
-    """The pool is enabled while the running fraction of episodes ending in a crash is below this."""
+    """The pool is enabled while the running fraction of episodes ending in a crash is below this
+    (episodes started hovering: pooled and trajectory starts do not count)."""
     pool_hysteresis: float = 0.0
     """Once on, the pool stays on until that fraction exceeds pool_crash_threshold plus this (not in
     the paper): a crash ratio hovering at the threshold no longer switches the pool (and the
     trajectory starts) on and off from one update to the next. 0: on and off at the threshold."""
     pool_success_threshold: float = 1.0
-    """... or while the fraction of gate encounters that are passes (passes / (passes + crashes))
-    is above this (1: never). With hover starts nearly every episode ends in a crash, so the crash
+    """... or while the fraction of gate encounters that are passes (passes / (passes + crashes),
+    in episodes started hovering) is above this (1: never). With hover starts nearly every episode ends in a crash, so the crash
     criterion alone may never switch the pool on."""
     pool_per_gate: bool = False
     """Balance the pool over the gates (not in the paper; fixed tracks): an equal share of its states
