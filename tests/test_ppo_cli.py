@@ -159,11 +159,13 @@ def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
     assert own["bounds_margin"] == 8.0 and own["gamma"] == Schedule(0.99) and own["total_steps"] == 300_000_000
     slow = settings_of_track("alphapilot", twr=1.5)  # 11 m/s^2: no fast leg, but 3.7 s on the longest
     assert slow == {**{k: v for k, v in own.items() if k != "crash_penalty"}, "gamma": Schedule(0.995),
-                    "approach_funnel": 4.0}
+                    "approach_funnel": 4.0, "pool_success_threshold": 0.8, "pool_hysteresis": 0.2}
     assert facts["leg_time_s"] == pytest.approx(2 * facts["longest_leg_m"] / facts["leg_top_speed_mps"])
     assert "approach_funnel" not in own  # a 1.6 s leg: the 2 s horizon (gamma 0.99, above)
     airsim = settings_of_track("airsim")  # a 97 m leg, 2.5 s at full thrust: the 4 s horizon and the funnel
     assert airsim["gamma"] == Schedule(0.995) and airsim["approach_funnel"] == 4.0
+    assert airsim["pool_success_threshold"] == 0.8 and airsim["pool_hysteresis"] == 0.2
+    assert "pool_hysteresis" not in own
     assert track_config("airsim").approach_funnel == 4.0 and track_config("airsim", approach_funnel=1.0).approach_funnel == 1.0
     for scale, expect in ((0.4, {}), (0.8, {"gamma"}), (1.0, set(own)), (1.7, set(own) | {"approach_funnel"})):
         small = data | {"gates": [g | {"position": [scale * c for c in g["position"]]} for g in data["gates"]],

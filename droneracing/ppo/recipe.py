@@ -20,6 +20,9 @@ LONG_LEG_S = 2.0
 (discount 0.995, where the long-course rule's 0.99 is 2 s) and the approach funnel k = 4."""
 LONG_LEG_FUNNEL = 4.0
 """The approach funnel of the long-leg rule (``approach_funnel``; 1 is the Euclidean distance)."""
+LONG_LEG_POOL = {"pool_success_threshold": 0.8, "pool_hysteresis": 0.2}
+"""The state pool of the long-leg rule: on once 80% of the gate encounters of hover starts are
+passes (or their crash ratio is below 0.5), and kept on until that crash ratio exceeds 0.7."""
 
 
 def track_facts(track, thrust_to_weight: float) -> dict[str, float]:
@@ -45,8 +48,9 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
 
     - a course longer than LONG_COURSE_M: discount 0.99 (a 2 s horizon, default 0.98);
     - a longest leg whose flight time exceeds LONG_LEG_S: discount 0.995 instead (a 4 s horizon,
-      so that the reward at the leg's end is in sight from its start) and the approach funnel
-      LONG_LEG_FUNNEL (line up with the gate's axis on the way in);
+      so that the reward at the leg's end is in sight from its start), the approach funnel
+      LONG_LEG_FUNNEL (line up with the gate's axis on the way in) and the state pool of
+      LONG_LEG_POOL (on sooner, and kept on while the crash ratio hovers at its threshold);
     - a crash box of a fifth of the longest leg beyond the gates' box, rounded up to a metre,
       where that exceeds the default 5 m (room to swing wide out of fast legs);
     - a top speed of the longest leg above FAST_LEG_MPS: crash penalty 10, falling to 5 between
@@ -55,13 +59,14 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
 
     On the paper's tracks: Split-S (68 m, 14 m leg, 21 m/s, 1.3 s) takes the defaults; AlphaPilot
     (235 m, 38.5 m leg, 49 m/s, 1.6 s) the discount 0.99, crash box 8 m, penalty schedule and 300 M
-    anneal; AirSim (426 m, 97 m leg, 77 m/s, 2.5 s) the long-leg discount and funnel with the
-    other three (crash box 20 m)."""
+    anneal; AirSim (426 m, 97 m leg, 77 m/s, 2.5 s) the long-leg discount, funnel and pool with
+    the other three (crash box 20 m)."""
     facts = track_facts(track, thrust_to_weight)
     out: dict[str, Any] = {}
     if facts["leg_time_s"] > LONG_LEG_S:
         out["gamma"] = Schedule(0.995)
         out["approach_funnel"] = LONG_LEG_FUNNEL
+        out.update(LONG_LEG_POOL)
     elif facts["length_m"] > LONG_COURSE_M:
         out["gamma"] = Schedule(0.99)
     margin = float(math.ceil(facts["longest_leg_m"] / 5.0))
