@@ -305,7 +305,7 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
                        cfg.gate_frame_obs)
 
     def reset_to(params: EnvParams, quad: QuadState, next_gate: Array,
-                 start: Array = 0, track: Track | None = None) -> tuple[EnvState, Array]:
+                 start: Array = HOVER, track: Track | None = None) -> tuple[EnvState, Array]:
         # Pooled starts are in flight: their observed acceleration is not zero.
         state = _initial_state(params, quad, next_gate, start, track).replace(
             acc=linear_acceleration(params.quad, quad, cfg.sim.drag))

@@ -129,8 +129,8 @@ class PPOConfig:
     trajectory starts) on and off from one update to the next. 0: on and off at the threshold."""
     pool_success_threshold: float = 1.0
     """... or while the fraction of gate encounters that are passes (passes / (passes + crashes),
-    in episodes started hovering) is above this (1: never). With hover starts nearly every episode ends in a crash, so the crash
-    criterion alone may never switch the pool on."""
+    in episodes started hovering) is above this (1: never). With hover starts nearly every episode
+    ends in a crash, so the crash criterion alone may never switch the pool on."""
     pool_per_gate: bool = False
     """Balance the pool over the gates (not in the paper; fixed tracks): an equal share of its states
     for each gate as the next one, drawn from the rollout's states before that gate; a gate the
