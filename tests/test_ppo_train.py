@@ -10,7 +10,8 @@ import pytest
 from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig, Schedule
 from droneracing.ppo.networks import make_policy
-from droneracing.ppo.train import crash_penalty, discount, make_chunk, make_train, per_gate_pool
+from droneracing.ppo.pool import per_gate_pool
+from droneracing.ppo.train import crash_penalty, discount, make_chunk, make_train
 from droneracing.track import make_track
 
 TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=1, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 2)
@@ -111,7 +112,7 @@ def test_pool_switches_on_by_gate_success_or_rare_crashes():
 
 
 def test_the_pool_stays_on_within_its_hysteresis():
-    from droneracing.ppo.train import refresh_pool
+    from droneracing.ppo.pool import refresh_pool
     cfg = dataclasses.replace(TINY, pool_hysteresis=0.2)
     params = make_train(cfg).env_params
     pooled = (_marked(np.zeros((TINY.num_steps, TINY.num_envs))), jnp.zeros((TINY.num_steps, TINY.num_envs), jnp.int32))
@@ -193,7 +194,8 @@ def test_learns_to_fly_through_two_gates():
                     crash=0.1, total_steps=256 * 32 * 120, body_rate=0.0, gamma=0.99, min_log_std=-20.0,
                     bounds_margin=2.0)
     trainer = make_train(cfg, track=track, quad=paper_quad(3.3))
-    ts, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(0))
+    # Optimized (the suite compiles without LLVM optimizations): this program runs for a million steps.
+    ts, metrics = jax.jit(trainer.train, compiler_options={"xla_backend_optimization_level": 2})(jax.random.PRNGKey(0))
     policy = make_policy(trainer.model, ts.net_params, ts.stats)
     summary = summarize(evaluate(trainer.env.cfg, trainer.env_params, policy, laps=1, max_time=10.0), 1)
     rate = np.asarray(metrics["episode/gates_per_s"])
