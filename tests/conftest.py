@@ -1,10 +1,17 @@
-"""Test settings: JAX's persistent compilation cache makes repeated test runs fast; two CPU devices."""
+"""Test settings: XLA's CPU backend without LLVM optimizations (compiles in about half the time; the
+tests' programs are compiled far more than they are run), JAX's persistent compilation cache makes
+repeated test runs fast; two CPU devices."""
 
 import os
 from pathlib import Path
 
-import jax
-import pytest
+# Before JAX creates its backend; subprocesses the tests start inherit it. A test whose program runs
+# long compiles it optimized: jax.jit(..., compiler_options={"xla_backend_optimization_level": 2}).
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
 
 CACHE = os.environ.get("DRONERACING_JAX_CACHE", str(Path(__file__).resolve().parent.parent / ".jax_cache"))
 jax.config.update("jax_compilation_cache_dir", CACHE)

@@ -3,7 +3,6 @@ checkpoint, and ends exactly where an uninterrupted run ends."""
 
 import csv
 import json
-import os
 import random
 import signal
 import subprocess
@@ -22,7 +21,6 @@ from droneracing.ppo.train import make_train
 OPTIONS = {"num_envs": 16, "num_steps": 8, "num_minibatches": 2, "num_epochs": 1, "hidden": (16, 16),
            "eval_every": 1, "eval_laps": 1, "eval_max_lap_s": 1.0, "num_devices": 1}
 TOTAL = 16 * 8 * 30  # 30 updates, a checkpoint after each
-CACHE = str(Path(__file__).resolve().parent.parent / ".jax_cache")
 
 
 def _argv(out: Path) -> list[str]:
@@ -33,8 +31,8 @@ def _argv(out: Path) -> list[str]:
 
 
 def _start(out: Path) -> subprocess.Popen:
-    env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": CACHE, "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0.5"}
-    return subprocess.Popen(_argv(out), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, text=True)
+    # The environment carries the suite's compilation cache and XLA flags (conftest.py).
+    return subprocess.Popen(_argv(out), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
 
 def _state(out: Path):
