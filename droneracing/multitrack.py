@@ -39,6 +39,8 @@ class RaceResult:
     lap_time: Array  # () s: course time from the start at rest (open) or mean flying lap (circuit); nan if none
     gates_passed: Array  # () int
     min_margin: Array  # () m, least distance between the drone and a gate's frame at a crossing; nan if none
+    margin_sum: Array  # () m, sum of that distance over the gates passed (their mean: / gates_passed)
+    margin_sq_sum: Array  # () m^2, sum of its squares over the gates passed
     duration: Array  # () s, until the race ended (or the time limit)
 
 
@@ -54,7 +56,7 @@ def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, rec
         nan = jnp.float32(jnp.nan)
         acc0 = dict(done=jnp.bool_(False), crashed=jnp.bool_(False), kind=jnp.int32(0), finished=jnp.bool_(False), laps=jnp.int32(0),
                     lap_sum=jnp.float32(0.0), course_time=nan, gates=jnp.int32(0), margin=jnp.float32(jnp.inf),
-                    end=jnp.float32(num_steps * dt))
+                    margin_sum=jnp.float32(0.0), margin_sq=jnp.float32(0.0), end=jnp.float32(num_steps * dt))
 
         def body(carry, k):
             state, obs, acc = carry
@@ -75,6 +77,8 @@ def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, rec
                        course_time=jnp.where(finished & ~info.crashed, info.cross_time, acc["course_time"]),
                        gates=acc["gates"] + passed, margin=jnp.where(passed, jnp.minimum(acc["margin"], margin),
                                                                      acc["margin"]),
+                       margin_sum=acc["margin_sum"] + jnp.where(passed, margin, 0.0),
+                       margin_sq=acc["margin_sq"] + jnp.where(passed, margin ** 2, 0.0),
                        end=jnp.where(ends, (state.steps + 1) * dt, acc["end"]))
             out = (state.quad.pos, jnp.linalg.norm(state.quad.vel), live) if record else None
             return (nxt, obs2, new), out
@@ -95,7 +99,8 @@ def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, rec
         lap_time = jnp.where(acc["laps"] > 0, acc["lap_sum"] / jnp.maximum(acc["laps"], 1), nan) if closed \
             else acc["course_time"]
         result = RaceResult(success=success, crashed=acc["crashed"], crash_kind=acc["kind"], lap_time=lap_time, gates_passed=acc["gates"],
-                            min_margin=jnp.where(acc["gates"] > 0, acc["margin"], nan), duration=acc["end"])
+                            min_margin=jnp.where(acc["gates"] > 0, acc["margin"], nan), margin_sum=acc["margin_sum"],
+                            margin_sq_sum=acc["margin_sq"], duration=acc["end"])
         return (result, trace) if record else result
 
     return race
@@ -151,7 +156,19 @@ def aggregate(result: RaceResult) -> dict:
             "crash_ratio": float(1.0 - ok.mean()) if n else None,
             "mean_lap_time_s": float(laps.mean()) if len(laps) else None,
             "mean_gates_passed": float(np.mean(result.gates_passed)) if n else None,
-            "min_margin_m": {"mean": float(margin.mean()), "min": float(margin.min())} if len(margin) else None}
+            "min_margin_m": {"mean": float(margin.mean()), "min": float(margin.min())} if len(margin) else None,
+            "crossing_margin_m": crossing_margins(result)}
+
+
+def crossing_margins(result: RaceResult) -> dict | None:
+    """Mean and standard deviation of the safety margin (distance to the frame) over every gate
+    crossing of every race (the paper's Table V), and how many crossings; None if no gate was passed."""
+    n = float(np.sum(result.gates_passed))
+    if not n:
+        return None
+    mean = float(np.sum(result.margin_sum)) / n
+    var = max(float(np.sum(result.margin_sq_sum)) / n - mean ** 2, 0.0)
+    return {"mean": mean, "std": var ** 0.5, "crossings": int(n)}
 
 
 def random_tracks(key: Array, n: int, num_gates: int, level: float, size: float) -> Track:
@@ -175,7 +192,8 @@ def _perturbed_batch(key: Array, track: Track, level: Array, bounds: Array, *, n
 
 
 def rows(result: RaceResult, names: list[str] | None = None, extra: dict[str, list] | None = None) -> list[dict]:
-    """One dict per race (the CSV rows): index, name, success, crashed, why, lap time, gates, margin, duration."""
+    """One dict per race (the CSV rows): index, name, success, crashed, why, lap time, gates, least and
+    mean margin, duration."""
     n = len(np.asarray(result.success))
     def num(v):
         v = float(v)
@@ -186,7 +204,9 @@ def rows(result: RaceResult, names: list[str] | None = None, extra: dict[str, li
                "success": bool(result.success[i]), "crashed": bool(result.crashed[i]),
                "crash": CRASHES[int(result.crash_kind[i])] if result.crashed[i] else "",
                "lap_time_s": num(result.lap_time[i]), "gates_passed": int(result.gates_passed[i]),
-               "min_margin_m": num(result.min_margin[i]), "duration_s": num(result.duration[i])}
+               "min_margin_m": num(result.min_margin[i]),
+               "mean_margin_m": num(result.margin_sum[i] / result.gates_passed[i]) if result.gates_passed[i] else None,
+               "duration_s": num(result.duration[i])}
         for k, v in (extra or {}).items():
             row[k] = v[i]
         out.append(row)

@@ -1,4 +1,4 @@
-"""``droneracing reproduce table1|table2|table3``: the paper's tables, our figures beside its own.
+"""``droneracing reproduce table1|table2|table3|table4|table5``: the paper's tables, our figures beside its own.
 
 Each table is a set of training runs (one directory each under ``--runs``), evaluated on many
 unseen tracks. ``--train`` trains the runs that are missing or unfinished (resuming them) within
@@ -13,6 +13,8 @@ as markdown and JSON, each row with the command that made its run.
 * Table III: the universal policy on random tracks with the safety reward and the curriculum, and
   the two ablations (no safety reward with and without the curriculum), raced on ``--samples``
   unseen random courses of full complexity.
+* Tables IV and V: the ablations of observed gates and of the safety threshold, AlphaPilot with
+  gate randomization (:mod:`droneracing.ablations`); their runs share Table II's directory.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ TABLE2_RUNS = {"randomized": ["--track", "alphapilot", "--randomize-gates", "1.0
 """Run name -> train options of Table II."""
 
 
-def _command(run: Path, options: list[str], minutes: float, seed: int, config: str | None = None) -> str:
+def run_command(run: Path, options: list[str], minutes: float, seed: int, config: str | None = None) -> str:
     """The commands that trained the run (config.json's ``commands``, joined by '; '), else the one
     ``--train`` would run."""
     try:
@@ -59,36 +61,36 @@ def _command(run: Path, options: list[str], minutes: float, seed: int, config: s
                        "--no-evaluate", *(["--config", config] if config else []), *options])
 
 
-def _train(run: Path, options: list[str], minutes: float, seed: int, quiet: bool, config: str | None) -> None:
+def train_run(run: Path, options: list[str], minutes: float, seed: int, quiet: bool, config: str | None) -> None:
     """Train (or resume) one run until it has spent ``minutes``."""
     from droneracing.cli import build_parser
     from droneracing.ppo import checkpoint as ckpt
     from droneracing.ppo.commands import cmd_train
-    done = ckpt.load_meta(run).get("wall_s", 0.0) if _has_policy(run) else 0.0
+    done = ckpt.load_meta(run).get("wall_s", 0.0) if has_policy(run) else 0.0
     if done >= 60 * minutes - 1:
         return
     argv = ["train", "--out", str(run), "--minutes", f"{minutes - done / 60:g}", "--seed", str(seed), "--no-evaluate",
-            *(["--resume"] if _has_policy(run) else []), *(["--config", config] if config else []),
+            *(["--resume"] if has_policy(run) else []), *(["--config", config] if config else []),
             *options, *(["--quiet"] if quiet else [])]
     args = build_parser().parse_args(argv)
     args.argv = argv
     cmd_train(args)  # Ctrl-C raises KeyboardInterrupt through here: the table waits for a rerun
 
 
-def _has_policy(run: Path) -> bool:
+def has_policy(run: Path) -> bool:
     """Whether a run has a checkpoint (a run killed before its first one has only config.json)."""
     from droneracing.ppo import checkpoint as ckpt
     return (run / ckpt.CHECKPOINT).exists()
 
 
-def _need(run: Path) -> None:
-    if not _has_policy(run):
+def need_run(run: Path) -> None:
+    if not has_policy(run):
         raise InputError(f"{run}: no trained run there; give --train to train it (or --runs DIR where the runs are)")
 
 
-def _trained(run: Path) -> dict:
+def trained_figures(run: Path) -> dict:
     from droneracing.ppo import checkpoint as ckpt
-    meta = ckpt.load_meta(run) if _has_policy(run) else {}
+    meta = ckpt.load_meta(run) if has_policy(run) else {}
     return {"train_steps": meta.get("steps"), "train_minutes": round(meta.get("wall_s", 0.0) / 60, 2),
             "best_found_at_steps": meta.get("best_steps")}
 
@@ -149,11 +151,11 @@ def table3(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
     for name, (safety, curriculum, options) in TABLE3_RUNS.items():
         run = runs / name
         if train:
-            _train(run, options, minutes, seed, quiet, config)
-        elif not _has_policy(run):  # a table of the runs there are; --train makes the others
+            train_run(run, options, minutes, seed, quiet, config)
+        elif not has_policy(run):  # a table of the runs there are; --train makes the others
             rows.append({"run": name, "safety_reward": safety, "curriculum": curriculum, "trained": False,
                          "paper_crashes_per_1000": PAPER_TABLE3[name],
-                         "command": _command(run, options, minutes, seed, config)})
+                         "command": run_command(run, options, minutes, seed, config)})
             continue
         s = evaluate_many(run, random_tracks=samples, seed=seed + 1, out=out / f"eval_{name}")
         cfg = ckpt.load_config(run)[0]
@@ -164,7 +166,7 @@ def table3(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
                      "incomplete": s["incomplete"], "crash_kinds": s["crash_kinds"],
                      "mean_lap_time_s": s["mean_lap_time_s"], "trained": True, "paper_crashes_per_1000": PAPER_TABLE3[name],
                      **_ratio_to_optimal(s["races"], times),
-                     **_trained(run), "command": _command(run, options, minutes, seed, config)})
+                     **trained_figures(run), "command": run_command(run, options, minutes, seed, config)})
     data = {"table": "III", "test_tracks": samples, "test_seed": seed + 1, "rows": rows,
             **provenance(seed, {"minutes": minutes, "samples": samples, "safety": SAFETY})}
     lines = ["# Table III: universal policy on random tracks", "",
@@ -190,18 +192,18 @@ def table3(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
                                                                  or "none") for r in rows if r["trained"]]
     lines += ["", "Crashes by kind (safety reward / curriculum):", "", *kinds]
     lines += ["", "Commands:", ""] + [f"- `{r['command']}`" for r in rows]
-    _write(out, "table3", data, lines)
+    write_table(out, "table3", data, lines)
     return data
 
 
 def table2(runs: Path, out: Path, minutes: float, seed: int, samples: int, train: bool, quiet: bool,
            config: str | None = None) -> dict:
     """Train (``train``) and evaluate the two runs of Table II; write table2.md and table2.json."""
-    from droneracing.ppo.evaluation import evaluate_many, evaluate_run
+    from droneracing.ppo.evaluation import evaluate_many
     for name, options in TABLE2_RUNS.items():
         if train:
-            _train(runs / name, options, minutes, seed, quiet, config)
-        _need(runs / name)
+            train_run(runs / name, options, minutes, seed, quiet, config)
+        need_run(runs / name)
     run = runs / "randomized"
     rows = []
     for level, (paper_lap, paper_crashes) in PAPER_TABLE2.items():
@@ -209,13 +211,13 @@ def table2(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
         rows.append({"level": level, "mean_lap_time_s": s["mean_lap_time_s"], "crashes_per_1000": s["crashes_per_1000"],
                      "success_rate": s["success_rate"], "paper_mean_lap_time_s": paper_lap,
                      "paper_crashes_per_1000": paper_crashes})
-    raced = {name: evaluate_run(runs / name) for name in TABLE2_RUNS}
+    raced = {name: raced_run(runs / name) for name in TABLE2_RUNS}
     nominal = {name: None if s["crashed"] else s["lap_time_s"] for name, s in raced.items()}  # a crash has no lap
     cost = (100 * (nominal["randomized"] / nominal["nominal"] - 1)
             if nominal["randomized"] and nominal["nominal"] else None)
     data = {"table": "II", "samples": samples, "test_seed": seed + 1, "rows": rows, "nominal_lap_s": nominal,
             "nominal_cost_pct": cost, "paper_nominal_cost_pct": PAPER_TABLE2_NOMINAL_COST,
-            "runs": {name: {**_trained(runs / name), "command": _command(runs / name, o, minutes, seed, config)}
+            "runs": {name: {**trained_figures(runs / name), "command": run_command(runs / name, o, minutes, seed, config)}
                      for name, o in TABLE2_RUNS.items()},
             **provenance(seed, {"minutes": minutes, "samples": samples})}
     lines = ["# Table II: gate randomization on AlphaPilot", "",
@@ -228,7 +230,7 @@ def table2(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
     fmt = "-" if cost is None else f"{cost:+.2f}%"
     lines += ["", f"Nominal lap of the randomized policy against the nominal one: {fmt} (paper +2.21%); nominal laps "
               f"{nominal}.", "", "Commands:", ""] + [f"- `{v['command']}`" for v in data["runs"].values()]
-    _write(out, "table2", data, lines)
+    write_table(out, "table2", data, lines)
     return data
 
 
@@ -261,13 +263,13 @@ PLANNED = ("ok", "Solve_Succeeded", "Solved_To_Acceptable_Level")
 """Solver statuses of a converged plan (min-snap's own, IPOPT's)."""
 
 
-def _raced(run: Path) -> dict:
-    """The 4-lap evaluation of a run's best policy: its summary.json when it is of the run's last
-    checkpoint, else evaluated again."""
+def raced_run(run: Path) -> dict:
+    """The 4-lap evaluation of a run's best policy on its own track: its summary.json when it is of the
+    run's last checkpoint, else evaluated again."""
     from droneracing.io import read_summary
     from droneracing.ppo import checkpoint as ckpt
     from droneracing.ppo.evaluation import evaluate_run
-    steps = ckpt.load_meta(run).get("steps") if _has_policy(run) else None
+    steps = ckpt.load_meta(run).get("steps") if has_policy(run) else None
     if (run / "summary.json").exists():
         s = read_summary(run / "summary.json")
         if s.get("train_steps") == steps and s.get("laps_requested") == TABLE1_LAPS:
@@ -314,16 +316,16 @@ def table1(runs: Path, out: Path, minutes: float | None, seed: int, seeds: int, 
             run = runs / track / f"seed{k}"
             options = ["--track", track]
             if train:
-                _train(run, options, budget, k, quiet, config)
-            row = {"track": track, "seed": k, "run": str(run), "command": _command(run, options, budget, k, config),
-                   "trained": _has_policy(run)}
+                train_run(run, options, budget, k, quiet, config)
+            row = {"track": track, "seed": k, "run": str(run), "command": run_command(run, options, budget, k, config),
+                   "trained": has_policy(run)}
             if row["trained"]:
-                s = _raced(run)
+                s = raced_run(run)
                 laps = s.get("lap_times_s") or []
                 ok = not s["crashed"] and len(laps) >= TABLE1_LAPS and s["lap_time_s"] is not None
                 row.update({"lap_time_s": s["lap_time_s"], "lap_times_s": laps, "crashed": bool(s["crashed"]),
                             "crash_free_race": ok, "ratio_to_time_optimal": s["lap_time_s"] / optimal if ok else None,
-                            "git": _trained_on(run), **_trained(run)})
+                            "git": _trained_on(run), **trained_figures(run)})
             ratios.append(row.get("ratio_to_time_optimal"))  # an untrained seed counts as failed
             runs_rows.append(row)
         stats = seed_stats(ratios)
@@ -337,7 +339,7 @@ def table1(runs: Path, out: Path, minutes: float | None, seed: int, seeds: int, 
                             "paper": {m: PAPER_TABLE[m][track] for m in ("min-snap", "time-optimal", "ppo")}}
     data = {"table": "I", "laps": TABLE1_LAPS, "tracks": per_track, "runs": runs_rows,
             **provenance(seed, {"minutes": minutes, "seeds": seeds, "tracks": tracks})}
-    _write(out, "table1", data, table1_lines(data))
+    write_table(out, "table1", data, table1_lines(data))
     return data
 
 
@@ -380,10 +382,14 @@ def table1_lines(data: dict) -> list[str]:
     return lines
 
 
-def _write(out: Path, name: str, data: dict, lines: list[str]) -> None:
+def write_table(out: Path, name: str, data: dict, lines: list[str]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / f"{name}.json", data)
     atomic_write_text(out / f"{name}.md", "\n".join(lines) + "\n")
+
+
+SHARED_RUNS = {"table4": "table2", "table5": "table2"}
+"""Table -> the table whose runs directory it shares by default (the ablations reuse Table II's randomized run)."""
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
@@ -392,7 +398,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         check(args.minutes, positive(), "option --minutes")
     check(args.seed, SEED, "option --seed")
     check(args.samples, at_least(1), "option --samples")
-    runs = Path(args.runs or f"runs/{args.table}")
+    runs = Path(args.runs or f"runs/{SHARED_RUNS.get(args.table, args.table)}")
     out = Path(args.out or runs)
     if args.table == "table1":
         tracks = [t.strip() for t in args.tracks.split(",") if t.strip()]
@@ -402,7 +408,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         data = table1(runs, out, args.minutes, args.seed, check(args.seeds, at_least(1), "option --seeds"), tracks,
                       args.train, args.quiet, args.config)
     else:
-        fn = {"table2": table2, "table3": table3}[args.table]
+        from droneracing.ablations import table4, table5
+        fn = {"table2": table2, "table3": table3, "table4": table4, "table5": table5}[args.table]
         extra = {"optimal": check(args.optimal, at_least(0), "option --optimal")} if args.table == "table3" else {}
         data = fn(runs, out, args.minutes, args.seed, args.samples, args.train, args.quiet, args.config, **extra)
     print((out / f"{args.table}.md").read_text())
@@ -411,15 +418,17 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
-    """``reproduce table1|table2|table3 [--train] [--minutes M] [--runs DIR] [--out DIR] [--samples N] [--seed S]
+    """``reproduce table1|table2|table3|table4|table5 [--train] [--minutes M] [--runs DIR] [--out DIR] [--samples N] [--seed S]
     [--seeds N] [--tracks A,B]``."""
-    p = subparsers.add_parser("reproduce", help="regenerate the paper's Table I, II or III (our figures beside its own)")
-    p.add_argument("table", choices=["table1", "table2", "table3"])
+    p = subparsers.add_parser("reproduce", help="regenerate one of the paper's Tables I-V (our figures beside its own)")
+    p.add_argument("table", choices=["table1", "table2", "table3", "table4", "table5"])
     p.add_argument("--train", action="store_true", help="train the table's runs that are missing or unfinished first")
     p.add_argument("--minutes", type=float, default=None,
                    help="training budget per run [table1: 20 / 30 / 45 for Split-S / AlphaPilot / AirSim; "
-                        "table2: 30; table3: 60]")
-    p.add_argument("--runs", default=None, help="directory of the table's runs [runs/<table>]")
+                        "table2, table4, table5: 30; table3: 60]")
+    p.add_argument("--runs", default=None,
+                   help="directory of the table's runs [runs/<table>; table4, table5: runs/table2, whose randomized "
+                        "run is a row of theirs]")
     p.add_argument("--out", default=None, help="directory for the table and its evaluations [the --runs directory]")
     p.add_argument("--samples", type=int, default=1000, help="test tracks per row [1000]")
     p.add_argument("--seed", type=int, default=0, help="seed of the training runs; test tracks use seed + 1 [0]")
@@ -436,6 +445,6 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
 
 def _with_default_minutes(args: argparse.Namespace) -> int:
     if args.minutes is None:
-        args.minutes = {"table1": None, "table2": 30.0, "table3": 60.0}[args.table]
+        args.minutes = {"table1": None, "table2": 30.0, "table3": 60.0, "table4": 30.0, "table5": 30.0}[args.table]
     return cmd_reproduce(args)
 

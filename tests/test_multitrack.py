@@ -12,7 +12,7 @@ from droneracing.dynamics import paper_quad
 from droneracing.env import EnvConfig, make_env, make_params
 from droneracing.evaluate import evaluate
 from droneracing.generate import PrimitiveBounds, course_is_valid, perturb_track, random_track
-from droneracing.multitrack import aggregate, batched_race, race_many, race_steps, rows
+from droneracing.multitrack import aggregate, batched_race, crossing_margins, race_many, race_steps, rows
 from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.tracks import next_level, pick_final_episodes
 from droneracing.track import TrackError, get_track, make_track, pad_track, stack_tracks, track_length, unpad_track
@@ -175,6 +175,10 @@ def test_a_race_gives_the_figures_of_the_per_track_evaluation():
     assert res.lap_time[0] == pytest.approx(ref.lap_times[0], abs=1e-5)
     margin = 0.5 * ref.gate_sizes - np.max(np.abs(ref.gate_offsets), axis=1)
     assert res.min_margin[0] == pytest.approx(margin.min(), abs=1e-4)
+    assert res.margin_sum[0] == pytest.approx(margin.sum(), abs=1e-4)  # every crossing's margin, for Table V
+    first = crossing_margins(jax.tree.map(lambda x: x[:1], res))
+    assert first["crossings"] == 2 and first["mean"] == pytest.approx(margin.mean(), abs=1e-4)
+    assert first["std"] == pytest.approx(margin.std(), abs=1e-3)
     summary = aggregate(res)
     assert summary["success_rate"] == 0.5 and summary["crashes_per_1000"] == 500.0
     assert summary["mean_lap_time_s"] == pytest.approx(ref.lap_times[0], abs=1e-5)

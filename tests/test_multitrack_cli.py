@@ -106,3 +106,40 @@ def test_gate_randomization_trains_and_races_perturbed_tracks(tmp_path):
     assert set(table["nominal_lap_s"]) == {"randomized", "nominal"}
     assert table["runs"]["nominal"]["command"].startswith("droneracing train --track alphapilot")
     assert "| 0.75 |" in (t2 / "table2.md").read_text()
+
+    # Table V trains its two safety runs beside Table II's randomized run (its row d_max 0); Table IV's
+    # rows of 1 and 3 observed gates are copies here (their options are tested apart), only the table is.
+    tiny = tmp_path / "tiny.yaml"
+    tiny.write_text(yaml.safe_dump({"num_envs": 16, "num_steps": 8, "num_minibatches": 2, "num_epochs": 1,
+                                    "hidden": [16, 16], "eval_every": 2, "eval_laps": 1, "eval_max_lap_s": 3.0}))
+    assert main(["reproduce", "table5", "--runs", str(t2), "--samples", "3", "--train", "--minutes", "0.02",
+                 "--config", str(tiny), "--quiet"]) == 0
+    table = json.loads((t2 / "table5.json").read_text())
+    assert [r["d_max"] for r in table["rows"]] == [0.0, 2.5, 5.0] and table["rows"][0]["run"] == "randomized"
+    for r, (safety, d_max) in zip(table["rows"][1:], [(0.1, 2.5), (0.1, 5.0)]):
+        trained = json.loads((t2 / r["run"] / "config.json").read_text())["config"]["reward"]
+        assert (trained["safety"], trained["d_max"]) == (safety, d_max)
+        assert r["crossings"] == 0 or 0.0 <= r["margin_mean_m"] <= 0.8 and r["margin_std_m"] >= 0.0  # 1.6 m gates
+    assert [r["paper_crash_ratio_pct"] for r in table["rows"]] == [2.5, 0.8, 0.6]
+    assert "| 2.5 |" in (t2 / "table5.md").read_text() and "+-" in (t2 / "table5.md").read_text()
+    for name in ("gates1", "gates3"):
+        shutil.copytree(t2 / "randomized", t2 / name, ignore=shutil.ignore_patterns("eval_*"))
+    assert main(["reproduce", "table4", "--runs", str(t2), "--samples", "3"]) == 0
+    table = json.loads((t2 / "table4.json").read_text())
+    assert [(r["gates_observed"], r["run"]) for r in table["rows"]] == [(1, "gates1"), (2, "randomized"), (3, "gates3")]
+    assert all(0.0 <= r["crash_ratio_pct"] <= 100.0 for r in table["rows"])
+    assert "| 3 |" in (t2 / "table4.md").read_text()
+
+
+def test_the_ablation_runs_train_with_their_rows_setting():
+    import argparse
+
+    from droneracing.ablations import TABLE4_RUNS, TABLE5_RUNS
+    from droneracing.ppo.commands import _config, add_train_parser
+    parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
+    for gates, (_, options) in TABLE4_RUNS.items():
+        cfg = _config(parser.parse_args(["--out", "x", *options]))
+        assert cfg.num_gates_observed == gates and cfg.track_sampler == "perturbed" and cfg.curriculum
+    for d_max, (_, options) in TABLE5_RUNS.items():
+        cfg = _config(parser.parse_args(["--out", "x", *options]))
+        assert (cfg.safety > 0) == (d_max > 0) and (not d_max or cfg.d_max == d_max) and cfg.track_level == 1.0
