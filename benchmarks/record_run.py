@@ -4,7 +4,10 @@ Reads a run directory (config.json, evals.csv, summary.json of `droneracing eval
 writes one JSON with the run's commands, the git state of every training of it, its config,
 versions and seed, the evaluations made during training and a summary of them: how many passed
 every gate, how many flew a lap, how many were crash-free races of all their laps, the best lap,
-and the final evaluation.
+and the final evaluation. A run trained on random or perturbed tracks (validated on many tracks)
+gets its validation curve instead, the best validation crash ratio and where it was reached, and
+the aggregate of every many-track evaluation in the run (`droneracing evaluate RUN --random-tracks
+N` and the like: its eval_*/summary.json, without the per-race rows).
 
     python benchmarks/record_run.py runs/airsim --what "AirSim, seed 0, ..." --out benchmarks/results/x.json
 """
@@ -37,6 +40,8 @@ def summarize(run: Path) -> dict:
     laps = cfg["evaluation"]["eval_laps"]
     with open(run / "evals.csv", newline="") as f:
         rows = list(csv.DictReader(f))
+    if "success_rate" in (rows[0] if rows else {}):
+        return _with_provenance(meta, *_validated(run, rows))
     if "gates_passed" not in (rows[0] if rows else {}):
         raise InputError(f"{run / 'evals.csv'}: no 'gates_passed' column (a fixed-track run's evaluations are needed)")
     track, _ = get_track(str(run / "track.yaml") if (run / "track.yaml").is_file() else cfg["env"]["track"])
@@ -58,9 +63,32 @@ def summarize(run: Path) -> dict:
         s = json.loads((run / "summary.json").read_text())
         result["final_evaluation"] = {k: s.get(k) for k in ("laps_completed", "crashed", "gates_passed", "lap_time_s",
                                                             "lap_times_s", "duration_s", "safety_margin_m")}
+    return _with_provenance(meta, result, evals)
+
+
+def _validated(run: Path, rows: list[dict]) -> tuple[dict, list[dict]]:
+    """(result, evaluations) of a run validated on many tracks (evals.csv of validation races)."""
+    evals = [{"steps": int(r["steps"]), "wall_s": round(float(r["wall_s"]), 1),
+              **{k: _float(r[k]) for k in ("crash_ratio", "success_rate", "lap_time_s", "gates_passed", "min_margin_m",
+                                           "level", "best_crash_ratio")}} for r in rows]
+    scored = [e for e in evals if e["crash_ratio"] is not None]
+    best = min(scored, key=lambda e: e["crash_ratio"]) if scored else None
+    full = [e for e in evals if e["level"] is not None and e["level"] >= 1.0 - 1e-6]
+    tests = {}
+    for path in sorted(run.glob("eval_*/summary.json")):
+        s = json.loads(path.read_text())
+        tests[path.parent.name] = {k: v for k, v in s.items() if k not in ("races", "train_config")}
+    result = {"train_steps": evals[-1]["steps"] if evals else 0, "train_wall_s": evals[-1]["wall_s"] if evals else 0.0,
+              "evaluations": len(evals), "best_validation_crash_ratio": best and best["crash_ratio"],
+              "best_validation_at_steps": best and best["steps"],
+              "first_full_level_at_steps": full[0]["steps"] if full else None, "test_evaluations": tests}
+    return result, evals
+
+
+def _with_provenance(meta: dict, result: dict, evals: list[dict]) -> dict:
     first = (meta.get("trained_on") or [meta.get("git")])[0]
     return {"result": result, "commands": meta.get("commands", []), "trained_on": meta.get("trained_on"),
-            "git": first, "config": cfg, "versions": meta.get("versions"), "seed": meta.get("seed"),
+            "git": first, "config": meta["config"], "versions": meta.get("versions"), "seed": meta.get("seed"),
             "devices": meta.get("devices"), "evaluations": evals}
 
 
