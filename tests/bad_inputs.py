@@ -222,6 +222,8 @@ CASES = [
          "option --tracks: 'split_s,moon': give some of split_s, alphapilot, airsim", creates_nothing="{d}/t1"),
     Case("option", "`reproduce table1 --seeds 0`", ["reproduce", "table1", "--runs", "{d}/t1", "--seeds", "0"],
          "option --seeds must be", creates_nothing="{d}/t1"),
+    Case("option", "`reproduce table4` without its runs", ["reproduce", "table4", "--runs", "{d}/t2"],
+         "t2/gates1: no trained run there; give --train to train it", creates_nothing="{d}/t2"),
     Case("config file", "`train --config` of a missing file", [*TRAIN, "--config", "{d}/exp.yaml"],
          "option --config: no such file", creates_nothing="{d}/new"),
     Case("config file", "`train --config` with an unknown field", [*TRAIN, "--config", "{d}/exp.yaml"],

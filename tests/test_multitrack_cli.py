@@ -107,28 +107,34 @@ def test_gate_randomization_trains_and_races_perturbed_tracks(tmp_path):
     assert table["runs"]["nominal"]["command"].startswith("droneracing train --track alphapilot")
     assert "| 0.75 |" in (t2 / "table2.md").read_text()
 
+
+@pytest.mark.slow
+def test_tables_4_and_5_from_a_randomized_run_and_the_runs_they_train(tmp_path):
+    runs = tmp_path / "t2"
+    assert main(["train", "--track", "alphapilot", "--randomize-gates", "1.0", "--curriculum", "--out",
+                 str(runs / "randomized"), "--steps", "256", *TINY]) == 0
     # Table V trains its two safety runs beside Table II's randomized run (its row d_max 0); Table IV's
     # rows of 1 and 3 observed gates are copies here (their options are tested apart), only the table is.
     tiny = tmp_path / "tiny.yaml"
     tiny.write_text(yaml.safe_dump({"num_envs": 16, "num_steps": 8, "num_minibatches": 2, "num_epochs": 1,
                                     "hidden": [16, 16], "eval_every": 2, "eval_laps": 1, "eval_max_lap_s": 3.0}))
-    assert main(["reproduce", "table5", "--runs", str(t2), "--samples", "3", "--train", "--minutes", "0.02",
+    assert main(["reproduce", "table5", "--runs", str(runs), "--samples", "3", "--train", "--minutes", "0.02",
                  "--config", str(tiny), "--quiet"]) == 0
-    table = json.loads((t2 / "table5.json").read_text())
+    table = json.loads((runs / "table5.json").read_text())
     assert [r["d_max"] for r in table["rows"]] == [0.0, 2.5, 5.0] and table["rows"][0]["run"] == "randomized"
     for r, (safety, d_max) in zip(table["rows"][1:], [(0.1, 2.5), (0.1, 5.0)]):
-        trained = json.loads((t2 / r["run"] / "config.json").read_text())["config"]["reward"]
+        trained = json.loads((runs / r["run"] / "config.json").read_text())["config"]["reward"]
         assert (trained["safety"], trained["d_max"]) == (safety, d_max)
         assert r["crossings"] == 0 or 0.0 <= r["margin_mean_m"] <= 0.8 and r["margin_std_m"] >= 0.0  # 1.6 m gates
     assert [r["paper_crash_ratio_pct"] for r in table["rows"]] == [2.5, 0.8, 0.6]
-    assert "| 2.5 |" in (t2 / "table5.md").read_text() and "+-" in (t2 / "table5.md").read_text()
+    assert "| 2.5 |" in (runs / "table5.md").read_text() and "+-" in (runs / "table5.md").read_text()
     for name in ("gates1", "gates3"):
-        shutil.copytree(t2 / "randomized", t2 / name, ignore=shutil.ignore_patterns("eval_*"))
-    assert main(["reproduce", "table4", "--runs", str(t2), "--samples", "3"]) == 0
-    table = json.loads((t2 / "table4.json").read_text())
+        shutil.copytree(runs / "randomized", runs / name, ignore=shutil.ignore_patterns("eval_*"))
+    assert main(["reproduce", "table4", "--runs", str(runs), "--samples", "3"]) == 0
+    table = json.loads((runs / "table4.json").read_text())
     assert [(r["gates_observed"], r["run"]) for r in table["rows"]] == [(1, "gates1"), (2, "randomized"), (3, "gates3")]
     assert all(0.0 <= r["crash_ratio_pct"] <= 100.0 for r in table["rows"])
-    assert "| 3 |" in (t2 / "table4.md").read_text()
+    assert "| 3 |" in (runs / "table4.md").read_text()
 
 
 def test_the_ablation_runs_train_with_their_rows_setting():
