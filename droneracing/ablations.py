@@ -21,6 +21,7 @@ from droneracing.reproduce import (
     SAFETY,
     TABLE2_RUNS,
     need_run,
+    raced_many,
     raced_run,
     run_command,
     train_run,
@@ -51,13 +52,12 @@ LEVEL = 1.0
 def _row(runs: Path, out: Path, name: str, options: list[str], minutes: float, seed: int, samples: int, train: bool,
          quiet: bool, config: str | None) -> dict:
     """Train (``train``) one ablation run, fly its nominal track and ``samples`` perturbed tracks."""
-    from droneracing.ppo.evaluation import evaluate_many
     run = runs / name
     if train:
         train_run(run, options, minutes, seed, quiet, config)
     need_run(run)
     nominal = raced_run(run)
-    s = evaluate_many(run, randomize_gates=LEVEL, samples=samples, seed=seed + 1, out=out / f"eval_{name}_level_{LEVEL:g}")
+    s = raced_many(run, out / f"eval_{name}_level_{LEVEL:g}", randomize_gates=LEVEL, samples=samples, seed=seed + 1)
     margin = s["crossing_margin_m"] or {}
     return {"run": name, "nominal_lap_s": None if nominal["crashed"] else nominal["lap_time_s"],
             "mean_lap_time_s": s["mean_lap_time_s"], "crash_ratio_pct": 100.0 * s["crashes"] / s["tracks"],

@@ -146,7 +146,6 @@ def table3(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
     """Train (``train``) and evaluate the three runs of Table III; write table3.md and table3.json.
     The first ``optimal`` test courses are also planned time-optimally, for the ratio of course times."""
     from droneracing.ppo import checkpoint as ckpt
-    from droneracing.ppo.evaluation import evaluate_many
     rows = []
     for name, (safety, curriculum, options) in TABLE3_RUNS.items():
         run = runs / name
@@ -157,7 +156,7 @@ def table3(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
                          "paper_crashes_per_1000": PAPER_TABLE3[name],
                          "command": run_command(run, options, minutes, seed, config)})
             continue
-        s = evaluate_many(run, random_tracks=samples, seed=seed + 1, out=out / f"eval_{name}")
+        s = raced_many(run, out / f"eval_{name}", random_tracks=samples, seed=seed + 1)
         cfg = ckpt.load_config(run)[0]
         times = optimal_course_times(out, seed + 1, samples, min(optimal, samples), s["thrust_to_weight"],
                                      cfg.random_gates, float(cfg.gate_size or 1.6)) if optimal else []
@@ -199,7 +198,6 @@ def table3(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
 def table2(runs: Path, out: Path, minutes: float, seed: int, samples: int, train: bool, quiet: bool,
            config: str | None = None) -> dict:
     """Train (``train``) and evaluate the two runs of Table II; write table2.md and table2.json."""
-    from droneracing.ppo.evaluation import evaluate_many
     for name, options in TABLE2_RUNS.items():
         if train:
             train_run(runs / name, options, minutes, seed, quiet, config)
@@ -207,7 +205,8 @@ def table2(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
     run = runs / "randomized"
     rows = []
     for level, (paper_lap, paper_crashes) in PAPER_TABLE2.items():
-        s = evaluate_many(run, randomize_gates=level, samples=samples, seed=seed + 1, out=out / f"eval_level_{level:g}")
+        s = raced_many(run, out / f"eval_randomized_level_{level:g}", randomize_gates=level, samples=samples,
+                       seed=seed + 1)
         rows.append({"level": level, "mean_lap_time_s": s["mean_lap_time_s"], "crashes_per_1000": s["crashes_per_1000"],
                      "success_rate": s["success_rate"], "paper_mean_lap_time_s": paper_lap,
                      "paper_crashes_per_1000": paper_crashes})
@@ -275,6 +274,28 @@ def raced_run(run: Path) -> dict:
         if s.get("train_steps") == steps and s.get("laps_requested") == TABLE1_LAPS:
             return s
     return evaluate_run(run, TABLE1_LAPS)
+
+
+def raced_many(run: Path, out: Path, **options) -> dict:
+    """``evaluate_many(run, out=out, **options)`` (tracks, level, samples, seed) of the run's best policy:
+    the summary.json already in ``out`` when it is of the run's last checkpoint and the same tracks
+    (so tables sharing a run and an output directory race it once), else evaluated again."""
+    from droneracing.io import read_summary
+    from droneracing.ppo import checkpoint as ckpt
+    from droneracing.ppo.evaluation import evaluate_many
+    if (out / "summary.json").exists() and has_policy(run):
+        s = read_summary(out / "summary.json")
+        given = {"random_tracks": None, "randomize_gates": None, "samples": 1000, "level": 1.0, "laps": 4, **options}
+        seed = given.pop("seed", 1)
+        if given["random_tracks"] is not None:
+            given["samples"] = None
+        else:
+            given["level"] = None
+        cfg = s.get("config", {})
+        if (s.get("train_steps") == ckpt.load_meta(run).get("steps") and s.get("policy_file") == ckpt.BEST
+                and s.get("seed") == seed and all(cfg.get(k) == v for k, v in given.items())):
+            return s
+    return evaluate_many(run, out=out, **options)
 
 
 def _trained_on(run: Path) -> dict | None:

@@ -50,6 +50,10 @@ def test_random_tracks_train_validate_and_race_many(tmp_path, capsys):
     assert main(["evaluate", str(run), "--random-tracks", "6", "--seed", "3", "--level", "0"]) == 0  # straight courses
     straight = json.loads((run / "eval_random_6_seed3_level0" / "summary.json").read_text())
     assert straight["config"]["level"] == 0.0 and straight["tracks"] == 6
+    assert s["policy_file"] == "best.msgpack"
+    assert main(["evaluate", str(run), "--random-tracks", "6", "--seed", "3", "--policy", "last"]) == 0
+    last = json.loads((run / "eval_random_6_seed3_last" / "summary.json").read_text())
+    assert last["policy_file"] == "last.msgpack" and last["tracks"] == 6  # beside the best's, not over it
 
     tracks = tmp_path / "tracks"
     tracks.mkdir()
@@ -130,11 +134,18 @@ def test_tables_4_and_5_from_a_randomized_run_and_the_runs_they_train(tmp_path):
     assert "| 2.5 |" in (runs / "table5.md").read_text() and "+-" in (runs / "table5.md").read_text()
     for name in ("gates1", "gates3"):
         shutil.copytree(runs / "randomized", runs / name, ignore=shutil.ignore_patterns("eval_*"))
+    shared = runs / "eval_randomized_level_1" / "summary.json"  # Table V's race of the shared run
+    before = shared.stat().st_mtime_ns
     assert main(["reproduce", "table4", "--runs", str(runs), "--samples", "3"]) == 0
     table = json.loads((runs / "table4.json").read_text())
     assert [(r["gates_observed"], r["run"]) for r in table["rows"]] == [(1, "gates1"), (2, "randomized"), (3, "gates3")]
     assert all(0.0 <= r["crash_ratio_pct"] <= 100.0 for r in table["rows"])
     assert "| 3 |" in (runs / "table4.md").read_text()
+    assert shared.stat().st_mtime_ns == before  # raced once for both tables: same checkpoint, same tracks
+    assert (runs / "eval_gates1_level_1" / "summary.json").is_file()
+    from droneracing.reproduce import raced_many
+    other = raced_many(runs / "randomized", shared.parent, randomize_gates=1.0, samples=4, seed=1)  # other tracks
+    assert other["tracks"] == 4 and shared.stat().st_mtime_ns != before
 
 
 def test_the_ablation_runs_train_with_their_rows_setting():

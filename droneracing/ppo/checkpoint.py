@@ -18,6 +18,7 @@ from droneracing.validation import InputError
 
 CHECKPOINT = "checkpoint.msgpack"
 BEST = "best.msgpack"
+LAST = "last.msgpack"
 CONFIG = "config.json"
 
 

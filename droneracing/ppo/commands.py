@@ -220,14 +220,15 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _evaluate(run_dir: Path, laps: int) -> int:
+def _evaluate(run_dir: Path, laps: int, policy: str = "best") -> int:
     from droneracing.ppo import checkpoint as ckpt
     from droneracing.ppo.evaluation import evaluate_run
     if (run_dir / ckpt.CONFIG).is_file() and ckpt.load_config(run_dir)[0].track_sampler == "random":
         # its track is a placeholder: race unseen courses instead
         return _evaluate_many(run_dir, argparse.Namespace(tracks=None, random_tracks=1000, randomize_gates=None,
-                                                          samples=1000, seed=1, laps=laps, out=None, level=1.0))
-    summary = evaluate_run(run_dir, laps)
+                                                          samples=1000, seed=1, laps=laps, out=None, level=1.0,
+                                                          policy=policy))
+    summary = evaluate_run(run_dir, laps, policy)
     lap = f"{summary['lap_time_s']:.3f} s" if summary["lap_time_s"] else "no complete lap"
     print(f"{summary['track']}: lap time {lap}, laps {summary['lap_times_s']}, crashed {summary['crashed']}, "
           f"gates passed {summary['gates_passed']}")
@@ -240,7 +241,7 @@ def _evaluate_many(run_dir: Path, args: argparse.Namespace) -> int:
     from droneracing.ppo.evaluation import evaluate_many
     s = evaluate_many(run_dir, tracks_dir=args.tracks, random_tracks=args.random_tracks,
                       randomize_gates=args.randomize_gates, samples=args.samples, seed=args.seed, laps=args.laps,
-                      out=args.out, level=args.level)
+                      out=args.out, level=args.level, policy=args.policy)
     lap = f"{s['mean_lap_time_s']:.3f} s" if s["mean_lap_time_s"] else "none"
     print(f"{s['evaluation']}: {s['tracks']} tracks, success {100 * s['success_rate']:.1f}%, "
           f"{s['crashes_per_1000']:.1f} crashes per 1000, mean lap of successful races {lap}")
@@ -255,12 +256,12 @@ def _evaluate_many(run_dir: Path, args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    """Evaluate a run's best policy: K laps of its track, or races on many tracks."""
+    """Evaluate a run's best (or last) policy: K laps of its track, or races on many tracks."""
     check(args.laps, at_least(1), "option --laps")
     if args.tracks is not None or args.random_tracks is not None or args.randomize_gates is not None:
         check(args.seed, SEED, "option --seed")
         return _evaluate_many(Path(args.run_dir), args)
-    return _evaluate(Path(args.run_dir), args.laps)
+    return _evaluate(Path(args.run_dir), args.laps, args.policy)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -306,6 +307,7 @@ def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("evaluate", help="evaluate a trained PPO run")
     p.add_argument("run_dir", help="a directory written by `train`")
     p.add_argument("--laps", type=int, default=4, help="laps flown from the start at rest (on circuits) [4]")
+    p.add_argument("--policy", default="best", choices=("best", "last"), help="best (the run's best evaluation in training) or last [best]")
     many = p.add_mutually_exclusive_group()
     many.add_argument("--tracks", default=None, metavar="DIR", help="race every track file of a directory")
     many.add_argument("--random-tracks", type=int, default=None, metavar="N",

@@ -13,27 +13,34 @@ from droneracing.ppo.report import make_evaluator, plot_learning_curve, write_re
 from droneracing.ppo.train import make_train
 from droneracing.validation import InputError, at_least, check, unit
 
+POLICIES = ("best", "last")
+"""Which of a run's policies to evaluate: the best of its evaluations in training (the fastest
+crash-free nominal race, or the lowest validation crash ratio on many tracks), or the latest."""
 
-def load_run_policy(run_dir: str | Path):
-    """(trainer, net_params, stats, config.json dict, policy file name) of a run's best policy (the
-    fastest crash-free evaluation in training; else the last)."""
+
+def load_run_policy(run_dir: str | Path, policy: str = "best"):
+    """(trainer, net_params, stats, config.json dict, policy file name) of a run's ``policy``: "best"
+    (best.msgpack; the last where no evaluation has been best yet) or "last" (last.msgpack)."""
     run_dir = Path(run_dir)
+    if policy not in POLICIES:
+        raise InputError(f"option --policy: {policy!r} is not one of {', '.join(POLICIES)}")
     if not run_dir.is_dir():
         raise ValueError(f"{run_dir}: no such run directory")
     cfg, data = ckpt.load_config(run_dir)
-    source = ckpt.BEST if (run_dir / ckpt.BEST).exists() else "last.msgpack"
+    source = ckpt.BEST if policy == "best" and (run_dir / ckpt.BEST).exists() else ckpt.LAST
     if not (run_dir / source).exists():
-        raise ValueError(f"{run_dir}: no trained policy yet (neither {ckpt.BEST} nor last.msgpack)")
+        raise ValueError(f"{run_dir}: no trained policy yet (neither {ckpt.BEST} nor {ckpt.LAST})" if policy == "best"
+                         else f"{run_dir}: no {ckpt.LAST} yet (option --policy last)")
     trainer = make_train(cfg)
     template = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
     net_params, stats = ckpt.load_policy(run_dir / source, template.net_params, template.stats)
     return trainer, net_params, stats, data, source
 
 
-def evaluate_run(run_dir: str | Path, laps: int = 4) -> dict:
-    """Fly the run's best policy for ``laps``; write summary.json, trajectory.csv and the plots."""
+def evaluate_run(run_dir: str | Path, laps: int = 4, policy: str = "best") -> dict:
+    """Fly the run's ``policy`` (best or last) for ``laps``; write summary.json, trajectory.csv and the plots."""
     run_dir = Path(run_dir)
-    trainer, net_params, stats, data, source = load_run_policy(run_dir)
+    trainer, net_params, stats, data, source = load_run_policy(run_dir, policy)
     rollout, summary = make_evaluator(trainer, laps)(net_params, stats)
     meta = ckpt.load_meta(run_dir) if (run_dir / ckpt.CHECKPOINT).exists() else {}
     extra = {"policy_file": source, "train_steps": meta.get("steps"), "train_wall_s": meta.get("wall_s"),
@@ -62,8 +69,9 @@ def load_track_dir(path: str | Path) -> list[tuple[str, object, dict]]:
 
 def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, random_tracks: int | None = None,
                   randomize_gates: float | None = None, samples: int = 1000, seed: int = 1, laps: int = 4,
-                  out: str | Path | None = None, record: int = 100, level: float = 1.0) -> dict:
-    """Race the run's best policy on many tracks, each from its start at rest (open courses once,
+                  out: str | Path | None = None, record: int = 100, level: float = 1.0,
+                  policy: str = "best") -> dict:
+    """Race the run's ``policy`` (best or last) on many tracks, each from its start at rest (open courses once,
     circuits for ``laps`` laps), with the quadrotor it was trained for: every track file of
     ``tracks_dir``, ``random_tracks`` random courses of complexity ``level``, or ``samples``
     perturbations of the run's track at level ``randomize_gates``. Writes summary.json (the aggregate
@@ -84,8 +92,10 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
         check(randomize_gates, unit(), "option --randomize-gates")
         check(samples, at_least(1), "option --samples")
     check(laps, at_least(1), "option --laps")
+    if policy not in POLICIES:
+        raise InputError(f"option --policy: {policy!r} is not one of {', '.join(POLICIES)}")
     loaded = load_track_dir(tracks_dir) if tracks_dir is not None else None
-    trainer, net_params, stats, data, source = load_run_policy(run_dir)
+    trainer, net_params, stats, data, source = load_run_policy(run_dir, policy)
     cfg, quad = trainer.cfg, trainer.env_params.quad
     twr = float(4 * quad.thrust_max / (quad.mass * quad.gravity))
     groups, kind = [], ""  # (names, batched tracks, extra columns)
@@ -111,6 +121,7 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
         batch = mt.perturbed_tracks(jax.random.PRNGKey(seed), samples, trainer.env_params.track, randomize_gates,
                                     cfg.perturb_bounds)
         groups.append(([f"perturbed_{i:04d}" for i in range(samples)], batch, {}))
+    kind += "" if policy == "best" else f"_{policy}"
     out = Path(out) if out is not None else Path(run_dir) / f"eval_{kind}"
     out.mkdir(parents=True, exist_ok=True)
     if randomize_gates is None:
@@ -138,8 +149,9 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
         all_rows += mt.rows(result, names, {"gates": gates, "length_m": lengths,
                                             "closed": [bool(tracks.closed)] * len(names), **extra})
     merged = jax.tree.map(lambda *x: np.concatenate(x), *results)
-    summary = {"run": str(run_dir), "policy_file": source, "evaluation": kind, "laps_on_circuits": laps,
-               "thrust_to_weight": round(twr, 4), **mt.aggregate(merged),
+    meta = ckpt.load_meta(run_dir) if (Path(run_dir) / ckpt.CHECKPOINT).exists() else {}
+    summary = {"run": str(run_dir), "policy_file": source, "train_steps": meta.get("steps"), "evaluation": kind,
+               "laps_on_circuits": laps, "thrust_to_weight": round(twr, 4), **mt.aggregate(merged),
                **provenance(seed, {"tracks_dir": None if tracks_dir is None else str(tracks_dir),
                                    "random_tracks": random_tracks, "randomize_gates": randomize_gates,
                                    "level": level if random_tracks is not None else None,

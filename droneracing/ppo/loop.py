@@ -192,7 +192,7 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
             _save(out, ts, meta, best)
             if improved:  # after the checkpoint that records it; a resume rewrites it from there
                 ckpt.save_policy(out / ckpt.BEST, *best)
-            ckpt.save_policy(out / "last.msgpack", ts.net_params, ts.stats)
+            ckpt.save_policy(out / ckpt.LAST, ts.net_params, ts.stats)
             done = (wall - wall0) if budget_s else (n_steps - start_steps)
             bar.update(min(done, bar.total) - bar.n)  # tqdm drops its total once n passes it
             lap = row["episode/lap_time"]
