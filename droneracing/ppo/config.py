@@ -8,7 +8,7 @@ from typing import Any, Callable
 from droneracing.ppo.schedule import Schedule, schedule_from_data
 from droneracing.validation import MAX_STEPS, InputError, Rule, at_least, check_fields, positive, short, steps, unit
 
-SCHEDULE_FIELDS = ("gamma", "body_rate", "gate_scale", "crash_penalty")
+SCHEDULE_FIELDS = ("gamma", "lr", "body_rate", "gate_scale", "crash_penalty")
 """The PPOConfig fields that are schedules (a number, or a value that moves during training)."""
 
 
@@ -43,10 +43,11 @@ class PPOConfig:
     """Weight of the value loss."""
     ent_coef: float = 0.0
     """Weight of the entropy bonus."""
-    lr: float = 1e-3
-    """Adam learning rate (linearly annealed to 10% over total_steps when anneal_lr)."""
+    lr: Schedule = Schedule(1e-3)
+    """Adam learning rate: a constant is linearly annealed to 10% of itself over total_steps when
+    anneal_lr; a schedule (``START,END,START_STEPS,END_STEPS``) is followed as it is."""
     anneal_lr: bool = True
-    """Linearly anneal the learning rate over total_steps."""
+    """Linearly anneal a constant learning rate over total_steps."""
     max_grad_norm: float = 0.5
     """Global gradient-norm clip."""
     hidden: tuple[int, ...] = (64, 64)

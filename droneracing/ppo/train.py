@@ -223,6 +223,18 @@ def track_and_quad(cfg: PPOConfig) -> tuple[Track, QuadParams]:
     return track, paper_quad(cfg.twr or meta.get("thrust_to_weight", 3.3))
 
 
+def learning_rate(cfg: PPOConfig):
+    """The optimizer's learning rate as a function of its step count (one per minibatch): cfg.lr's
+    schedule over environment steps, or a constant annealed linearly to 10% over total_steps
+    (anneal_lr), or the constant."""
+    steps_per_update = cfg.num_epochs * cfg.num_minibatches
+    if not cfg.lr.constant:
+        return lambda count: cfg.lr.at(count // steps_per_update * cfg.batch_size)
+    if cfg.anneal_lr:
+        return optax.linear_schedule(cfg.lr.start, 0.1 * cfg.lr.start, cfg.num_updates * steps_per_update)
+    return cfg.lr.start
+
+
 def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | None = None,
                starts: tuple | None = None, extra_terms: dict[str, tuple[ExtraTerm, float]] | None = None) -> Trainer:
     """Build the trainer for a config (the track by name from cfg unless given); ``starts``: the
@@ -241,9 +253,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
     sampler = make_sampler(cfg, track)
     env_params0 = build_env_params(cfg, track, quad, starts)
     env_params0 = env_params0.replace(reward=env_params0.reward.replace(extra=term_weights))
-    steps_per_update = cfg.num_epochs * cfg.num_minibatches
-    lr = (optax.linear_schedule(cfg.lr, 0.1 * cfg.lr, cfg.num_updates * steps_per_update) if cfg.anneal_lr
-          else cfg.lr)
+    lr = learning_rate(cfg)
     tx = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(lr, eps=1e-5))
 
     def init(key: Array) -> TrainState:
@@ -291,7 +301,9 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
                       target=target)
         net_params, opt_state, loss_stats = update_epochs(k_sgd, ts.net_params, ts.opt_state, batch, model.apply, tx,
                                                           cfg, axis_name)
-        metrics = {**rollout_metrics(ts.env_params, logged, cfg), **loss_stats, "weights/gamma": gamma}
+        lr_now = lr(ts.update * cfg.num_epochs * cfg.num_minibatches) if callable(lr) else lr
+        metrics = {**rollout_metrics(ts.env_params, logged, cfg), **loss_stats, "weights/gamma": gamma,
+                   "weights/lr": jnp.float32(lr_now)}
         crash_ema = jnp.where(metrics["episode/count_hover"] > 0,
                               0.9 * ts.crash_ema + 0.1 * metrics["episode/crash_ratio_hover"], ts.crash_ema)
         env_params = refresh_pool(k_pool, ts.env_params, pooled, crash_ema, metrics["episode/gate_success_hover"], cfg,
