@@ -137,6 +137,8 @@ CASES = [
          creates_nothing="{d}/new"),
     Case("option", "`--num-envs abc`", [*TRAIN, "--num-envs", "abc"], "argument --num-envs: invalid int value: 'abc'"),
     Case("option", "`--hidden 6a`", [*TRAIN, "--hidden", "6a"], "argument --hidden: expected integers separated by commas"),
+    Case("option", "`--lr 0.001,0,5,10` (a schedule to 0)", [*TRAIN, "--lr", "0.001,0,5,10"],
+         "option --lr (end) must be a number > 0, got 0.0", creates_nothing="{d}/new"),
     Case("option", "`--anneal-lr maybe`", [*TRAIN, "--anneal-lr", "maybe"], "argument --anneal-lr: expected true/false"),
     Case("option", "`--init sideways`", [*TRAIN, "--init", "sideways"],
          "option --init must be one of 'distributed', 'start', got 'sideways'", creates_nothing="{d}/new"),

@@ -81,6 +81,7 @@ def test_track_settings_apply_under_the_options():
     assert _config(parse("--track", "alphapilot", "--gamma", "0.97")).gamma == Schedule(0.97)
     moving = _config(parse("--crash-penalty", "10,5,60000000,100000000")).crash_penalty  # a schedule option
     assert moving == Schedule(10.0, 5.0, 60_000_000, 100_000_000) and float(moving.at(80_000_000)) == 7.5
+    assert _config(parse("--lr", "0.001,0.0001,50e6,55e6")).lr == Schedule(1e-3, 1e-4, 50_000_000, 55_000_000)
     assert "gamma" not in _track_settings_applied(parse("--track", "alphapilot", "--gamma", "0.97"))
     assert _track_settings_applied(parse("--track", "alphapilot")) == alphapilot
     assert _config(parse()) == PPOConfig()  # split_s: its data asks for nothing beyond the defaults

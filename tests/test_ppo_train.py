@@ -11,7 +11,7 @@ from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig, Schedule
 from droneracing.ppo.networks import make_policy
 from droneracing.ppo.pool import per_gate_pool
-from droneracing.ppo.train import crash_penalty, discount, make_chunk, make_train
+from droneracing.ppo.train import crash_penalty, discount, learning_rate, make_chunk, make_train
 from droneracing.track import make_track
 
 TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=1, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 2)
@@ -73,6 +73,29 @@ def test_crash_penalty_schedule_moves_the_penalty_between_its_steps():
     _, metrics = jax.jit(make_train(cfg).train)(jax.random.PRNGKey(0))
     np.testing.assert_allclose(metrics["weights/crash_penalty"], [10.0, 10.0, 7.5, 5.0, 5.0], rtol=1e-6)
     assert float(crash_penalty(dataclasses.replace(TINY, crash_penalty=3.0), jnp.int32(10 ** 9))) == 3.0
+
+
+def test_the_learning_rate_follows_its_schedule_or_anneals_a_constant():
+    b = TINY.batch_size
+    cfg = dataclasses.replace(TINY, lr=Schedule(1e-3, 1e-9, 2 * b, 2 * b))  # a switch after two updates
+    trainer = make_train(cfg)
+    chunk = jax.jit(make_chunk(trainer, 1))
+    ts = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+    params, lrs = [ts.net_params], []
+    for _ in range(4):
+        ts, metrics = chunk(ts)
+        params.append(ts.net_params)
+        lrs.append(float(metrics["weights/lr"][0]))
+    np.testing.assert_allclose(lrs, [1e-3, 1e-3, 1e-9, 1e-9], rtol=1e-5)
+    def moved(a, b):
+        return max(float(jnp.abs(x - y).max()) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+    assert moved(params[0], params[1]) > 1e-4 and moved(params[1], params[2]) > 1e-4  # Adam steps of ~lr
+    assert moved(params[2], params[4]) < 1e-7  # the optimizer takes the schedule's rate
+    annealed = learning_rate(dataclasses.replace(TINY, lr=2e-3, total_steps=10 * b))
+    steps = TINY.num_epochs * TINY.num_minibatches
+    assert float(annealed(0)) == pytest.approx(2e-3) and float(annealed(10 * steps)) == pytest.approx(2e-4)
+    assert float(annealed(5 * steps)) == pytest.approx(1.1e-3)
+    assert learning_rate(dataclasses.replace(TINY, lr=2e-3, anneal_lr=False)) == 2e-3
 
 
 def test_gate_size_curriculum_shrinks_training_gates_to_their_true_size():
