@@ -88,12 +88,18 @@ def settings_of_track(name: str, twr: float = 0.0) -> dict[str, Any]:
 
 
 RANDOM_TRACKS_SETTINGS: dict[str, Any] = {"hidden": (128, 128), "gamma": Schedule(0.99), "max_episode_steps": 1000,
-                                          "pool_success_threshold": 0.8, "crash_speed": 0.3}
+                                          "pool_success_threshold": 0.8, "crash_speed": 0.3,
+                                          "gate_scale": Schedule(0.8), "validation_tracks": 200, "eval_every": 40,
+                                          "lr": Schedule(1e-3, 1e-4, 50_000_000, 55_000_000),
+                                          "total_steps": 100_000_000}
 """What ``droneracing train --random-tracks`` (the universal policy) sets beyond PPOConfig's defaults
 unless a --config file or an option says otherwise: wider networks for many tracks; a 2 s horizon
 and 20 s episodes for 110-150 m courses; the state pool on once 80% of gate encounters are passes
 (on random tracks the running crash ratio of hover starts stays high); a crash cost that grows
-with the speed at impact."""
+with the speed at impact; training gates 0.8 times their size (passed with room to spare at full
+size); 200 validation tracks every 40 updates; a learning rate of 1e-3 that drops to 1e-4 between
+50 M and 55 M steps, once the curriculum has reached full complexity, so that the policy settles;
+100 M steps unless a budget says otherwise."""
 
 
 def track_config(track: str, **overrides) -> PPOConfig:
