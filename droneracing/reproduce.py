@@ -271,7 +271,8 @@ def raced_run(run: Path) -> dict:
     steps = ckpt.load_meta(run).get("steps") if has_policy(run) else None
     if (run / "summary.json").exists():
         s = read_summary(run / "summary.json")
-        if s.get("train_steps") == steps and s.get("laps_requested") == TABLE1_LAPS:
+        if s.get("train_steps") == steps and s.get("laps_requested") == TABLE1_LAPS and \
+                s.get("policy_file") in (None, ckpt.BEST if (run / ckpt.BEST).exists() else ckpt.LAST):
             return s
     return evaluate_run(run, TABLE1_LAPS)
 
@@ -292,8 +293,10 @@ def raced_many(run: Path, out: Path, **options) -> dict:
         else:
             given["level"] = None
         cfg = s.get("config", {})
+        from droneracing.ppo.config import config_to_dict
+        same_run = cfg.get("train_config") == json.loads(json.dumps(config_to_dict(ckpt.load_config(run)[0])))
         if (s.get("train_steps") == ckpt.load_meta(run).get("steps") and s.get("policy_file") == ckpt.BEST
-                and s.get("seed") == seed and all(cfg.get(k) == v for k, v in given.items())):
+                and s.get("seed") == seed and same_run and all(cfg.get(k) == v for k, v in given.items())):
             return s
     return evaluate_many(run, out=out, **options)
 

@@ -51,6 +51,12 @@ def test_train_and_evaluate_write_every_file(tmp_path):
     assert [t["from_steps"] for t in trained_on] == [0, steps] and all("commit" in t for t in trained_on)
     r = _cli("evaluate", str(run), "--laps", "1")
     assert r.returncode == 0 and "lap time" in r.stdout, r.stderr
+    best = json.loads((run / "summary.json").read_text())
+    r = _cli("evaluate", str(run), "--laps", "1", "--policy", "last")
+    assert r.returncode == 0 and "eval_last" in r.stdout, r.stderr
+    last = json.loads((run / "eval_last" / "summary.json").read_text())
+    assert last["policy_file"] == "last.msgpack" and (run / "eval_last" / "trajectory.csv").is_file()
+    assert json.loads((run / "summary.json").read_text()) == best  # the best policy's results stay
 
 
 @pytest.mark.parametrize("args, needle", [

@@ -232,7 +232,8 @@ def _evaluate(run_dir: Path, laps: int, policy: str = "best") -> int:
     lap = f"{summary['lap_time_s']:.3f} s" if summary["lap_time_s"] else "no complete lap"
     print(f"{summary['track']}: lap time {lap}, laps {summary['lap_times_s']}, crashed {summary['crashed']}, "
           f"gates passed {summary['gates_passed']}")
-    print(f"wrote {run_dir / 'summary.json'}, {run_dir / 'trajectory.csv'}, {run_dir / 'trajectory.png'}, "
+    out = run_dir if policy == "best" else run_dir / "eval_last"
+    print(f"wrote {out / 'summary.json'}, {out / 'trajectory.csv'}, {out / 'trajectory.png'}, "
           f"{run_dir / 'learning_curve.png'}")
     return 0
 

@@ -38,14 +38,17 @@ def load_run_policy(run_dir: str | Path, policy: str = "best"):
 
 
 def evaluate_run(run_dir: str | Path, laps: int = 4, policy: str = "best") -> dict:
-    """Fly the run's ``policy`` (best or last) for ``laps``; write summary.json, trajectory.csv and the plots."""
+    """Fly the run's ``policy`` (best or last) for ``laps``; write summary.json, trajectory.csv and the
+    plots, into the run directory for the best policy and into its ``eval_last/`` for the last."""
     run_dir = Path(run_dir)
     trainer, net_params, stats, data, source = load_run_policy(run_dir, policy)
+    out = run_dir if policy == "best" else run_dir / "eval_last"
+    out.mkdir(exist_ok=True)
     rollout, summary = make_evaluator(trainer, laps)(net_params, stats)
     meta = ckpt.load_meta(run_dir) if (run_dir / ckpt.CHECKPOINT).exists() else {}
     extra = {"policy_file": source, "train_steps": meta.get("steps"), "train_wall_s": meta.get("wall_s"),
              "best_found_at_steps": meta.get("best_steps"), "best_found_at_wall_s": meta.get("best_wall_s")}
-    full = write_results(run_dir, trainer, rollout, summary, seed=int(data.get("seed", 0)), extra=extra)
+    full = write_results(out, trainer, rollout, summary, seed=int(data.get("seed", 0)), extra=extra)
     plot_learning_curve(run_dir, run_dir / "learning_curve.png")
     return full
 

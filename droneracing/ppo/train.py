@@ -223,16 +223,25 @@ def track_and_quad(cfg: PPOConfig) -> tuple[Track, QuadParams]:
     return track, paper_quad(cfg.twr or meta.get("thrust_to_weight", 3.3))
 
 
-def learning_rate(cfg: PPOConfig):
-    """The optimizer's learning rate as a function of its step count (one per minibatch): cfg.lr's
-    schedule over environment steps, or a constant annealed linearly to 10% over total_steps
+def learning_rate(cfg: PPOConfig, steps: Array | None = None):
+    """The learning rate: with a schedule, cfg.lr at ``steps`` environment steps (the train state's
+    count, so that a resumed run with other batch sizes stays on it); else a function of the
+    optimizer's count (one per minibatch) annealing the constant linearly to 10% over total_steps
     (anneal_lr), or the constant."""
-    steps_per_update = cfg.num_epochs * cfg.num_minibatches
     if not cfg.lr.constant:
-        return lambda count: cfg.lr.at(count // steps_per_update * cfg.batch_size)
+        return cfg.lr.at(steps)
     if cfg.anneal_lr:
-        return optax.linear_schedule(cfg.lr.start, 0.1 * cfg.lr.start, cfg.num_updates * steps_per_update)
+        return optax.linear_schedule(cfg.lr.start, 0.1 * cfg.lr.start,
+                                     cfg.num_updates * cfg.num_epochs * cfg.num_minibatches)
     return cfg.lr.start
+
+
+def _optimizer(cfg: PPOConfig, steps: Array | None = None) -> optax.GradientTransformation:
+    """Gradient clipping and Adam at :func:`learning_rate`; its state has the same shape at any
+    ``steps`` (a schedule's rate enters as a function, like the annealed constant's)."""
+    lr = learning_rate(cfg, steps)
+    rate = (lambda _: lr) if not cfg.lr.constant else lr
+    return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(rate, eps=1e-5))
 
 
 def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | None = None,
@@ -253,8 +262,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
     sampler = make_sampler(cfg, track)
     env_params0 = build_env_params(cfg, track, quad, starts)
     env_params0 = env_params0.replace(reward=env_params0.reward.replace(extra=term_weights))
-    lr = learning_rate(cfg)
-    tx = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(lr, eps=1e-5))
+    tx = _optimizer(cfg, jnp.int32(0))
 
     def init(key: Array) -> TrainState:
         k_net, k_env, key = jax.random.split(key, 3)
@@ -299,8 +307,10 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         advantage, target = gae(tr, last_value, gamma, cfg.gae_lambda)
         batch = Batch(obs=tr.obs, action=tr.action, log_prob=tr.log_prob, value=tr.value, advantage=advantage,
                       target=target)
-        net_params, opt_state, loss_stats = update_epochs(k_sgd, ts.net_params, ts.opt_state, batch, model.apply, tx,
+        net_params, opt_state, loss_stats = update_epochs(k_sgd, ts.net_params, ts.opt_state, batch, model.apply,
+                                                          _optimizer(cfg, ts.steps),
                                                           cfg, axis_name)
+        lr = learning_rate(cfg, ts.steps)
         lr_now = lr(ts.update * cfg.num_epochs * cfg.num_minibatches) if callable(lr) else lr
         metrics = {**rollout_metrics(ts.env_params, logged, cfg), **loss_stats, "weights/gamma": gamma,
                    "weights/lr": jnp.float32(lr_now)}
