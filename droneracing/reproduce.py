@@ -283,20 +283,16 @@ def raced_many(run: Path, out: Path, **options) -> dict:
     (so tables sharing a run and an output directory race it once), else evaluated again."""
     from droneracing.io import read_summary
     from droneracing.ppo import checkpoint as ckpt
-    from droneracing.ppo.evaluation import evaluate_many
+    from droneracing.ppo.config import config_to_dict
+    from droneracing.ppo.evaluation import evaluate_many, many_tracks_options
     if (out / "summary.json").exists() and has_policy(run):
         s = read_summary(out / "summary.json")
-        given = {"random_tracks": None, "randomize_gates": None, "samples": 1000, "level": 1.0, "laps": 4, **options}
-        seed = given.pop("seed", 1)
-        if given["random_tracks"] is not None:
-            given["samples"] = None
-        else:
-            given["level"] = None
+        tracks = {k: v for k, v in options.items() if k != "seed"}
         cfg = s.get("config", {})
-        from droneracing.ppo.config import config_to_dict
         same_run = cfg.get("train_config") == json.loads(json.dumps(config_to_dict(ckpt.load_config(run)[0])))
         if (s.get("train_steps") == ckpt.load_meta(run).get("steps") and s.get("policy_file") == ckpt.BEST
-                and s.get("seed") == seed and same_run and all(cfg.get(k) == v for k, v in given.items())):
+                and s.get("seed") == options.get("seed", 1) and same_run
+                and all(cfg.get(k) == v for k, v in many_tracks_options(**tracks).items())):
             return s
     return evaluate_many(run, out=out, **options)
 

@@ -70,6 +70,15 @@ def load_track_dir(path: str | Path) -> list[tuple[str, object, dict]]:
     return [(p.name, *load_track(p)) for p in files]
 
 
+def many_tracks_options(tracks_dir=None, random_tracks=None, randomize_gates=None, level: float = 1.0,
+                        samples: int = 1000, laps: int = 4) -> dict:
+    """What a many-track summary.json records of its tracks under ``config`` (the options that matter
+    for the kind of tracks raced; the others None)."""
+    return {"tracks_dir": None if tracks_dir is None else str(tracks_dir), "random_tracks": random_tracks,
+            "randomize_gates": randomize_gates, "level": level if random_tracks is not None else None,
+            "samples": samples if randomize_gates is not None else None, "laps": laps}
+
+
 def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, random_tracks: int | None = None,
                   randomize_gates: float | None = None, samples: int = 1000, seed: int = 1, laps: int = 4,
                   out: str | Path | None = None, record: int = 100, level: float = 1.0,
@@ -155,10 +164,8 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
     meta = ckpt.load_meta(run_dir) if (Path(run_dir) / ckpt.CHECKPOINT).exists() else {}
     summary = {"run": str(run_dir), "policy_file": source, "train_steps": meta.get("steps"), "evaluation": kind,
                "laps_on_circuits": laps, "thrust_to_weight": round(twr, 4), **mt.aggregate(merged),
-               **provenance(seed, {"tracks_dir": None if tracks_dir is None else str(tracks_dir),
-                                   "random_tracks": random_tracks, "randomize_gates": randomize_gates,
-                                   "level": level if random_tracks is not None else None,
-                                   "samples": samples if randomize_gates is not None else None, "laps": laps,
+               **provenance(seed, {**many_tracks_options(tracks_dir, random_tracks, randomize_gates, level, samples,
+                                                         laps),
                                    "perturb_bounds": list(cfg.perturb_bounds), "train_config": config_to_dict(cfg)}),
                "races": all_rows}
     write_json(out / "summary.json", summary)

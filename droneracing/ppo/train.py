@@ -236,10 +236,9 @@ def learning_rate(cfg: PPOConfig, steps: Array | None = None):
     return cfg.lr.start
 
 
-def _optimizer(cfg: PPOConfig, steps: Array | None = None) -> optax.GradientTransformation:
-    """Gradient clipping and Adam at :func:`learning_rate`; its state has the same shape at any
-    ``steps`` (a schedule's rate enters as a function, like the annealed constant's)."""
-    lr = learning_rate(cfg, steps)
+def _optimizer(cfg: PPOConfig, lr) -> optax.GradientTransformation:
+    """Gradient clipping and Adam at ``lr`` (of :func:`learning_rate`); its state has the same shape
+    at any step (a schedule's rate enters as a function, like the annealed constant's)."""
     rate = (lambda _: lr) if not cfg.lr.constant else lr
     return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(rate, eps=1e-5))
 
@@ -262,7 +261,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
     sampler = make_sampler(cfg, track)
     env_params0 = build_env_params(cfg, track, quad, starts)
     env_params0 = env_params0.replace(reward=env_params0.reward.replace(extra=term_weights))
-    tx = _optimizer(cfg, jnp.int32(0))
+    tx = _optimizer(cfg, learning_rate(cfg, jnp.int32(0)))
 
     def init(key: Array) -> TrainState:
         k_net, k_env, key = jax.random.split(key, 3)
@@ -307,10 +306,9 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         advantage, target = gae(tr, last_value, gamma, cfg.gae_lambda)
         batch = Batch(obs=tr.obs, action=tr.action, log_prob=tr.log_prob, value=tr.value, advantage=advantage,
                       target=target)
-        net_params, opt_state, loss_stats = update_epochs(k_sgd, ts.net_params, ts.opt_state, batch, model.apply,
-                                                          _optimizer(cfg, ts.steps),
-                                                          cfg, axis_name)
         lr = learning_rate(cfg, ts.steps)
+        net_params, opt_state, loss_stats = update_epochs(k_sgd, ts.net_params, ts.opt_state, batch, model.apply,
+                                                          _optimizer(cfg, lr), cfg, axis_name)
         lr_now = lr(ts.update * cfg.num_epochs * cfg.num_minibatches) if callable(lr) else lr
         metrics = {**rollout_metrics(ts.env_params, logged, cfg), **loss_stats, "weights/gamma": gamma,
                    "weights/lr": jnp.float32(lr_now)}
