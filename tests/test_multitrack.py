@@ -14,7 +14,16 @@ from droneracing.evaluate import evaluate
 from droneracing.generate import PrimitiveBounds, course_is_valid, perturb_track, random_track
 from droneracing.multitrack import aggregate, batched_race, crossing_margins, race_many, race_steps, rows
 from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.tracks import next_level, pick_final_episodes
+from droneracing.ppo.tracks import (
+    next_level,
+    no_crashes,
+    pick_final_episodes,
+    pick_replayed,
+    remember_crashes,
+    replay_slots,
+    with_replayed,
+)
+from droneracing.ppo.train import make_train
 from droneracing.track import TrackError, get_track, make_track, pad_track, stack_tracks, track_length, unpad_track
 
 QUAD = paper_quad(6.4)
@@ -144,6 +153,57 @@ def test_the_curriculum_moves_the_level_both_ways():
             assert float(level) == pytest.approx(want, abs=1e-6)
     assert float(level) == pytest.approx(0.9)  # capped at track_level
     assert float(next_level(PPOConfig(track_level=0.7), jnp.float32(0.2), jnp.float32(0.0))) == pytest.approx(0.7)
+
+
+def _courses(n, seed=0):
+    return jax.vmap(lambda k: random_track(k, 6, 1.0))(jax.random.split(jax.random.PRNGKey(seed), n))
+
+
+def test_the_crash_memory_keeps_each_envs_last_crashed_course_and_replays_only_those():
+    a, b, c = _courses(3), _courses(3, seed=1), _courses(3, seed=2)
+    memory = no_crashes(a)
+    memory = remember_crashes(memory, jnp.array([True, False, False]), b)
+    memory = remember_crashes(memory, jnp.array([True, False, True]), c)
+    kept, crashed = memory
+    np.testing.assert_array_equal(crashed, [True, False, True])
+    np.testing.assert_array_equal(kept.pos[0], c.pos[0])  # the last crash wins
+    np.testing.assert_array_equal(kept.pos[1], a.pos[1])  # no crash: left as it was
+    np.testing.assert_array_equal(kept.pos[2], c.pos[2])
+    fresh = _courses(200, seed=3)
+    picked, count = pick_replayed(jax.random.PRNGKey(4), memory, fresh)
+    assert int(count) == 2
+    is_first = np.all(np.asarray(picked.pos) == np.asarray(c.pos[0]), axis=(1, 2))
+    is_third = np.all(np.asarray(picked.pos) == np.asarray(c.pos[2]), axis=(1, 2))
+    assert np.all(is_first | is_third)  # only the crashed courses
+    assert 0.35 < is_first.mean() < 0.65  # uniformly over the envs that crashed
+    none, count = pick_replayed(jax.random.PRNGKey(4), no_crashes(a), fresh)
+    assert int(count) == 0
+    np.testing.assert_array_equal(none.pos, fresh.pos)  # nothing to replay: fresh courses
+
+
+def test_replay_slots_take_the_earlier_courses_at_the_new_gate_size():
+    bank, earlier = _courses(8), _courses(8, seed=1)
+    bank = bank.replace(size=bank.size * 0.8)
+    out = with_replayed(bank, earlier, 3)
+    np.testing.assert_array_equal(out.pos[:3], earlier.pos[:3])
+    np.testing.assert_array_equal(out.pos[3:], bank.pos[3:])
+    np.testing.assert_array_equal(out.size, bank.size)
+    assert replay_slots(PPOConfig(track_sampler="random", track_replay=0.25, track_bank=10)) == 2
+    assert replay_slots(PPOConfig(track_sampler="random")) == 0
+
+
+def test_training_replays_the_courses_its_envs_crashed_on():
+    cfg = PPOConfig(track_sampler="random", random_gates=6, track_bank=8, track_replay=0.5, num_envs=16, num_steps=64,
+                    num_epochs=1, num_minibatches=2, hidden=(16, 16), total_steps=16 * 64 * 2, twr=6.4)
+    trainer = make_train(cfg)
+    ts0 = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+    ts1, metrics = jax.jit(trainer.update)(ts0)
+    assert float(metrics["tracks/crashed_envs"]) > 0  # an untrained policy crashes
+    flown = np.concatenate([np.asarray(ts0.env_params.bank.pos), np.asarray(ts1.env_params.bank.pos[4:])])
+    for course in np.asarray(ts1.env_params.bank.pos[:4]):  # each replay slot holds a course flown in the update
+        assert np.any(np.all(np.isclose(flown, course), axis=(1, 2)))
+    ts2, _ = jax.jit(trainer.update)(ts1)
+    assert not np.array_equal(ts2.env_params.bank.pos[4:], ts1.env_params.bank.pos[4:])  # the rest is fresh
 
 
 def test_a_course_may_pass_one_gate_twice():

@@ -56,8 +56,13 @@ def test_a_minibatch_split_over_devices_takes_the_single_device_step():
     assert not np.allclose(jax.tree.leaves(want)[0], jax.tree.leaves(params)[0])  # the step did move
 
 
-def test_replicated_state_stays_identical_on_every_device():
-    trainer = make_train(TINY)
+REPLAY = dataclasses.replace(TINY, num_steps=64, total_steps=16 * 64 * 4, track_sampler="random", random_gates=6,
+                             track_bank=8, track_replay=0.5)
+
+
+@pytest.mark.parametrize("cfg", [TINY, REPLAY], ids=["split_s", "random_tracks_replay"])
+def test_replicated_state_stays_identical_on_every_device(cfg):
+    trainer = make_train(cfg)
     ts = place(trainer, jax.jit(trainer.init)(jax.random.PRNGKey(0)))
     assert len(ts.env_state.quad.pos.sharding.device_set) == 2
 
@@ -65,14 +70,16 @@ def test_replicated_state_stays_identical_on_every_device():
         new, _ = trainer.update(trainer.update(ts, AXIS)[0], AXIS)
         return jax.tree.map(lambda x: x[None], (new.net_params, new.opt_state, new.stats, new.env_params, new.crash_ema))
 
-    out = jax.jit(jax.shard_map(copies, mesh=_mesh(TINY), in_specs=(_state_specs(),), out_specs=P(AXIS),
+    out = jax.jit(jax.shard_map(copies, mesh=_mesh(cfg), in_specs=(_state_specs(),), out_specs=P(AXIS),
                                 check_vma=False))(ts)
     for leaf in jax.tree.leaves(out):
         np.testing.assert_array_equal(leaf[0], leaf[1])
     ts2, metrics = jax.jit(make_chunk(trainer, 2))(ts)
-    assert int(ts2.steps) == 2 * TINY.batch_size
-    assert float(ts2.stats.count) == pytest.approx(2 * TINY.batch_size, rel=1e-3)  # every device's observations
+    assert int(ts2.steps) == 2 * cfg.batch_size
+    assert float(ts2.stats.count) == pytest.approx(2 * cfg.batch_size, rel=1e-3)  # every device's observations
     assert np.all(np.isfinite(metrics["loss/value"]))
+    if cfg.track_replay:  # both devices' crashes count (the bank is the same on both: checked above)
+        assert float(metrics["tracks/crashed_envs"].max()) > 0
 
 
 def test_two_device_run_resumes_exactly(tmp_path):

@@ -168,6 +168,11 @@ class PPOConfig:
     """Crash ratio per gate encounter below which the level rises."""
     curriculum_lower_above: float = 0.2
     """Crash ratio per gate encounter above which the level falls."""
+    track_replay: float = 0.0
+    """Share of the track bank that, at every update, holds courses an episode crashed on in the
+    last rollout instead of fresh ones (each environment's last crash there, drawn uniformly, so a
+    course that crashed several environments is drawn more often): training returns to the courses
+    it fails on. Slots without a crash to replay get fresh courses. 0: every course is fresh."""
     validation_tracks: int = 100
     """Unseen perturbed or random tracks (a fixed set) that every evaluation in training flies; the
     policy with the lowest crash ratio on them is kept (then the fastest)."""
@@ -206,7 +211,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     "reward": ("progress", "approach", "approach_funnel", "body_rate", "safety", "d_max", "crash", "crash_penalty", "crash_speed",
                "gate_bonus", "gate_scale"),
     "curriculum": ("curriculum", "curriculum_start", "curriculum_step", "curriculum_raise_below",
-                   "curriculum_lower_above"),
+                   "curriculum_lower_above", "track_replay"),
     "evaluation": ("validation_tracks", "eval_every", "eval_laps", "eval_max_lap_s"),
 }
 """The sections of a config file and of a run's config.json, and the fields of each: PPO, the
@@ -233,7 +238,7 @@ RULES: dict[str, Rule] = {
     "perturb_bounds": Rule(list, lo=0, hi=100), "random_gates": at_least(2), "twr": at_least(0, float),
     "gate_size": at_least(0, float), "track_bank": at_least(1), "curriculum": Rule(bool),
     "curriculum_start": unit(), "curriculum_step": unit(), "curriculum_raise_below": unit(),
-    "curriculum_lower_above": unit(), "validation_tracks": at_least(1),
+    "curriculum_lower_above": unit(), "track_replay": unit(hi_open=True), "validation_tracks": at_least(1),
 }
 """What each PPOConfig field may hold (every field has a rule; a schedule's start and end each)."""
 
@@ -261,6 +266,8 @@ def check_config(cfg: PPOConfig, where: Callable[[str], str] = lambda name: f"co
         raise InputError(f"{named('pool_per_gate')} needs a fixed track (its gates are not the same on other tracks)")
     if cfg.init_trajectory and cfg.track_sampler != "fixed":
         raise InputError(f"{named('init_trajectory')} needs a fixed track (its states belong to one track)")
+    if cfg.track_replay and cfg.track_sampler == "fixed":
+        raise InputError(f"{named('track_replay')} needs perturbed or random tracks (option --track-sampler)")
     if cfg.curriculum_lower_above < cfg.curriculum_raise_below:
         raise InputError(f"{named('curriculum_lower_above')} must be >= {named('curriculum_raise_below')}")
     if cfg.min_log_std > cfg.init_log_std:

@@ -66,3 +66,41 @@ def pick_final_episodes(key: Array, done: Array, num: int) -> tuple[Array, Array
     first = last[env] + 1
     step = first + jnp.floor(jax.random.uniform(k_step, (num,)) * (t_len + 1 - first)).astype(jnp.int32)
     return jnp.minimum(step, t_len), env
+
+
+def replay_slots(cfg: PPOConfig) -> int:
+    """How many courses of the bank replay crashes (cfg.track_replay of cfg.track_bank, rounded)."""
+    return int(round(cfg.track_replay * cfg.track_bank)) if cfg.track_sampler != "fixed" else 0
+
+
+def no_crashes(tracks: Track) -> tuple[Track, Array]:
+    """An empty crash memory for a rollout: (a course per env, whether the env crashed on it)."""
+    return tracks, jnp.zeros(tracks.pos.shape[0], bool)
+
+
+def remember_crashes(memory: tuple[Track, Array], crashed: Array, tracks: Track) -> tuple[Track, Array]:
+    """The crash memory after a step: an env that crashed (``crashed``: (E,)) keeps the course it
+    crashed on (``tracks``: the episodes' courses before the reset, batched over E)."""
+    kept, any_crash = memory
+    kept = jax.tree.map(lambda new, old: jnp.where(crashed.reshape((-1,) + (1,) * (new.ndim - 1)), new, old),
+                        tracks, kept)
+    return kept, any_crash | crashed
+
+
+def pick_replayed(key: Array, memory: tuple[Track, Array], fresh: Track) -> tuple[Track, Array]:
+    """(courses for the replay slots, how many envs crashed): as many as ``fresh`` holds, drawn
+    uniformly with replacement among the envs that crashed (a course that crashed several envs is
+    drawn more often); ``fresh`` itself if none did."""
+    kept, crashed = memory
+    n = fresh.pos.shape[0]
+    idx = jax.random.categorical(key, jnp.where(crashed, 0.0, -jnp.inf), shape=(n,))
+    some = crashed.any()
+    out = jax.tree.map(lambda k, f: jnp.where(some, k[idx], f), kept, fresh)
+    return out, crashed.sum()
+
+
+def with_replayed(bank: Track, previous: Track, n: int) -> Track:
+    """``bank`` with its first ``n`` courses (the replay slots) taken from ``previous``, at the gate
+    sizes of ``bank`` (every course of a sampler has the same sizes; only the gate scale changes them)."""
+    out = jax.tree.map(lambda b, p: b.at[:n].set(p[:n]), bank, previous)
+    return out.replace(size=bank.size)

@@ -52,7 +52,17 @@ from droneracing.ppo.networks import (
 )
 from droneracing.ppo.pool import refresh_pool
 from droneracing.ppo.ppo import Batch, Transition, gae, update_epochs
-from droneracing.ppo.tracks import draw_bank, initial_level, make_sampler, next_level
+from droneracing.ppo.tracks import (
+    draw_bank,
+    initial_level,
+    make_sampler,
+    next_level,
+    no_crashes,
+    pick_replayed,
+    remember_crashes,
+    replay_slots,
+    with_replayed,
+)
 from droneracing.rewards import ExtraTerm, reward_params, split_extra_terms, weighted_terms
 from droneracing.track import DEFAULT_GATE_SIZE, Track, course_length, get_track
 
@@ -112,12 +122,15 @@ def build_env_params(cfg: PPOConfig, track: Track, quad: QuadParams, starts: tup
 
 
 def rollout(key: Array, env: Env, model: ActorCritic, ts: TrainState, cfg: PPOConfig):
-    """Step all envs num_steps times; returns (env_state, obs, Transition, per-step info, pooled states)."""
+    """Step all envs num_steps times; returns (env_state, obs, Transition, per-step info, pooled states,
+    crash memory): the memory (:func:`droneracing.ppo.tracks.remember_crashes`) holds each env's last
+    course it crashed on in this rollout when replay_slots(cfg) > 0, else it is None."""
     step = jax.vmap(env.step, in_axes=(0, None, 0, 0))
     basis = noise_basis(cfg.rotor_modes_noise)
+    replay = replay_slots(cfg) > 0
 
     def body(carry, k):
-        env_state, obs = carry
+        env_state, obs, memory = carry
         k_act, k_env = jax.random.split(k)
         norm_obs = normalize(ts.stats, obs)
         mean, log_std, value = model.apply(ts.net_params, norm_obs)
@@ -130,11 +143,14 @@ def rollout(key: Array, env: Env, model: ActorCritic, ts: TrainState, cfg: PPOCo
                         final_value=final_value)
         logged = (info.terms, info.crashed, term | trunc, info.lap_completed, info.lap_time, info.gate_passed,
                   env_state.start)
-        return (nxt, obs2), (tr, obs, logged, (env_state.quad, env_state.next_gate))
+        if replay:
+            memory = remember_crashes(memory, info.crashed, info.final_state.track)
+        return (nxt, obs2, memory), (tr, obs, logged, (env_state.quad, env_state.next_gate))
 
-    (env_state, obs), (tr, raw_obs, logged, pooled) = jax.lax.scan(
-        body, (ts.env_state, ts.obs), jax.random.split(key, cfg.num_steps))
-    return env_state, obs, tr, raw_obs, logged, pooled
+    memory = no_crashes(ts.env_state.track) if replay else None
+    (env_state, obs, memory), (tr, raw_obs, logged, pooled) = jax.lax.scan(
+        body, (ts.env_state, ts.obs, memory), jax.random.split(key, cfg.num_steps))
+    return env_state, obs, tr, raw_obs, logged, pooled, memory
 
 
 def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
@@ -259,6 +275,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
     model = ActorCritic(hidden=tuple(cfg.hidden), init_log_std=cfg.init_log_std + shift,
                          min_log_std=cfg.min_log_std + shift, action_bias=float(hover))
     sampler = make_sampler(cfg, track)
+    n_replay = replay_slots(cfg)
     env_params0 = build_env_params(cfg, track, quad, starts)
     env_params0 = env_params0.replace(reward=env_params0.reward.replace(extra=term_weights))
     tx = _optimizer(cfg, learning_rate(cfg, jnp.int32(0)))
@@ -291,16 +308,18 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         if sampler is not None:  # a fresh bank of tracks at the current level, the same on every device
             bank = draw_bank(sampler, jax.random.fold_in(k_pool, 1), ts.level, cfg.track_bank)
             bank = bank.replace(size=bank.size * scale)
+            if n_replay:  # the replay slots: courses picked at the end of the last update
+                bank = with_replayed(bank, ts.env_params.bank, n_replay)
         ts = ts.replace(env_params=ts.env_params.replace(
             quad=env_params0.quad,
             reward=env_params0.reward.replace(body_rate=body_rate, crash_penalty=crash_penalty(cfg, ts.steps)),
             track=env_params0.track.replace(size=env_params0.track.size * scale), bank=bank))
-        env_state, obs, tr, raw_obs, logged, pooled = rollout(k_roll, env, model, ts, cfg)
+        env_state, obs, tr, raw_obs, logged, pooled, memory = rollout(k_roll, env, model, ts, cfg)
         raw_obs, logged, pooled = gather((raw_obs, logged, pooled))  # (num_steps, num_envs, ...)
         final = None
         if sampler is not None:
-            final = env_state if axis_name is None else jax.tree.map(
-                lambda a: jax.lax.all_gather(a, axis_name, axis=0, tiled=True), env_state)
+            final, memory = (env_state, memory) if axis_name is None else jax.tree.map(
+                lambda a: jax.lax.all_gather(a, axis_name, axis=0, tiled=True), (env_state, memory))
         last_value = model.apply(ts.net_params, normalize(ts.stats, obs))[2]
         gamma = discount(cfg, ts.steps)
         advantage, target = gae(tr, last_value, gamma, cfg.gae_lambda)
@@ -320,6 +339,11 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         if sampler is not None:
             metrics["tracks/level"] = ts.level
             metrics["tracks/length_m"] = jax.vmap(course_length)(bank).mean()
+        if n_replay:  # courses for the next update's replay slots (fresh ones at the new level if none crashed)
+            k_fresh, k_pick = jax.random.split(jax.random.fold_in(k_pool, 2))
+            replayed, crashed_envs = pick_replayed(k_pick, memory, draw_bank(sampler, k_fresh, level, n_replay))
+            env_params = env_params.replace(bank=with_replayed(env_params.bank, replayed, n_replay))
+            metrics["tracks/crashed_envs"] = crashed_envs.astype(jnp.float32)
         new = TrainState(net_params=net_params, opt_state=opt_state, stats=update_stats(ts.stats, raw_obs),
                          env_params=env_params, env_state=env_state, obs=obs, key=key, update=ts.update + 1,
                          steps=ts.steps + cfg.batch_size, crash_ema=crash_ema, level=level)
