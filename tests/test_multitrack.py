@@ -169,16 +169,31 @@ def test_the_crash_memory_keeps_each_envs_last_crashed_course_and_replays_only_t
     np.testing.assert_array_equal(kept.pos[0], c.pos[0])  # the last crash wins
     np.testing.assert_array_equal(kept.pos[1], a.pos[1])  # no crash: left as it was
     np.testing.assert_array_equal(kept.pos[2], c.pos[2])
-    fresh = _courses(200, seed=3)
+    fresh = _courses(5, seed=3)
     picked, count = pick_replayed(jax.random.PRNGKey(4), memory, fresh)
     assert int(count) == 2
-    is_first = np.all(np.asarray(picked.pos) == np.asarray(c.pos[0]), axis=(1, 2))
-    is_third = np.all(np.asarray(picked.pos) == np.asarray(c.pos[2]), axis=(1, 2))
-    assert np.all(is_first | is_third)  # only the crashed courses
-    assert 0.35 < is_first.mean() < 0.65  # uniformly over the envs that crashed
+    firsts = {tuple(np.asarray(picked.pos[i]).ravel()) for i in range(2)}
+    assert firsts == {tuple(np.asarray(c.pos[0]).ravel()), tuple(np.asarray(c.pos[2]).ravel())}  # each crash once
+    np.testing.assert_array_equal(picked.pos[2:], fresh.pos[2:])  # slots beyond the crashes: fresh courses
+    orders = {tuple(np.asarray(pick_replayed(jax.random.PRNGKey(k), memory, fresh)[0].pos[0]).ravel())
+              for k in range(12)}
+    assert len(orders) == 2  # in random order
     none, count = pick_replayed(jax.random.PRNGKey(4), no_crashes(a), fresh)
     assert int(count) == 0
     np.testing.assert_array_equal(none.pos, fresh.pos)  # nothing to replay: fresh courses
+
+
+def test_a_crash_step_reports_the_crashed_course_and_resets_to_a_new_one():
+    bank = _courses(16)
+    params = make_params(QUAD, jax.tree.map(lambda x: x[0], bank), bank=bank)
+    env = make_env(EnvConfig(track_bank=True))
+    states, _ = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.PRNGKey(1), 32), params)
+    states = states.replace(quad=states.quad.replace(pos=states.quad.pos.at[:, 2].set(-1.0)))  # below the ground
+    nxt, _, _, _, _, info = jax.vmap(env.step, in_axes=(0, None, 0, None))(
+        jax.random.split(jax.random.PRNGKey(2), 32), params, states, jnp.zeros(4))
+    assert np.all(info.crashed)
+    np.testing.assert_array_equal(info.final_state.track.pos, states.track.pos)
+    assert np.mean(np.any(np.asarray(nxt.track.pos) != np.asarray(states.track.pos), axis=(1, 2))) > 0.7
 
 
 def test_replay_slots_take_the_earlier_courses_at_the_new_gate_size():
@@ -188,22 +203,30 @@ def test_replay_slots_take_the_earlier_courses_at_the_new_gate_size():
     np.testing.assert_array_equal(out.pos[:3], earlier.pos[:3])
     np.testing.assert_array_equal(out.pos[3:], bank.pos[3:])
     np.testing.assert_array_equal(out.size, bank.size)
-    assert replay_slots(PPOConfig(track_sampler="random", track_replay=0.25, track_bank=10)) == 2
-    assert replay_slots(PPOConfig(track_sampler="random")) == 0
+    slots = [replay_slots(PPOConfig(track_sampler="random", track_replay=share, track_bank=10))
+             for share in (0.0, 0.01, 0.3, 0.99)]
+    assert slots == [0, 1, 3, 9]  # at least one when on, never the whole bank
+    assert replay_slots(PPOConfig(track_replay=0.5)) == 0  # a fixed track has no bank
 
 
 def test_training_replays_the_courses_its_envs_crashed_on():
-    cfg = PPOConfig(track_sampler="random", random_gates=6, track_bank=8, track_replay=0.5, num_envs=16, num_steps=64,
-                    num_epochs=1, num_minibatches=2, hidden=(16, 16), total_steps=16 * 64 * 2, twr=6.4)
+    cfg = PPOConfig(track_sampler="random", random_gates=6, track_bank=32, track_replay=0.75, num_envs=16,
+                    num_steps=64, num_epochs=1, num_minibatches=2, hidden=(16, 16), total_steps=16 * 64 * 2, twr=6.4)
     trainer = make_train(cfg)
     ts0 = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     ts1, metrics = jax.jit(trainer.update)(ts0)
-    assert float(metrics["tracks/crashed_envs"]) > 0  # an untrained policy crashes
-    flown = np.concatenate([np.asarray(ts0.env_params.bank.pos), np.asarray(ts1.env_params.bank.pos[4:])])
-    for course in np.asarray(ts1.env_params.bank.pos[:4]):  # each replay slot holds a course flown in the update
-        assert np.any(np.all(np.isclose(flown, course), axis=(1, 2)))
+    crashed = int(metrics["tracks/crashed_envs"])
+    assert 0 < crashed <= 16  # an untrained policy crashes; one slot per env at most (24 slots)
+    flown = np.concatenate([np.asarray(ts0.env_params.bank.pos), np.asarray(ts1.env_params.bank.pos[24:])])
+
+    def was_flown(course):
+        return bool(np.any(np.all(np.isclose(flown, course), axis=(1, 2))))
+    slots = np.asarray(ts1.env_params.bank.pos[:24])
+    assert all(was_flown(c) for c in slots[:crashed])  # the crashed envs' courses
+    assert not any(was_flown(c) for c in slots[crashed:])  # the other slots: fresh courses
     ts2, _ = jax.jit(trainer.update)(ts1)
-    assert not np.array_equal(ts2.env_params.bank.pos[4:], ts1.env_params.bank.pos[4:])  # the rest is fresh
+    np.testing.assert_array_equal(ts2.env_params.bank.size, ts1.env_params.bank.size)
+    assert not np.array_equal(ts2.env_params.bank.pos[24:], ts1.env_params.bank.pos[24:])  # the rest is fresh
 
 
 def test_a_course_may_pass_one_gate_twice():

@@ -169,10 +169,10 @@ class PPOConfig:
     curriculum_lower_above: float = 0.2
     """Crash ratio per gate encounter above which the level falls."""
     track_replay: float = 0.0
-    """Share of the track bank that, at every update, holds courses an episode crashed on in the
-    last rollout instead of fresh ones (each environment's last crash there, drawn uniformly, so a
-    course that crashed several environments is drawn more often): training returns to the courses
-    it fails on. Slots without a crash to replay get fresh courses. 0: every course is fresh."""
+    """Share of the track bank (at least one course, never all) whose courses, at every update,
+    are those environments crashed on in the last rollout: one slot per environment that crashed
+    (its last crash), so a course that crashed several fills several; slots beyond the crashes get
+    fresh courses. Training so returns to the courses it fails on. 0: every course is fresh."""
     validation_tracks: int = 100
     """Unseen perturbed or random tracks (a fixed set) that every evaluation in training flies; the
     policy with the lowest crash ratio on them is kept (then the fastest)."""
@@ -268,6 +268,8 @@ def check_config(cfg: PPOConfig, where: Callable[[str], str] = lambda name: f"co
         raise InputError(f"{named('init_trajectory')} needs a fixed track (its states belong to one track)")
     if cfg.track_replay and cfg.track_sampler == "fixed":
         raise InputError(f"{named('track_replay')} needs perturbed or random tracks (option --track-sampler)")
+    if cfg.track_replay and cfg.track_bank < 2:
+        raise InputError(f"{named('track_replay')} needs a track bank of at least 2 courses ({named('track_bank')})")
     if cfg.curriculum_lower_above < cfg.curriculum_raise_below:
         raise InputError(f"{named('curriculum_lower_above')} must be >= {named('curriculum_raise_below')}")
     if cfg.min_log_std > cfg.init_log_std:

@@ -69,8 +69,11 @@ def pick_final_episodes(key: Array, done: Array, num: int) -> tuple[Array, Array
 
 
 def replay_slots(cfg: PPOConfig) -> int:
-    """How many courses of the bank replay crashes (cfg.track_replay of cfg.track_bank, rounded)."""
-    return int(round(cfg.track_replay * cfg.track_bank)) if cfg.track_sampler != "fixed" else 0
+    """How many courses of the bank replay crashes: cfg.track_replay of cfg.track_bank, rounded, at
+    least 1 and at most all but one (so fresh courses always enter); 0 when off or on a fixed track."""
+    if not cfg.track_replay or cfg.track_sampler == "fixed":
+        return 0
+    return min(max(int(round(cfg.track_replay * cfg.track_bank)), 1), cfg.track_bank - 1)
 
 
 def no_crashes(tracks: Track) -> tuple[Track, Array]:
@@ -88,15 +91,18 @@ def remember_crashes(memory: tuple[Track, Array], crashed: Array, tracks: Track)
 
 
 def pick_replayed(key: Array, memory: tuple[Track, Array], fresh: Track) -> tuple[Track, Array]:
-    """(courses for the replay slots, how many envs crashed): as many as ``fresh`` holds, drawn
-    uniformly with replacement among the envs that crashed (a course that crashed several envs is
-    drawn more often); ``fresh`` itself if none did."""
+    """(courses for the replay slots, how many envs crashed): slot i holds the course of the i-th
+    env that crashed, in random order, while there are such envs, else the course of ``fresh``
+    (as many slots as it holds). Each env that crashed gives its course once, so a course that
+    crashed several envs fills as many slots, and a lone crash fills one."""
     kept, crashed = memory
-    n = fresh.pos.shape[0]
-    idx = jax.random.categorical(key, jnp.where(crashed, 0.0, -jnp.inf), shape=(n,))
-    some = crashed.any()
-    out = jax.tree.map(lambda k, f: jnp.where(some, k[idx], f), kept, fresh)
-    return out, crashed.sum()
+    n, envs = fresh.pos.shape[0], crashed.shape[0]
+    order = jnp.argsort(jnp.where(crashed, jax.random.uniform(key, (envs,)), 2.0))  # crashed envs first
+    idx = order[jnp.minimum(jnp.arange(n), envs - 1)]
+    count = crashed.sum()
+    use = jnp.arange(n) < count
+    out = jax.tree.map(lambda k, f: jnp.where(use.reshape((-1,) + (1,) * (f.ndim - 1)), k[idx], f), kept, fresh)
+    return out, count
 
 
 def with_replayed(bank: Track, previous: Track, n: int) -> Track:

@@ -217,6 +217,10 @@ def noise_shift(quad: QuadParams) -> float:
     return 0.0 if abs(shift) < 1e-6 else shift  # float32 parameters: exactly 0 at TWR 3.3
 
 
+REPLAY_KEY = 0x5E91A7
+"""Folded into an update's pool key for the draws of track replay (apart from the pool's and the bank's)."""
+
+
 RANDOM_TWR = 6.4
 """Thrust-to-weight ratio of the quadrotor on random tracks, unless cfg.twr says otherwise (the paper's)."""
 
@@ -340,7 +344,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
             metrics["tracks/level"] = ts.level
             metrics["tracks/length_m"] = jax.vmap(course_length)(bank).mean()
         if n_replay:  # courses for the next update's replay slots (fresh ones at the new level if none crashed)
-            k_fresh, k_pick = jax.random.split(jax.random.fold_in(k_pool, 2))
+            k_fresh, k_pick = jax.random.split(jax.random.fold_in(k_pool, REPLAY_KEY))
             replayed, crashed_envs = pick_replayed(k_pick, memory, draw_bank(sampler, k_fresh, level, n_replay))
             env_params = env_params.replace(bank=with_replayed(env_params.bank, replayed, n_replay))
             metrics["tracks/crashed_envs"] = crashed_envs.astype(jnp.float32)
