@@ -60,7 +60,7 @@ REPLAY = dataclasses.replace(TINY, num_steps=64, total_steps=16 * 64 * 4, track_
                              track_bank=8, track_replay=0.5)
 
 
-@pytest.mark.parametrize("cfg", [TINY, REPLAY], ids=["split_s", "random_tracks_replay"])
+@pytest.mark.parametrize("cfg", [TINY, pytest.param(REPLAY, marks=pytest.mark.slow)], ids=["split_s", "random_tracks_replay"])
 def test_replicated_state_stays_identical_on_every_device(cfg):
     trainer = make_train(cfg)
     ts = place(trainer, jax.jit(trainer.init)(jax.random.PRNGKey(0)))
