@@ -226,6 +226,8 @@ CASES = [
     Case("many tracks", "`train --track-replay` with a bank of one course",
          [*TRAIN, "--random-tracks", "--track-replay", "0.5", "--track-bank", "1"],
          "needs a track bank of at least 2 courses", creates_nothing="{d}/new"),
+    Case("many tracks", "`train --schedule-clock` that is not a clock", [*TRAIN, "--schedule-clock", "hours"],
+         "option --schedule-clock", creates_nothing="{d}/new"),
     Case("many tracks", "`train --pool-per-gate` on random tracks", [*TRAIN, "--random-tracks", "--pool-per-gate"],
          "option --pool-per-gate (True) needs a fixed track", creates_nothing="{d}/new"),
     Case("many tracks", "`train --track-level 1.2`", [*TRAIN, "--random-tracks", "--track-level", "1.2"],

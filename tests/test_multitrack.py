@@ -14,6 +14,7 @@ from droneracing.evaluate import evaluate
 from droneracing.generate import PrimitiveBounds, course_is_valid, perturb_track, random_track
 from droneracing.multitrack import aggregate, batched_race, crossing_margins, race_many, race_steps, rows
 from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.schedule import Schedule
 from droneracing.ppo.tracks import (
     next_level,
     no_crashes,
@@ -23,7 +24,7 @@ from droneracing.ppo.tracks import (
     replay_slots,
     with_replayed,
 )
-from droneracing.ppo.train import make_train
+from droneracing.ppo.train import make_train, schedule_steps
 from droneracing.track import TrackError, get_track, make_track, pad_track, stack_tracks, track_length, unpad_track
 
 QUAD = paper_quad(6.4)
@@ -227,6 +228,38 @@ def test_training_replays_the_courses_its_envs_crashed_on():
     ts2, _ = jax.jit(trainer.update)(ts1)
     np.testing.assert_array_equal(ts2.env_params.bank.size, ts1.env_params.bank.size)
     assert not np.array_equal(ts2.env_params.bank.pos[24:], ts1.env_params.bank.pos[24:])  # the rest is fresh
+
+
+def test_the_full_level_clock_holds_the_schedules_until_the_curriculum_reaches_full_complexity():
+    b = 16 * 64
+    base = dict(track_sampler="random", random_gates=6, curriculum=True, curriculum_raise_below=0.0,
+                curriculum_lower_above=1.0, num_envs=16, num_steps=64, num_epochs=1, num_minibatches=2,
+                hidden=(16, 16), total_steps=8 * b, twr=6.4, lr=Schedule(1e-3, 1e-4, b, b),
+                crash_penalty=Schedule(5.0, 20.0, b, b))  # the curriculum never moves the level
+    trainer = make_train(PPOConfig(**base, schedule_clock="full_level"))
+    update = jax.jit(trainer.update)
+    ts = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+    assert int(ts.full_steps) == -1 and float(ts.level) == 0.0
+    ts, _ = update(ts)
+    ts, m1 = update(ts)  # at b steps, where the "steps" clock would have switched
+    assert int(ts.full_steps) == -1
+    assert np.isclose(float(m1["weights/lr"]), 1e-3) and float(m1["weights/crash_penalty"]) == 5.0
+    ts, _ = update(ts.replace(level=jnp.float32(1.0)))  # full complexity from here on
+    assert int(ts.full_steps) == 3 * b  # set once, at the end of the update that reached it
+    ts, m3 = update(ts)
+    ts, m4 = update(ts)
+    assert int(ts.full_steps) == 3 * b
+    assert np.isclose(float(m3["weights/lr"]), 1e-3) and float(m3["weights/crash_penalty"]) == 5.0
+    assert np.isclose(float(m4["weights/lr"]), 1e-4) and float(m4["weights/crash_penalty"]) == 20.0
+
+
+def test_the_schedule_clocks():
+    steps, before, after = jnp.int32(5000), jnp.int32(-1), jnp.int32(3000)
+    on_steps, on_full = PPOConfig(), PPOConfig(schedule_clock="full_level")
+    assert [int(schedule_steps(on_steps, steps, f)) for f in (before, after)] == [5000, 5000]
+    assert [int(schedule_steps(on_full, steps, f)) for f in (before, after)] == [0, 2000]
+    fixed = make_train(PPOConfig(num_envs=4, num_steps=8, num_minibatches=2, hidden=(8,), schedule_clock="full_level"))
+    assert int(jax.jit(fixed.init)(jax.random.PRNGKey(0)).full_steps) == 0  # no curriculum: full from the start
 
 
 def test_a_course_may_pass_one_gate_twice():

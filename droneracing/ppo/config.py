@@ -173,6 +173,12 @@ class PPOConfig:
     are those environments crashed on in the last rollout: one slot per environment that crashed
     (its last crash), so a course that crashed several fills several; slots beyond the crashes get
     fresh courses. Training so returns to the courses it fails on. 0: every course is fresh."""
+    schedule_clock: str = "steps"
+    """The step count the lr and crash_penalty schedules follow: 'steps' (environment steps since
+    the start) or 'full_level' (steps since the curriculum's level first reached track_level; the
+    schedules hold their start values until then), so that a learning-rate drop or penalty rise
+    comes when the curriculum has reached full complexity, however long that takes on a track.
+    Without the curriculum the level is full from the start and both clocks agree."""
     validation_tracks: int = 100
     """Unseen perturbed or random tracks (a fixed set) that every evaluation in training flies; the
     policy with the lowest crash ratio on them is kept (then the fastest)."""
@@ -211,7 +217,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     "reward": ("progress", "approach", "approach_funnel", "body_rate", "safety", "d_max", "crash", "crash_penalty", "crash_speed",
                "gate_bonus", "gate_scale"),
     "curriculum": ("curriculum", "curriculum_start", "curriculum_step", "curriculum_raise_below",
-                   "curriculum_lower_above", "track_replay"),
+                   "curriculum_lower_above", "track_replay", "schedule_clock"),
     "evaluation": ("validation_tracks", "eval_every", "eval_laps", "eval_max_lap_s"),
 }
 """The sections of a config file and of a run's config.json, and the fields of each: PPO, the
@@ -239,6 +245,7 @@ RULES: dict[str, Rule] = {
     "gate_size": at_least(0, float), "track_bank": at_least(1), "curriculum": Rule(bool),
     "curriculum_start": unit(), "curriculum_step": unit(), "curriculum_raise_below": unit(),
     "curriculum_lower_above": unit(), "track_replay": unit(hi_open=True), "validation_tracks": at_least(1),
+    "schedule_clock": Rule(str, choices=("steps", "full_level")),
 }
 """What each PPOConfig field may hold (every field has a rule; a schedule's start and end each)."""
 

@@ -85,6 +85,7 @@ class TrainState:
     steps: Array  # () int, environment steps done
     crash_ema: Array  # () running fraction of finished episodes started hovering that ended in a crash
     level: Array  # () level of the perturbed or random tracks drawn (cfg.track_sampler; the curriculum moves it)
+    full_steps: Array  # () int, steps done when the level first reached cfg.track_level; -1 before
 
 
 class Trainer(NamedTuple):
@@ -193,6 +194,15 @@ def discount(cfg: PPOConfig, steps: Array) -> Array:
     return cfg.gamma.at(steps)
 
 
+def schedule_steps(cfg: PPOConfig, steps: Array, full_steps: Array) -> Array:
+    """The step count the lr and crash_penalty schedules follow (cfg.schedule_clock): ``steps``, or
+    the steps since the curriculum's level first reached cfg.track_level (``full_steps``; -1: not
+    yet, so 0 and the schedules hold their start values)."""
+    if cfg.schedule_clock == "steps":
+        return steps
+    return jnp.where(full_steps >= 0, steps - full_steps, 0)
+
+
 def crash_penalty(cfg: PPOConfig, steps: Array) -> Array:
     """The crash penalty after ``steps`` environment steps."""
     return cfg.crash_penalty.at(steps)
@@ -291,7 +301,8 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         return TrainState(net_params=net_params, opt_state=tx.init(net_params), stats=init_stats(obs.shape[-1]),
             env_params=env_params0, env_state=env_state, obs=obs, key=key,
             update=jnp.int32(0), steps=jnp.int32(0), crash_ema=jnp.float32(1.0),
-            level=jnp.float32(initial_level(cfg)))
+            level=jnp.float32(initial_level(cfg)),
+            full_steps=jnp.int32(0 if initial_level(cfg) >= cfg.track_level else -1))
 
     def update(ts: TrainState, axis_name: str | None = None) -> tuple[TrainState, dict]:
         """One PPO update; under shard_map (``axis_name`` given) ts.env_state and ts.obs are this
@@ -307,6 +318,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         # What the config decides comes from it at every update, never from the carried state, so that
         # a resumed run trains with the weights its (possibly changed) config says; only the pools carry.
         body_rate = cfg.body_rate.at(ts.steps)
+        clock = schedule_steps(cfg, ts.steps, ts.full_steps)
         scale = gate_scale(cfg, ts.steps)
         bank = ts.env_params.bank
         if sampler is not None:  # a fresh bank of tracks at the current level, the same on every device
@@ -316,7 +328,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
                 bank = with_replayed(bank, ts.env_params.bank, n_replay)
         ts = ts.replace(env_params=ts.env_params.replace(
             quad=env_params0.quad,
-            reward=env_params0.reward.replace(body_rate=body_rate, crash_penalty=crash_penalty(cfg, ts.steps)),
+            reward=env_params0.reward.replace(body_rate=body_rate, crash_penalty=crash_penalty(cfg, clock)),
             track=env_params0.track.replace(size=env_params0.track.size * scale), bank=bank))
         env_state, obs, tr, raw_obs, logged, pooled, memory = rollout(k_roll, env, model, ts, cfg)
         raw_obs, logged, pooled = gather((raw_obs, logged, pooled))  # (num_steps, num_envs, ...)
@@ -329,7 +341,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         advantage, target = gae(tr, last_value, gamma, cfg.gae_lambda)
         batch = Batch(obs=tr.obs, action=tr.action, log_prob=tr.log_prob, value=tr.value, advantage=advantage,
                       target=target)
-        lr = learning_rate(cfg, ts.steps)
+        lr = learning_rate(cfg, clock)
         net_params, opt_state, loss_stats = update_epochs(k_sgd, ts.net_params, ts.opt_state, batch, model.apply,
                                                           _optimizer(cfg, lr), cfg, axis_name)
         lr_now = lr(ts.update * cfg.num_epochs * cfg.num_minibatches) if callable(lr) else lr
@@ -340,8 +352,11 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         env_params = refresh_pool(k_pool, ts.env_params, pooled, crash_ema, metrics["episode/gate_success_hover"], cfg,
                                   final, logged[2])
         level = next_level(cfg, ts.level, metrics["episode/gate_crash_ratio"])
+        steps = ts.steps + cfg.batch_size
+        full_steps = jnp.where((ts.full_steps < 0) & (level >= cfg.track_level), steps, ts.full_steps)
         if sampler is not None:
             metrics["tracks/level"] = ts.level
+            metrics["tracks/full_level_steps"] = ts.full_steps.astype(jnp.float32)
             metrics["tracks/length_m"] = jax.vmap(course_length)(bank).mean()
         if n_replay:  # courses for the next update's replay slots (fresh ones at the new level if none crashed)
             k_fresh, k_pick = jax.random.split(jax.random.fold_in(k_pool, REPLAY_KEY))
@@ -350,7 +365,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
             metrics["tracks/crashed_envs"] = crashed_envs.astype(jnp.float32)
         new = TrainState(net_params=net_params, opt_state=opt_state, stats=update_stats(ts.stats, raw_obs),
                          env_params=env_params, env_state=env_state, obs=obs, key=key, update=ts.update + 1,
-                         steps=ts.steps + cfg.batch_size, crash_ema=crash_ema, level=level)
+                         steps=steps, crash_ema=crash_ema, level=level, full_steps=full_steps)
         return new, metrics
 
     def train(key: Array) -> tuple[TrainState, dict]:
@@ -381,7 +396,7 @@ def _state_specs() -> TrainState:
     from jax.sharding import PartitionSpec as P
     rep = P()
     return TrainState(net_params=rep, opt_state=rep, stats=rep, env_params=rep, env_state=P(AXIS), obs=P(AXIS),
-                      key=rep, update=rep, steps=rep, crash_ema=rep, level=rep)
+                      key=rep, update=rep, steps=rep, crash_ema=rep, level=rep, full_steps=rep)
 
 
 def _mesh(cfg: PPOConfig):
