@@ -16,6 +16,7 @@ from droneracing.multitrack import aggregate, batched_race, crossing_margins, ra
 from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.schedule import Schedule
 from droneracing.ppo.tracks import (
+    at_full_level,
     next_level,
     no_crashes,
     pick_final_episodes,
@@ -258,6 +259,11 @@ def test_the_schedule_clocks():
     on_steps, on_full = PPOConfig(), PPOConfig(schedule_clock="full_level")
     assert [int(schedule_steps(on_steps, steps, f)) for f in (before, after)] == [5000, 5000]
     assert [int(schedule_steps(on_full, steps, f)) for f in (before, after)] == [0, 2000]
+    level = jnp.float32(0.0)
+    for _ in range(100):  # the curriculum's float32 steps stop just below 1
+        level = next_level(PPOConfig(track_sampler="random", curriculum=True), level, jnp.float32(0.0))
+    assert float(level) < 1.0 and bool(at_full_level(PPOConfig(), level))
+    assert not bool(at_full_level(PPOConfig(), jnp.float32(0.99)))
     fixed = make_train(PPOConfig(num_envs=4, num_steps=8, num_minibatches=2, hidden=(8,), schedule_clock="full_level"))
     assert int(jax.jit(fixed.init)(jax.random.PRNGKey(0)).full_steps) == 0  # no curriculum: full from the start
 

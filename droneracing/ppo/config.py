@@ -174,7 +174,7 @@ class PPOConfig:
     (its last crash), so a course that crashed several fills several; slots beyond the crashes get
     fresh courses. Training so returns to the courses it fails on. 0: every course is fresh."""
     schedule_clock: str = "steps"
-    """The step count the lr and crash_penalty schedules follow: 'steps' (environment steps since
+    """The step count the lr and crash_penalty schedules (not a constant lr's anneal) follow: 'steps' (environment steps since
     the start) or 'full_level' (steps since the curriculum's level first reached track_level; the
     schedules hold their start values until then), so that a learning-rate drop or penalty rise
     comes when the curriculum has reached full complexity, however long that takes on a track.

@@ -55,6 +55,12 @@ def next_level(cfg: PPOConfig, level: Array, crash_ratio: Array) -> Array:
     return jnp.clip(level + cfg.curriculum_step * move, 0.0, cfg.track_level).astype(jnp.float32)
 
 
+def at_full_level(cfg: PPOConfig, level) -> Array:
+    """Whether ``level`` is the curriculum's ceiling, cfg.track_level: within 1e-5 of it, since the
+    float32 sum of curriculum_step steps may stop just below it (100 x 0.01 gives 0.99999934)."""
+    return jnp.asarray(level) >= cfg.track_level - 1e-5
+
+
 def pick_final_episodes(key: Array, done: Array, num: int) -> tuple[Array, Array]:
     """(step, env) indices of ``num`` states of a rollout's last episodes: for each, an env drawn
     uniformly and a step after its last reset; step T (the rollout's length) is the state after it.

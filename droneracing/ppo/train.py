@@ -53,6 +53,7 @@ from droneracing.ppo.networks import (
 from droneracing.ppo.pool import refresh_pool
 from droneracing.ppo.ppo import Batch, Transition, gae, update_epochs
 from droneracing.ppo.tracks import (
+    at_full_level,
     draw_bank,
     initial_level,
     make_sampler,
@@ -302,7 +303,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
             env_params=env_params0, env_state=env_state, obs=obs, key=key,
             update=jnp.int32(0), steps=jnp.int32(0), crash_ema=jnp.float32(1.0),
             level=jnp.float32(initial_level(cfg)),
-            full_steps=jnp.int32(0 if initial_level(cfg) >= cfg.track_level else -1))
+            full_steps=jnp.where(at_full_level(cfg, initial_level(cfg)), 0, -1).astype(jnp.int32))
 
     def update(ts: TrainState, axis_name: str | None = None) -> tuple[TrainState, dict]:
         """One PPO update; under shard_map (``axis_name`` given) ts.env_state and ts.obs are this
@@ -353,7 +354,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
                                   final, logged[2])
         level = next_level(cfg, ts.level, metrics["episode/gate_crash_ratio"])
         steps = ts.steps + cfg.batch_size
-        full_steps = jnp.where((ts.full_steps < 0) & (level >= cfg.track_level), steps, ts.full_steps)
+        full_steps = jnp.where((ts.full_steps < 0) & at_full_level(cfg, level), steps, ts.full_steps)
         if sampler is not None:
             metrics["tracks/level"] = ts.level
             metrics["tracks/full_level_steps"] = ts.full_steps.astype(jnp.float32)
