@@ -43,13 +43,9 @@ TABLE3_RUNS = {
     "plain": ("no", "no", ["--random-tracks", "--curriculum", "false", "--safety", "0"]),
 }
 """Run name -> (safety reward, curriculum, train options) of Table III."""
-TABLE2_RUNS = {"randomized": ["--track", "alphapilot", "--randomize-gates", "1.0", "--curriculum", "--track-replay", "0.25",
-                              "--schedule-clock", "full_level", "--lr", "0.001,0.0001,20000000,25000000",
-                              "--crash-penalty", "10"],
+TABLE2_RUNS = {"randomized": ["--track", "alphapilot", "--randomize-gates", "1.0", "--curriculum"],
                "nominal": ["--track", "alphapilot"]}
-"""Run name -> train options of Table II: the randomized run replays crashed courses, drops the
-learning rate 20-25 M steps after the curriculum reaches full perturbation and holds the crash
-penalty at 10."""
+"""Run name -> train options of Table II (the randomized run with ``recipe.RANDOMIZED_GATES_SETTINGS``)."""
 
 
 def run_command(run: Path, options: list[str], minutes: float, seed: int, config: str | None = None) -> str:

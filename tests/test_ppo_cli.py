@@ -99,6 +99,17 @@ def test_track_settings_apply_under_the_options():
     assert _config(parse("--random-tracks", "--lr", "0.0005")).lr == Schedule(5e-4)  # an option over the recipe
     assert _config(parse("--random-tracks", "--hidden", "64,64")).hidden == (64, 64)
     assert "hidden" not in _track_settings_applied(parse("--random-tracks", "--hidden", "64,64"))
+    randomized = _config(parse("--track", "alphapilot", "--randomize-gates", "0.5"))  # the track's rule, then the
+    assert randomized.track_sampler == "perturbed" and randomized.track_level == 0.5  # randomization's on top
+    assert randomized.gamma == alphapilot["gamma"] and randomized.bounds_margin == alphapilot["bounds_margin"]
+    assert randomized.track_replay == 0.25 and randomized.schedule_clock == "full_level"
+    assert randomized.lr == Schedule(1e-3, 1e-4, 20_000_000, 25_000_000)
+    assert alphapilot["crash_penalty"] == Schedule(10.0, 5.0, 60_000_000, 100_000_000)
+    assert randomized.crash_penalty == Schedule(10.0)  # held at the start of the track's own schedule
+    assert _config(parse("--randomize-gates", "1")).crash_penalty == Schedule(5.0)  # split_s sets none
+    assert _config(parse("--track", "alphapilot")).track_replay == 0  # none of it without --randomize-gates
+    applied = _track_settings_applied(parse("--track", "alphapilot", "--randomize-gates", "1", "--lr", "0.002"))
+    assert "lr" not in applied and applied["crash_penalty"] == Schedule(10.0) and applied["gamma"] == alphapilot["gamma"]
     resumed = PPOConfig(track="alphapilot", gamma=0.95)
     assert _config(parse("--lr", "0.002"), base=resumed) == PPOConfig(track="alphapilot", gamma=0.95, lr=0.002)
 

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Callable
 
 from droneracing.ppo.config import SECTIONS, PPOConfig, Schedule, check_config
-from droneracing.ppo.recipe import RANDOM_TRACKS_SETTINGS, settings_of_track, track_config
+from droneracing.ppo.recipe import RANDOM_TRACKS_SETTINGS, randomized_gates_settings, settings_of_track, track_config
 from droneracing.validation import SEED, InputError, at_least, check, one_line, option, positive, steps, unit
 
 _SKIP = {"track"}
@@ -142,7 +142,9 @@ def _config(args: argparse.Namespace, base: PPOConfig | None = None) -> PPOConfi
     track = args.track or overrides.pop("track", None)
     if base is not None:
         return dataclasses.replace(base, **({"track": track} if track else {}), **overrides)
-    preset = RANDOM_TRACKS_SETTINGS if getattr(args, "random_tracks", False) else {}
+    preset = _preset(args)
+    if not getattr(args, "random_tracks", False) and getattr(args, "randomize_gates", None) is None:
+        preset = {}  # a fixed track's own settings: track_config applies them
     return track_config(track or PPOConfig.track, **{**preset, **overrides})
 
 
@@ -154,11 +156,13 @@ def _track_settings_applied(args: argparse.Namespace) -> dict:
 
 
 def _preset(args: argparse.Namespace) -> dict:
-    """RANDOM_TRACKS_SETTINGS with --random-tracks, else the settings of the track (its own data)."""
+    """RANDOM_TRACKS_SETTINGS with --random-tracks, else the settings of the track (its own data), with
+    those of :func:`randomized_gates_settings` on top of them with --randomize-gates."""
     if getattr(args, "random_tracks", False):
         return RANDOM_TRACKS_SETTINGS
     track = args.track or _file_config(args).get("track", PPOConfig.track)
-    return settings_of_track(track, _overrides(args).get("twr") or _file_config(args).get("twr", 0.0))
+    own = settings_of_track(track, _overrides(args).get("twr") or _file_config(args).get("twr", 0.0))
+    return {**own, **randomized_gates_settings(own)} if getattr(args, "randomize_gates", None) is not None else own
 
 
 def _where(args: argparse.Namespace, base_file: Path | None) -> Callable[[str], str]:
@@ -200,7 +204,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     resumed = args.resume and (Path(args.out) / ckpt.CONFIG).exists()
     applied = {} if resumed else _track_settings_applied(args)
     if applied and not args.quiet:
-        whose = "--random-tracks" if getattr(args, "random_tracks", False) else f"{cfg.track}: from the track's data,"
+        whose = ("--random-tracks" if getattr(args, "random_tracks", False) else
+                 f"{cfg.track}: from the track's data and --randomize-gates,"
+                 if getattr(args, "randomize_gates", None) is not None else f"{cfg.track}: from the track's data,")
         print(f"{whose} training settings {', '.join(f'{k}={_shown(v)}' for k, v in applied.items())} "
               "(options override them)")
     argv = getattr(args, "argv", None)
@@ -297,7 +303,8 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
                         "the paper's quadrotor at thrust-to-weight 6.4, 1.6 m gates unless --twr / --gate-size)")
     p.add_argument("--randomize-gates", type=float, default=None, metavar="LEVEL",
                    help="displace the track's gates per episode, at LEVEL in [0, 1] of --perturb-bounds "
-                        "(= --track-sampler perturbed --track-level LEVEL)")
+                        "(= --track-sampler perturbed --track-level LEVEL, with track replay and the lr and crash "
+                        "penalty on the curriculum's clock)")
     _add_config_options(p)
     p.set_defaults(func=cmd_train)
     return p
