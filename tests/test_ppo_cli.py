@@ -94,7 +94,7 @@ def test_track_settings_apply_under_the_options():
     universal = _config(parse("--random-tracks"))  # the universal recipe under the options
     assert universal.hidden == (128, 128) and universal.gamma == Schedule(0.99) and universal.track_sampler == "random"
     assert universal.lr == Schedule(1e-3, 1e-4, 50_000_000, 55_000_000) and universal.gate_scale == Schedule(0.8)
-    assert universal.crash_penalty == Schedule(5.0, 20.0, 40_000_000, 55_000_000)
+    assert universal.crash_penalty == Schedule(5.0, 40.0, 40_000_000, 55_000_000)
     assert universal.track_replay == 0.25 and _config(parse("--random-tracks", "--track-replay", "0")).track_replay == 0
     assert _config(parse("--random-tracks", "--lr", "0.0005")).lr == Schedule(5e-4)  # an option over the recipe
     assert _config(parse("--random-tracks", "--hidden", "64,64")).hidden == (64, 64)

@@ -91,14 +91,14 @@ RANDOM_TRACKS_SETTINGS: dict[str, Any] = {"hidden": (128, 128), "gamma": Schedul
                                           "pool_success_threshold": 0.8, "crash_speed": 0.3,
                                           "gate_scale": Schedule(0.8), "validation_tracks": 200, "eval_every": 40,
                                           "lr": Schedule(1e-3, 1e-4, 50_000_000, 55_000_000),
-                                          "crash_penalty": Schedule(5.0, 20.0, 40_000_000, 55_000_000),
+                                          "crash_penalty": Schedule(5.0, 40.0, 40_000_000, 55_000_000),
                                           "track_replay": 0.25, "total_steps": 100_000_000}
 """What ``droneracing train --random-tracks`` (the universal policy) sets beyond PPOConfig's defaults
 unless a --config file or an option says otherwise: 128x128 networks; discount 0.99 (a 2 s
 horizon) and 20 s episodes for 110-150 m courses; the state pool on once 80% of the gate
 encounters of hover starts are passes; a crash cost that grows with the speed at impact; training
 gates 0.8 times their size; 200 validation tracks every 40 updates; a learning rate of 1e-3 that
-falls to 1e-4 between 50 M and 55 M steps, while the crash penalty rises from 5 to 20 between
+falls to 1e-4 between 50 M and 55 M steps, while the crash penalty rises from 5 to 40 between
 40 M and 55 M, so that the settling policy buys safety rather than speed; a quarter of the track
 bank replaying the courses environments crashed on in the last rollout; 100 M steps unless a
 budget says otherwise."""
