@@ -137,15 +137,13 @@ def _file_config(args: argparse.Namespace) -> dict:
 
 def _config(args: argparse.Namespace, base: PPOConfig | None = None) -> PPOConfig:
     """The options given on top of the --config file, on top of ``base`` (a resumed run's config) or,
-    for a new run, of the track's settings (or those of --random-tracks)."""
+    for a new run, of :func:`_preset` (the track's settings, those of --random-tracks, or the track's with
+    --randomize-gates')."""
     overrides = {**_file_config(args), **_overrides(args)}
     track = args.track or overrides.pop("track", None)
     if base is not None:
         return dataclasses.replace(base, **({"track": track} if track else {}), **overrides)
-    preset = _preset(args)
-    if not getattr(args, "random_tracks", False) and getattr(args, "randomize_gates", None) is None:
-        preset = {}  # a fixed track's own settings: track_config applies them
-    return track_config(track or PPOConfig.track, **{**preset, **overrides})
+    return track_config(track or PPOConfig.track, **{**_preset(args), **overrides})
 
 
 def _track_settings_applied(args: argparse.Namespace) -> dict:
