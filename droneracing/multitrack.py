@@ -160,6 +160,18 @@ def aggregate(result: RaceResult) -> dict:
             "crossing_margin_m": crossing_margins(result)}
 
 
+def crash_places(result: RaceResult, gates: np.ndarray) -> dict:
+    """Where the races crashed (``gates``: each race's gate count): ``crash_gates``, how many crashed
+    while heading for gate i (1-based, over every lap); ``first_lap_crashes``, how many crashed before
+    passing the first gate a second time (on a circuit, the crashes of a one-lap race from rest; on
+    an open course, every crash)."""
+    crashed = np.asarray(result.crashed, bool)
+    passed = np.asarray(result.gates_passed)[crashed]
+    heading = passed % np.asarray(gates)[crashed] + 1
+    return {"crash_gates": {str(int(g)): int((heading == g).sum()) for g in np.unique(heading)},
+            "first_lap_crashes": int((passed <= np.asarray(gates)[crashed]).sum())}
+
+
 def crossing_margins(result: RaceResult) -> dict | None:
     """Mean and standard deviation of the safety margin (distance to the frame) over every gate
     crossing of every race (the paper's Table V), and how many crossings; None if no gate was passed."""

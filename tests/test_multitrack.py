@@ -12,7 +12,7 @@ from droneracing.dynamics import paper_quad
 from droneracing.env import EnvConfig, make_env, make_params
 from droneracing.evaluate import evaluate
 from droneracing.generate import PrimitiveBounds, course_is_valid, perturb_track, random_track
-from droneracing.multitrack import aggregate, batched_race, crossing_margins, race_many, race_steps, rows
+from droneracing.multitrack import aggregate, batched_race, crash_places, crossing_margins, race_many, race_steps, rows
 from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.schedule import Schedule
 from droneracing.ppo.tracks import (
@@ -349,6 +349,18 @@ def test_each_crash_is_named():
     assert [r["crash"] for r in rows(climb)] == ["", "missed gate", "out of bounds", "gate frame"]
     assert {r["crash"] for r in rows(fall)} == {"ground"}
     assert aggregate(climb)["crash_kinds"] == {"gate frame": 1, "missed gate": 1, "out of bounds": 1}
+
+
+def test_crash_places_name_the_gate_heading_for_and_the_first_lap():
+    from types import SimpleNamespace
+    # 11-gate circuits: crashed heading for G1 from the start (0 passed), for G2 (1 passed), for G1 again
+    # at the end of the first lap (11), for G3 in the third lap (24); one race finished (45 passed)
+    result = SimpleNamespace(crashed=np.array([True, True, True, True, False]),
+                             gates_passed=np.array([0, 1, 11, 24, 45]))
+    places = crash_places(result, np.full(5, 11))
+    assert places == {"crash_gates": {"1": 2, "2": 1, "3": 1}, "first_lap_crashes": 3}
+    assert crash_places(SimpleNamespace(crashed=np.zeros(2, bool), gates_passed=np.array([3, 4])),
+                        np.array([4, 4])) == {"crash_gates": {}, "first_lap_crashes": 0}
 
 
 def test_course_time_ratio_counts_only_courses_both_finished():

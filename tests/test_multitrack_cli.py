@@ -96,6 +96,7 @@ def test_gate_randomization_trains_and_races_perturbed_tracks(tmp_path):
     assert main(["evaluate", str(run), "--randomize-gates", "1.0", "--samples", "5", "--laps", "1"]) == 0
     s = json.loads((run / "eval_gates_1_5_seed1" / "summary.json").read_text())
     assert s["tracks"] == 5 and all(r["gates"] == 11 and r["closed"] for r in s["races"])
+    assert sum(s["crash_gates"].values()) == s["crashes"] == s["first_lap_crashes"]  # one lap: every crash in it
     assert (run / "eval_gates_1_5_seed1" / "races.png").is_file()
 
     # Table II from a randomized and a nominal run (no training): four levels, the nominal cost.

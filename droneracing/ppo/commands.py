@@ -252,6 +252,8 @@ def _evaluate_many(run_dir: Path, args: argparse.Namespace) -> int:
           f"{s['crashes_per_1000']:.1f} crashes per 1000, mean lap of successful races {lap}")
     if s["crash_kinds"]:
         print("crashes: " + ", ".join(f"{n} {kind}" for kind, n in s["crash_kinds"].items()))
+        print("heading for gate: " + ", ".join(f"{g}: {n}" for g, n in s["crash_gates"].items())
+              + f"; {s['first_lap_crashes']} before the first gate's second pass")
     flagged = [r["name"] for r in s["races"] if r.get("file_twr_differs")]
     if flagged:
         print(f"flown at thrust-to-weight {s['thrust_to_weight']:g}, not their files' own: {', '.join(flagged)}")
