@@ -52,6 +52,9 @@ class EnvConfig:
     """'distributed': hover around random path-segment centres (or, one draw in num_gates + 1, at
     the race start), or from the state pool or trajectory starts in params; 'start': at rest at
     the track's start."""
+    race_start_prob: float = 0.0
+    """Share of 'distributed' resets at the race start at rest, drawn before the trajectory, pool
+    and hover starts (which share the rest as without it)."""
     init_pos_noise: float = 1.0
     """Half-width (m) of the box around a segment centre where distributed starts are drawn."""
     init_yaw_noise: float = 0.5
@@ -231,11 +234,12 @@ def _select(pred: Array, a, b):
 
 
 def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams, t: Track) -> tuple:
-    """A trajectory state with probability demo.prob; else with probability pool.prob a pooled
-    state, else hovering around a random segment centre of track ``t``. Returns (quad, next gate,
+    """At rest at the race start of track ``t`` with probability cfg.race_start_prob; else a
+    trajectory state with probability demo.prob; else with probability pool.prob a pooled
+    state, else hovering around a random segment centre of ``t``. Returns (quad, next gate,
     start kind, the track of the state: the pooled state's, params.track for a trajectory state,
     else ``t``)."""
-    pool, demo = params.pool, params.demo
+    pool, demo, fresh = params.pool, params.demo, t
     k_gate, k_pos, k_yaw, k_use, k_pick = jax.random.split(key, 5)
     # One draw in num_gates + 1 is the race start itself (at rest, heading at gate 1): evaluations
     # start there, and on a circuit no segment centre is near it.
@@ -265,7 +269,18 @@ def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams, t: Track) -
         t = _select(use_demo, params.track, _select(use_pool, jax.tree.map(lambda x: x[pick], pool.track), t))
     next_gate = jnp.where(use_demo, demo.next_gate[pick_demo], jnp.where(use_pool, pool.next_gate[pick], gate))
     start = jnp.where(use_demo, TRAJECTORY, jnp.where(use_pool, POOL, HOVER)).astype(jnp.int32)
+    if cfg.race_start_prob:  # a draw of its own key, so that the others are those of a run without it
+        race = jax.random.uniform(jax.random.fold_in(key, RACE_START_KEY)) < cfg.race_start_prob
+        rest = hover_state(params.quad, fresh.start_pos, quat_from_yaw(fresh.start_yaw))
+        quad = jax.tree.map(lambda a, b: jnp.where(race, a, b), rest, quad)
+        next_gate = jnp.where(race, 0, next_gate)
+        start = jnp.where(race, HOVER, start).astype(jnp.int32)
+        t = _select(race, fresh, t) if pool.track is not None else t
     return quad, next_gate, start, t
+
+
+RACE_START_KEY = 0x5747
+"""Folded into a reset's key for the draw of EnvConfig.race_start_prob."""
 
 
 CRASHES = (*GATE_CRASHES, "ground", "out of bounds")

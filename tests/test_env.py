@@ -171,6 +171,23 @@ def test_pool_states_are_used_with_their_probability():
     assert np.all(np.asarray(states.next_gate)[from_pool] == 3)
 
 
+def test_race_starts_take_their_share_and_leave_the_other_resets_as_they_were():
+    pool = SPLIT_S.pool
+    params = SPLIT_S.replace(pool=pool.replace(quad=pool.quad.replace(vel=jnp.array([[4.0, 0.0, 0.0]])),
+                                               next_gate=jnp.array([3]), count=jnp.int32(1), prob=jnp.float32(1.0)))
+    keys = jax.random.split(jax.random.PRNGKey(3), 4000)
+    reset = lambda cfg: jax.vmap(make_env(cfg).reset, (0, None))(keys, params)[0]  # noqa: E731
+    plain, raced = reset(EnvConfig(init="distributed")), reset(EnvConfig(init="distributed", race_start_prob=0.3))
+    at_rest = np.asarray(raced.quad.vel[:, 0]) != 4.0  # every other reset is the pooled state
+    assert abs(at_rest.mean() - 0.3) < 0.03  # 4 standard errors at n = 4000
+    np.testing.assert_allclose(np.asarray(raced.quad.pos)[at_rest], np.broadcast_to(SPLIT_S.track.start_pos,
+                                                                                   (at_rest.sum(), 3)))
+    np.testing.assert_allclose(np.asarray(raced.quad.vel)[at_rest], 0.0)
+    assert np.all(np.asarray(raced.next_gate)[at_rest] == 0)
+    for a, b in zip(jax.tree.leaves(plain.quad), jax.tree.leaves(raced.quad)):
+        np.testing.assert_array_equal(np.asarray(a)[~at_rest], np.asarray(b)[~at_rest])
+
+
 def test_start_shares_are_what_the_probabilities_say():
     # pool.prob 0.5 with a trajectory share set but no trajectory states: half the resets from the pool
     # (drawing from it whenever u < 0.25 + 0.75 * 0.5 gave 62.5%); with 10 trajectory states, a quarter

@@ -132,6 +132,21 @@ def test_a_pooled_start_keeps_its_track():
     np.testing.assert_array_equal(states.track.pos, np.broadcast_to(np.asarray(own.pos), states.track.pos.shape))
 
 
+def test_a_race_start_flies_the_course_drawn_from_the_bank_not_the_pooled_one():
+    bank = jax.vmap(lambda k: random_track(k, 8, 1.0))(jax.random.split(jax.random.PRNGKey(0), 4))
+    own = random_track(jax.random.PRNGKey(99), 8, 1.0)
+    params = make_params(QUAD, own, pool_size=3, bank=bank)
+    params = params.replace(pool=params.pool.replace(
+        track=jax.tree.map(lambda x: jnp.broadcast_to(x, (3,) + x.shape), own), count=jnp.int32(3),
+        prob=jnp.float32(1.0)))
+    env = make_env(EnvConfig(track_bank=True, race_start_prob=1.0))
+    states, _ = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.PRNGKey(2), 32), params)
+    first = np.asarray(states.track.pos[:, 0])
+    assert all(np.isclose(first[i], np.asarray(bank.pos[:, 0])).all(axis=1).any() for i in range(32))
+    np.testing.assert_allclose(states.quad.pos, states.track.start_pos, atol=1e-6)
+    assert np.all(np.asarray(states.next_gate) == 0)
+
+
 def test_pool_picks_come_from_each_envs_last_episode():
     done = np.zeros((10, 3), bool)
     done[4, 0] = True  # env 0 reset after step 4: its last episode starts at step 5

@@ -119,6 +119,11 @@ class PPOConfig:
     init_trajectory_prob: float = 0.25
     """Share of resets that start from a state of init_trajectory (the rest as without it), while
     the state pool is on: until then a run is the same as without init_trajectory."""
+    race_start_prob: float = 0.0
+    """Share of resets at the race start at rest, heading at gate 1 (not in the paper), drawn before
+    the trajectory and pool starts, which share the rest in their proportions. Distributed hover
+    starts put one in num_gates + 1 there; once the pool is on, few episodes start where every
+    evaluation does."""
     pool_prob: float = 0.5
     """Probability that a reset draws from the pool of states of earlier rollouts, once enabled."""
     pool_crash_threshold: float = 0.5
@@ -211,7 +216,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
             "vf_coef", "ent_coef", "lr", "anneal_lr", "max_grad_norm", "hidden", "init_log_std", "rotor_modes_noise",
             "min_log_std", "reward_scale", "total_steps"),
     "env": ("track", "twr", "gate_size", "max_episode_steps", "gate_frame_obs", "num_gates_observed", "init",
-            "bounds_margin", "init_trajectory", "init_trajectory_prob", "pool_prob", "pool_crash_threshold",
+            "bounds_margin", "init_trajectory", "init_trajectory_prob", "race_start_prob", "pool_prob", "pool_crash_threshold",
             "pool_hysteresis", "pool_success_threshold", "pool_per_gate", "track_sampler", "track_level", "perturb_bounds",
             "random_gates", "track_bank"),
     "reward": ("progress", "approach", "approach_funnel", "body_rate", "safety", "d_max", "crash", "crash_penalty", "crash_speed",
@@ -235,7 +240,7 @@ RULES: dict[str, Rule] = {
     "bounds_margin": positive(), "progress": _WEIGHT, "approach": _WEIGHT, "approach_funnel": _WEIGHT,
     "body_rate": _WEIGHT,
     "gate_scale": positive(), "safety": _WEIGHT, "d_max": _WEIGHT, "crash": _WEIGHT, "crash_penalty": _WEIGHT,
-    "crash_speed": _WEIGHT, "gate_bonus": _WEIGHT, "init_trajectory": Rule(str), "init_trajectory_prob": unit(),
+    "crash_speed": _WEIGHT, "gate_bonus": _WEIGHT, "init_trajectory": Rule(str), "init_trajectory_prob": unit(), "race_start_prob": unit(),
     "pool_prob": unit(), "pool_crash_threshold": Rule(float), "pool_hysteresis": at_least(0, float),
     "pool_success_threshold": Rule(float),
     "pool_per_gate": Rule(bool),

@@ -103,7 +103,8 @@ class Trainer(NamedTuple):
 
 def env_config(cfg: PPOConfig) -> EnvConfig:
     """The training environment's static config."""
-    return EnvConfig(max_steps=cfg.max_episode_steps, init=cfg.init, bounds_margin=cfg.bounds_margin,
+    return EnvConfig(max_steps=cfg.max_episode_steps, init=cfg.init, race_start_prob=cfg.race_start_prob,
+                     bounds_margin=cfg.bounds_margin,
                      gate_frame_obs=cfg.gate_frame_obs, num_gates_observed=cfg.num_gates_observed,
                      track_bank=cfg.track_sampler != "fixed")
 
