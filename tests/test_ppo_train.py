@@ -282,3 +282,11 @@ def test_an_update_takes_the_weights_of_its_own_config(trained):
     assert float(ts.env_params.reward.approach) == TINY.approach != 3.0
     assert float(metrics["weights/crash_penalty"]) == 7.0
     assert float(new.env_params.reward.approach) == 3.0 and float(new.env_params.reward.safety) == 0.5
+
+
+def test_a_chunk_row_averages_rates_and_keeps_the_last_full_level_step():
+    from droneracing.ppo.loop import _chunk_means
+    row = _chunk_means({"episode/crash_ratio": np.array([0.2, 0.4, float("nan")]),
+                        "tracks/full_level_steps": np.array([-1.0, -1.0, 126_500_000.0])})
+    assert row["episode/crash_ratio"] == pytest.approx(0.3)
+    assert row["tracks/full_level_steps"] == 126_500_000.0  # a mean would say 42 M: a step never reached

@@ -75,12 +75,20 @@ def _is_int(text: str) -> bool:
     return True
 
 
+LAST_OF_CHUNK = ("tracks/full_level_steps",)
+"""Metrics that are a state, not a rate: a chunk's row holds the value of its last update."""
+
+
 def _chunk_means(metrics: dict) -> dict[str, float]:
-    """Means over the updates of a chunk (NaN-aware, for lap times of rollouts without a lap)."""
+    """Means over the updates of a chunk (NaN-aware, for lap times of rollouts without a lap), except
+    LAST_OF_CHUNK, the last update's value."""
     out = {}
     for k, v in jax.device_get(metrics).items():
         v = np.asarray(v, float)
-        out[k] = float(np.nanmean(v)) if np.isfinite(v).any() else float("nan")
+        if k in LAST_OF_CHUNK:
+            out[k] = float(v.reshape(-1)[-1])
+        else:
+            out[k] = float(np.nanmean(v)) if np.isfinite(v).any() else float("nan")
     return out
 
 
