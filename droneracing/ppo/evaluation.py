@@ -138,7 +138,7 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
     out.mkdir(parents=True, exist_ok=True)
     if randomize_gates is None:
         record = min(record, GRID)  # only the grid's races are drawn
-    all_rows, results, shown, counts = [], [], [], []
+    all_rows, results, shown = [], [], []
     for names, tracks, extra in groups:
         steps = mt.race_steps(tracks, laps, cfg.eval_max_lap_s, trainer.env.cfg.sim.ctrl_dt)
         args = (net_params, stats)
@@ -158,14 +158,13 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
         lengths = [round(track_length(unpad_track(jax.tree.map(lambda x: x[i], tracks))), 2) for i in range(len(names))]
         count = tracks.pos.shape[-2] if tracks.count is None else tracks.count  # batched: num_gates is not per track
         gates = [int(n) for n in np.broadcast_to(np.asarray(count), (len(names),))]
-        counts += gates
         all_rows += mt.rows(result, names, {"gates": gates, "length_m": lengths,
                                             "closed": [bool(tracks.closed)] * len(names), **extra})
     merged = jax.tree.map(lambda *x: np.concatenate(x), *results)
     meta = ckpt.load_meta(run_dir) if (Path(run_dir) / ckpt.CHECKPOINT).exists() else {}
     summary = {"run": str(run_dir), "policy_file": source, "train_steps": meta.get("steps"), "evaluation": kind,
                "laps_on_circuits": laps, "thrust_to_weight": round(twr, 4), **mt.aggregate(merged),
-               **mt.crash_places(merged, np.asarray(counts)),
+               **mt.crash_places(merged, np.asarray([r["gates"] for r in all_rows])),
                **provenance(seed, {**many_tracks_options(tracks_dir, random_tracks, randomize_gates, level, samples,
                                                          laps),
                                    "perturb_bounds": list(cfg.perturb_bounds), "train_config": config_to_dict(cfg)}),
