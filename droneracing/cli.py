@@ -27,6 +27,22 @@ def _show_track(args: argparse.Namespace) -> None:
     print(f"wrote {args.out}")
 
 
+def _sample_tracks(args: argparse.Namespace) -> None:
+    from droneracing.multitrack import sample_track_files
+    paths = sample_track_files(args.out, track=args.track, random_tracks=args.random_tracks,
+                               randomize_gates=args.randomize_gates, samples=args.samples, level=args.level,
+                               seed=args.seed, gates=args.gates, gate_size=args.gate_size, twr=args.twr,
+                               bounds=args.perturb_bounds)
+    print(f"wrote {len(paths)} track files to {args.out}")
+
+
+def _numbers(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+
+
 def _add_track_parsers(sub) -> None:
     p = sub.add_parser("tracks", help="list the built-in tracks")
     p.set_defaults(func=_tracks)
@@ -36,6 +52,25 @@ def _add_track_parsers(sub) -> None:
     p.add_argument("--traversal-axis", default="-x", choices=["x", "-x", "y", "-y"],
                    help="for Flightmare-format files: the gate-frame axis the drone flies along")
     p.set_defaults(func=_show_track)
+    p = sub.add_parser("sample-tracks", help="write random or perturbed courses as track files (the ones "
+                                             "`evaluate` races with the same options)")
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--random-tracks", type=int, default=None, metavar="N",
+                      help="N random courses of complexity --level (as `evaluate --random-tracks N`)")
+    what.add_argument("--randomize-gates", type=float, default=None, metavar="LEVEL",
+                      help="--samples perturbations of --track at LEVEL in [0, 1] (as `evaluate --randomize-gates`)")
+    p.add_argument("--track", default=None, help="built-in track or track file to perturb")
+    p.add_argument("--samples", type=int, default=1000, help="perturbed tracks for --randomize-gates [1000]")
+    p.add_argument("--level", type=float, default=1.0, help="complexity in [0, 1] of the random courses [1]")
+    p.add_argument("--seed", type=int, default=1, help="seed of the courses (evaluate's default too) [1]")
+    p.add_argument("--gates", type=int, default=12, help="gates of a random course [12]")
+    p.add_argument("--gate-size", type=float, default=1.6, help="gate side (m) of the random courses [1.6]")
+    p.add_argument("--twr", type=float, default=6.4,
+                   help="thrust-to-weight ratio written into the random courses' files [6.4]")
+    p.add_argument("--perturb-bounds", type=_numbers, default=(1.0, 1.0, 0.5, 0.3), metavar="DX,DY,DZ,DYAW",
+                   help="largest gate displacement at level 1 (m, m, m, rad) [1,1,0.5,0.3]")
+    p.add_argument("--out", required=True, help="new or empty directory for the track files")
+    p.set_defaults(func=_sample_tracks)
 
 
 # Command groups live beside the code they drive; each module offers add_*_parser(subparsers).

@@ -401,3 +401,30 @@ def test_the_evaluation_of_a_run_on_perturbed_tracks_flies_its_nominal_track():
     ro_p, _ = make_evaluator(perturbed, 1)(ts.net_params, ts.stats)
     ro_f, _ = make_evaluator(fixed, 1)(ts.net_params, ts.stats)
     np.testing.assert_array_equal(ro_p.states, ro_f.states)  # the same policy on the same (nominal) track
+
+
+def test_sampled_track_files_are_the_courses_evaluate_draws(tmp_path):
+    from droneracing.multitrack import perturbed_tracks, random_tracks, sample_track_files
+    from droneracing.ppo.evaluation import load_track_dir
+    paths = sample_track_files(tmp_path / "r", random_tracks=3, level=0.7, seed=4, gates=9, gate_size=1.2, twr=5.0)
+    assert [p.name for p in paths] == ["random_0000.yaml", "random_0001.yaml", "random_0002.yaml"]
+    drawn = random_tracks(jax.random.PRNGKey(4), 3, 9, 0.7, 1.2)  # what `evaluate --random-tracks 3 --seed 4` races
+    loaded = load_track_dir(tmp_path / "r")
+    for i, (_, t, meta) in enumerate(loaded):
+        assert not t.closed and t.num_gates == 9 and meta["thrust_to_weight"] == 5.0
+        np.testing.assert_allclose(t.pos, drawn.pos[i], atol=1e-4)
+        np.testing.assert_allclose(t.rot, drawn.rot[i], atol=1e-5)
+        np.testing.assert_allclose(t.size, 1.2)
+        np.testing.assert_allclose(t.start_pos, drawn.start_pos[i], atol=1e-4)
+    nominal, _ = get_track("alphapilot")
+    sample_track_files(tmp_path / "p", track="alphapilot", randomize_gates=0.5, samples=2, seed=1)
+    drawn = perturbed_tracks(jax.random.PRNGKey(1), 2, nominal, 0.5, (1.0, 1.0, 0.5, 0.3))
+    loaded = load_track_dir(tmp_path / "p")
+    assert [name for name, _, _ in loaded] == ["perturbed_0000.yaml", "perturbed_0001.yaml"]
+    for i, (_, t, meta) in enumerate(loaded):
+        assert t.closed and meta["thrust_to_weight"] == 6.4  # the track's own
+        np.testing.assert_allclose(t.pos, drawn.pos[i], atol=1e-4)
+        np.testing.assert_allclose(t.rot, drawn.rot[i], atol=1e-5)
+        assert 0.0 < np.max(np.abs(t.pos - nominal.pos)) <= 0.5 + 1e-4  # displaced, within half the 1 m bound
+    with pytest.raises(ValueError, match="already holds track files"):  # never over a user's files
+        sample_track_files(tmp_path / "p", random_tracks=1)

@@ -98,6 +98,16 @@ def test_gate_randomization_trains_and_races_perturbed_tracks(tmp_path):
     assert s["tracks"] == 5 and all(r["gates"] == 11 and r["closed"] for r in s["races"])
     assert sum(s["crash_gates"].values()) == s["crashes"] == s["first_lap_crashes"]  # one lap: every crash in it
     assert (run / "eval_gates_1_5_seed1" / "races.png").is_file()
+    # The same five courses as files: `evaluate --tracks` of them races as `--randomize-gates` did.
+    files = tmp_path / "perturbed"
+    assert main(["sample-tracks", "--track", "alphapilot", "--randomize-gates", "1.0", "--samples", "5",
+                 "--out", str(files)]) == 0
+    assert main(["evaluate", str(run), "--tracks", str(files), "--laps", "1", "--out", str(tmp_path / "ev")]) == 0
+    by_file = {r["name"]: r for r in _rows(tmp_path / "ev" / "tracks.csv")}
+    for r in _rows(run / "eval_gates_1_5_seed1" / "tracks.csv"):
+        f = by_file[r["name"] + ".yaml"]
+        assert (f["crashed"], f["crash"], f["gates_passed"]) == (r["crashed"], r["crash"], r["gates_passed"])
+        assert float(f["duration_s"]) == pytest.approx(float(r["duration_s"]), abs=0.05)
 
     # Table II from a randomized and a nominal run (no training): four levels, the nominal cost.
     t2 = tmp_path / "t2"
