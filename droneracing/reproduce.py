@@ -208,6 +208,7 @@ def table2(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
         s = raced_many(run, out / f"eval_randomized_level_{level:g}", randomize_gates=level, samples=samples,
                        seed=seed + 1)
         rows.append({"level": level, "mean_lap_time_s": s["mean_lap_time_s"], "crashes_per_1000": s["crashes_per_1000"],
+                     "first_lap_crashes_per_1000": first_lap_per_1000(s),
                      "success_rate": s["success_rate"], "paper_mean_lap_time_s": paper_lap,
                      "paper_crashes_per_1000": paper_crashes})
     raced = {name: raced_run(runs / name) for name in TABLE2_RUNS}
@@ -221,13 +222,16 @@ def table2(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
             **provenance(seed, {"minutes": minutes, "samples": samples})}
     lines = ["# Table II: gate randomization on AlphaPilot", "",
              f"{samples} perturbed tracks per level (seed {seed + 1}), 4 laps each from the start at rest.", "",
-             "| level | mean lap (s), ours | paper | crashes / 1000, ours | paper |", "|---|---|---|---|---|"]
+             "| level | mean lap (s), ours | paper | crashes / 1000, ours | of them in the first lap | paper |",
+             "|---|---|---|---|---|---|"]
     for r in rows:
         lap = f"{r['mean_lap_time_s']:.2f}" if r["mean_lap_time_s"] else "-"
         lines.append(f"| {r['level']:g} | {lap} | {r['paper_mean_lap_time_s']} | {r['crashes_per_1000']:.0f} | "
-                     f"{r['paper_crashes_per_1000']} |")
+                     f"{r['first_lap_crashes_per_1000']:.0f} | {r['paper_crashes_per_1000']} |")
     fmt = "-" if cost is None else f"{cost:+.2f}%"
-    lines += ["", f"Nominal lap of the randomized policy against the nominal one: {fmt} (paper +2.21%); nominal laps "
+    lines += ["", "The first-lap crashes are those before the first gate's second pass: the crashes a one-lap race "
+              "from rest would have (the paper does not say how many laps its test races fly).",
+              "", f"Nominal lap of the randomized policy against the nominal one: {fmt} (paper +2.21%); nominal laps "
               f"{nominal}.", "", "Commands:", ""] + [f"- `{v['command']}`" for v in data["runs"].values()]
     write_table(out, "table2", data, lines)
     return data
@@ -295,6 +299,15 @@ def raced_many(run: Path, out: Path, **options) -> dict:
                 and all(cfg.get(k) == v for k, v in many_tracks_options(**tracks).items())):
             return s
     return evaluate_many(run, out=out, **options)
+
+
+def first_lap_per_1000(summary: dict) -> float:
+    """Crashes per 1000 races before the first gate's second pass (a one-lap race from rest) of a
+    many-track summary: its ``first_lap_crashes``, or from its races where an older summary lacks it."""
+    n = summary.get("first_lap_crashes")
+    if n is None:
+        n = sum(r["crashed"] and r["gates_passed"] <= r["gates"] for r in summary["races"])
+    return 1000.0 * n / summary["tracks"]
 
 
 def _trained_on(run: Path) -> dict | None:

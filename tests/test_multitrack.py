@@ -388,6 +388,14 @@ def test_course_time_ratio_counts_only_courses_both_finished():
     assert _ratio_to_optimal(races[1:2], [4.0])["mean_ratio_to_time_optimal"] is None
 
 
+def test_table2_first_lap_crashes_from_the_summary_or_its_races():
+    from droneracing.reproduce import first_lap_per_1000
+    races = [{"crashed": True, "gates_passed": 3, "gates": 11}, {"crashed": True, "gates_passed": 11, "gates": 11},
+             {"crashed": True, "gates_passed": 12, "gates": 11}, {"crashed": False, "gates_passed": 44, "gates": 11}]
+    assert first_lap_per_1000({"tracks": 4, "races": races}) == 500.0  # crashed heading for G1..G11 of lap 1
+    assert first_lap_per_1000({"tracks": 4, "races": races, "first_lap_crashes": 1}) == 250.0  # the summary's own
+
+
 def test_the_evaluation_of_a_run_on_perturbed_tracks_flies_its_nominal_track():
     import dataclasses
 

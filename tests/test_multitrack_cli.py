@@ -120,7 +120,8 @@ def test_gate_randomization_trains_and_races_perturbed_tracks(tmp_path):
     assert all(r["crashes_per_1000"] in (0.0, 1000 / 3, 2000 / 3, 1000.0) for r in table["rows"])  # of 3 tracks
     assert set(table["nominal_lap_s"]) == {"randomized", "nominal"}
     assert table["runs"]["nominal"]["command"].startswith("droneracing train --track alphapilot")
-    assert "| 0.75 |" in (t2 / "table2.md").read_text()
+    assert "| 0.75 |" in (t2 / "table2.md").read_text() and "of them in the first lap" in (t2 / "table2.md").read_text()
+    assert all(0.0 <= r["first_lap_crashes_per_1000"] <= r["crashes_per_1000"] for r in table["rows"])
 
 
 @pytest.mark.slow
