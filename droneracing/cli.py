@@ -63,11 +63,11 @@ def _add_track_parsers(sub) -> None:
     p.add_argument("--samples", type=int, default=1000, help="perturbed tracks for --randomize-gates [1000]")
     p.add_argument("--level", type=float, default=1.0, help="complexity in [0, 1] of the random courses [1]")
     p.add_argument("--seed", type=int, default=1, help="seed of the courses (evaluate's default too) [1]")
-    p.add_argument("--gates", type=int, default=12, help="gates of a random course [12]")
-    p.add_argument("--gate-size", type=float, default=1.6, help="gate side (m) of the random courses [1.6]")
-    p.add_argument("--twr", type=float, default=6.4,
+    p.add_argument("--gates", type=int, default=None, help="gates of a random course [12]")
+    p.add_argument("--gate-size", type=float, default=None, help="gate side (m) of the random courses [1.6]")
+    p.add_argument("--twr", type=float, default=None,
                    help="thrust-to-weight ratio written into the random courses' files [6.4]")
-    p.add_argument("--perturb-bounds", type=_numbers, default=(1.0, 1.0, 0.5, 0.3), metavar="DX,DY,DZ,DYAW",
+    p.add_argument("--perturb-bounds", type=_numbers, default=None, metavar="DX,DY,DZ,DYAW",
                    help="largest gate displacement at level 1 (m, m, m, rad) [1,1,0.5,0.3]")
     p.add_argument("--out", required=True, help="new or empty directory for the track files")
     p.set_defaults(func=_sample_tracks)

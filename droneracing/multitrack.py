@@ -227,19 +227,27 @@ def rows(result: RaceResult, names: list[str] | None = None, extra: dict[str, li
 
 def sample_track_files(out, *, track: str | None = None, random_tracks: int | None = None,
                        randomize_gates: float | None = None, samples: int = 1000, level: float = 1.0, seed: int = 1,
-                       gates: int = 12, gate_size: float = 1.6, twr: float = 6.4,
-                       bounds=(1.0, 1.0, 0.5, 0.3)) -> list:
+                       gates: int | None = None, gate_size: float | None = None, twr: float | None = None,
+                       bounds=None) -> list:
     """Write random courses (``random_tracks`` of complexity ``level``) or perturbations of ``track``
     (``samples`` at level ``randomize_gates``) as track files ``random_0000.yaml`` ... or
     ``perturbed_0000.yaml`` ... into ``out``, a new or empty directory: the courses that ``droneracing
     evaluate`` races with the same options and seed, to plan, draw or race from files. Random courses
-    record ``twr`` as their thrust-to-weight ratio, perturbed ones their track's. Returns the paths."""
+    record ``twr`` as their thrust-to-weight ratio, perturbed ones their track's. Unset, ``gates``,
+    ``gate_size``, ``twr`` and ``bounds`` are training's (PPOConfig.random_gates, the default gate size,
+    the random tracks' thrust-to-weight ratio, PPOConfig.perturb_bounds). Returns the paths."""
     from pathlib import Path
 
     from droneracing.io import atomic_write_text
-    from droneracing.track import MAX_GATE_SIZE, get_track, track_to_yaml, unpad_track
+    from droneracing.ppo.config import PPOConfig
+    from droneracing.ppo.train import RANDOM_TWR
+    from droneracing.track import DEFAULT_GATE_SIZE, MAX_GATE_SIZE, get_track, track_to_yaml, unpad_track
     from droneracing.validation import InputError, Rule, at_least, check, unit
     out = Path(out)
+    gates = PPOConfig.random_gates if gates is None else gates
+    gate_size = DEFAULT_GATE_SIZE if gate_size is None else gate_size
+    twr = RANDOM_TWR if twr is None else twr
+    bounds = PPOConfig.perturb_bounds if bounds is None else bounds
     if random_tracks is not None:
         check(random_tracks, at_least(1), "option --random-tracks")
         check(level, unit(), "option --level")

@@ -306,7 +306,15 @@ def first_lap_per_1000(summary: dict) -> float:
     many-track summary: its ``first_lap_crashes``, or from its races where an older summary lacks it."""
     n = summary.get("first_lap_crashes")
     if n is None:
-        n = sum(r["crashed"] and r["gates_passed"] <= r["gates"] for r in summary["races"])
+        from types import SimpleNamespace
+
+        import numpy as np
+
+        from droneracing.multitrack import crash_places
+        races = summary["races"]
+        result = SimpleNamespace(crashed=np.array([r["crashed"] for r in races], bool),
+                                 gates_passed=np.array([r["gates_passed"] for r in races]))
+        n = crash_places(result, np.array([r["gates"] for r in races]))["first_lap_crashes"]
     return 1000.0 * n / summary["tracks"]
 
 
