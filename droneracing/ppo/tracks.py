@@ -3,6 +3,7 @@ the curriculum's level, and the choice of pooled states that keep their track.""
 
 from __future__ import annotations
 
+import functools
 from typing import Callable
 
 import jax
@@ -29,8 +30,10 @@ def make_sampler(cfg: PPOConfig, track: Track) -> Sampler | None:
     return None
 
 
+@functools.partial(jax.jit, static_argnums=(0, 3))
 def draw_bank(sampler: Sampler, key: Array, level: Array, n: int) -> Track:
-    """``n`` tracks of one level, batched."""
+    """``n`` tracks of one level, batched (one compiled program per sampler and ``n``, where drawing
+    them op by op would compile each of the generator's operations on its own)."""
     return jax.vmap(lambda k: sampler(k, level))(jax.random.split(key, n))
 
 
