@@ -104,23 +104,30 @@ bank replaying the courses environments crashed on in the last rollout; 100 M st
 budget says otherwise."""
 
 
-RANDOMIZED_GATES_SETTINGS: dict[str, Any] = {"track_replay": 0.25, "schedule_clock": "full_level",
+RANDOMIZED_GATES_PENALTY_RISE = 4.0
+"""With --randomize-gates the crash penalty rises from its start to this multiple of it."""
+
+RANDOMIZED_GATES_SETTINGS: dict[str, Any] = {"track_replay": 0.25, "schedule_clock": "full_level", "race_start_prob": 0.25,
                                              "lr": Schedule(1e-3, 1e-4, 20_000_000, 25_000_000)}
 """What ``droneracing train --randomize-gates LEVEL`` sets for a new run on top of the track's own
 settings unless a --config file or an option says otherwise: a quarter of the track bank replaying
-the courses environments crashed on; the learning-rate and crash-penalty schedules on the
-curriculum's clock (counted from the update at which the level first reaches LEVEL), the learning
-rate falling from 1e-3 to 1e-4 20-25 M steps after that; and the crash penalty of
-:func:`randomized_gates_settings`."""
+the courses environments crashed on; a quarter of the resets at the race start, at rest (the start
+and the first approaches are where the displaced gates are met least often otherwise); the
+learning-rate and crash-penalty schedules on the curriculum's clock (counted from the update at
+which the level first reaches LEVEL), the learning rate falling from 1e-3 to 1e-4 20-25 M steps
+after that; and the crash penalty of :func:`randomized_gates_settings`."""
 
 
 def randomized_gates_settings(own: dict[str, Any]) -> dict[str, Any]:
-    """RANDOMIZED_GATES_SETTINGS with the crash penalty held at the start of the track's own penalty
-    (``own``: :func:`track_settings`; PPOConfig's 5 where it sets none): a track's schedule that
-    lowers the penalty once passing fast gates is learned would, on the clock, lower it while the
-    policy learns the perturbed gates."""
+    """RANDOMIZED_GATES_SETTINGS with the crash penalty starting where the track's own penalty starts
+    (``own``: :func:`track_settings`; PPOConfig's 5 where it sets none) and rising to
+    RANDOMIZED_GATES_PENALTY_RISE times that 7-22 M steps after the level first reaches LEVEL, so
+    that the policy settles on safety while its learning rate falls. (A track's schedule that lowers
+    the penalty once passing fast gates is learned would, on that clock, lower it while the policy
+    learns the perturbed gates.)"""
     penalty = own.get("crash_penalty", PPOConfig.crash_penalty).start
-    return {**RANDOMIZED_GATES_SETTINGS, "crash_penalty": Schedule(penalty)}
+    rise = Schedule(penalty, RANDOMIZED_GATES_PENALTY_RISE * penalty, 7_000_000, 22_000_000)
+    return {**RANDOMIZED_GATES_SETTINGS, "crash_penalty": rise}
 
 
 def track_config(track: str, **overrides) -> PPOConfig:
