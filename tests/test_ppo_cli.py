@@ -110,7 +110,7 @@ def test_track_settings_apply_under_the_options():
     assert _config(parse("--randomize-gates", "1")).crash_penalty == Schedule(5.0, 20.0, 7_000_000, 22_000_000)  # split_s: none
     assert _config(parse("--track", "alphapilot")).track_replay == 0  # none of it without --randomize-gates
     applied = _track_settings_applied(parse("--track", "alphapilot", "--randomize-gates", "1", "--lr", "0.002"))
-    assert "lr" not in applied and applied["crash_penalty"].start == 10.0 and applied["gamma"] == alphapilot["gamma"]
+    assert "lr" not in applied and applied["crash_penalty"] == randomized.crash_penalty and applied["gamma"] == alphapilot["gamma"]
     resumed = PPOConfig(track="alphapilot", gamma=0.95)
     assert _config(parse("--lr", "0.002"), base=resumed) == PPOConfig(track="alphapilot", gamma=0.95, lr=0.002)
 
