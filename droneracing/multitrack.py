@@ -48,7 +48,7 @@ def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, rec
     """``race(params, key) -> RaceResult`` (with ``record``: also (positions (T, 3), speeds (T,), live (T,))
     of the race up to its end); vmap it over ``params.track`` for many tracks. Without ``record`` the
     rollout stops once the race has ended (vmapped: once every race has), with the same result."""
-    env = make_env(dataclasses.replace(env_cfg, init="start", max_steps=num_steps + 1, track_bank=False))
+    env = make_env(race_config(env_cfg, num_steps))
     dt = env_cfg.sim.ctrl_dt
 
     def race(params: EnvParams, key: Array):
@@ -113,16 +113,43 @@ def race_steps(tracks: Track, laps: int, max_lap_s: float, dt: float) -> int:
 
 def batched_race(env_cfg: EnvConfig, params: EnvParams, num_steps: int, laps: int,
                  policy_from: Callable[..., Policy], record: bool = False) -> Callable:
-    """Jitted ``fn(policy_args, tracks)``: the race of :func:`make_race` on every track of a batch, with the
-    policy ``policy_from(*policy_args)`` (so that new network weights do not recompile it)."""
+    """``fn(policy_args, tracks)``: the race of :func:`make_race` on every track of a batch, with the
+    policy ``policy_from(*policy_args)`` (so that new network weights do not recompile it). The
+    program is compiled once per process for equal settings (the environment's race settings,
+    ``num_steps``, ``laps``, ``record`` and an equal ``policy_from``, e.g. report.policy_from's of
+    one network shape) and argument shapes: ``params`` is one of its arguments, not a constant."""
+    program = _race_program(race_config(env_cfg, num_steps), num_steps, laps, policy_from, record)
     params = params.replace(bank=None)
+    return lambda policy_args, tracks: program(policy_args, params, tracks)
 
+
+def race_config(env_cfg: EnvConfig, num_steps: int) -> EnvConfig:
+    """The environment settings of a race of ``num_steps`` control steps: every episode from the
+    track's start at rest, on the track in the parameters (the start settings of training, which a
+    race does not read, at their defaults)."""
+    return dataclasses.replace(env_cfg, init="start", max_steps=num_steps + 1, track_bank=False, race_start_prob=0.0,
+                               init_pos_noise=EnvConfig.init_pos_noise, init_yaw_noise=EnvConfig.init_yaw_noise,
+                               init_behind=EnvConfig.init_behind)
+
+
+def _race_program(env_cfg: EnvConfig, num_steps: int, laps: int, policy_from: Callable, record: bool) -> Callable:
+    """The jitted ``program(policy_args, params, tracks)`` of :func:`batched_race`, shared by equal settings."""
+    try:
+        return _cached_race_program(env_cfg, num_steps, laps, policy_from, record)
+    except TypeError:  # a setting that cannot be hashed (a user's policy_from): compiled for this call only
+        return _build_race_program(env_cfg, num_steps, laps, policy_from, record)
+
+
+def _build_race_program(env_cfg, num_steps, laps, policy_from, record):
     @jax.jit
-    def fn(policy_args, tracks):
+    def program(policy_args, params, tracks):
         race = make_race(env_cfg, policy_from(*policy_args), num_steps, laps, record=record)
         return jax.vmap(lambda t: race(params.replace(track=t), jax.random.PRNGKey(0)))(tracks)
 
-    return fn
+    return program
+
+
+_cached_race_program = functools.lru_cache(maxsize=32)(_build_race_program)
 
 
 def race_many(fn: Callable, policy_args: tuple, tracks: Track, batch: int = 250) -> RaceResult:

@@ -12,7 +12,17 @@ from droneracing.dynamics import paper_quad
 from droneracing.env import EnvConfig, make_env, make_params
 from droneracing.evaluate import evaluate
 from droneracing.generate import PrimitiveBounds, course_is_valid, perturb_track, random_track
-from droneracing.multitrack import aggregate, batched_race, crash_places, crossing_margins, race_many, race_steps, rows
+from droneracing.multitrack import (
+    _race_program,
+    aggregate,
+    batched_race,
+    crash_places,
+    crossing_margins,
+    race_config,
+    race_many,
+    race_steps,
+    rows,
+)
 from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.schedule import Schedule
 from droneracing.ppo.tracks import (
@@ -334,6 +344,29 @@ def test_races_on_circuits_match_the_per_track_evaluation():
         assert not res.success[i]
         if ref.crashed:
             assert res.duration[i] == pytest.approx(ref.t[-1], abs=1e-4)
+
+
+def _climb_from():
+    return lambda s, o, k: jnp.ones(4)
+
+
+def test_races_of_equal_settings_share_one_compiled_program():
+    course = _climb_course()
+    tracks = stack_tracks([course, course.replace(pos=course.pos.at[1, 0].add(5.0))])
+    steps = race_steps(tracks, 1, 6.0, EnvConfig().sim.ctrl_dt)
+    first = batched_race(EnvConfig(), make_params(QUAD, course), steps, 1, _climb_from)
+    # Training's start settings and another nominal track: the same race, the same program.
+    other = batched_race(EnvConfig(race_start_prob=0.5, init_pos_noise=2.0, track_bank=True),
+                         make_params(QUAD, course.replace(pos=course.pos + 1.0)), steps, 1, _climb_from)
+    a, b = first((), tracks), other((), tracks)
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+        np.testing.assert_array_equal(x, y)
+    assert list(a.success) == [True, False]
+    program = _race_program(race_config(EnvConfig(), steps), steps, 1, _climb_from, False)
+    assert program._cache_size() == 1
+    assert _race_program(race_config(EnvConfig(), steps), steps, 2, _climb_from, False) is not program  # 2 laps
+    heavier = batched_race(EnvConfig(), make_params(paper_quad(3.3), course), steps, 1, _climb_from)((), tracks)
+    assert list(heavier.gates_passed) != list(a.gates_passed) or float(heavier.lap_time[0]) != float(a.lap_time[0])
 
 
 def test_a_race_that_stops_when_all_have_ended_gives_the_full_length_figures():

@@ -15,7 +15,7 @@ from jax import Array
 from droneracing.evaluate import Rollout, evaluate, make_rollout, summarize
 from droneracing.io import provenance, write_json, write_trajectory_csv
 from droneracing.ppo.config import config_to_dict
-from droneracing.ppo.networks import make_policy
+from droneracing.ppo.networks import ActorCritic, make_policy
 from droneracing.ppo.train import Trainer
 from droneracing.track import Track
 
@@ -51,9 +51,20 @@ def evaluation_tracks(cfg, track: Track, key: Array, n: int, level: float | None
     return perturbed_tracks(key, n, track, level, cfg.perturb_bounds)
 
 
+@dataclasses.dataclass(frozen=True)
+class DeterministicPolicy:
+    """``policy(net_params, stats)``: the deterministic PPO policy of a network (for
+    multitrack.batched_race); equal for equal networks, so that their races share one program."""
+
+    model: ActorCritic
+
+    def __call__(self, net_params, stats):
+        return make_policy(self.model, net_params, stats, deterministic=True)
+
+
 def policy_from(trainer: Trainer) -> Callable:
     """``policy_from(net_params, stats)``: the deterministic PPO policy (for multitrack.batched_race)."""
-    return lambda net_params, stats: make_policy(trainer.model, net_params, stats, deterministic=True)
+    return DeterministicPolicy(trainer.model)
 
 
 def make_validator(trainer: Trainer) -> Callable:
