@@ -261,7 +261,7 @@ def test_the_full_level_clock_holds_the_schedules_until_the_curriculum_reaches_f
     base = dict(track_sampler="random", random_gates=6, curriculum=True, curriculum_raise_below=0.0,
                 curriculum_lower_above=1.0, num_envs=16, num_steps=64, num_epochs=1, num_minibatches=2,
                 hidden=(16, 16), total_steps=8 * b, twr=6.4, lr=Schedule(1e-3, 1e-4, b, b),
-                crash_penalty=Schedule(5.0, 20.0, b, b))  # the curriculum never moves the level
+                crash_penalty=Schedule(5.0, 20.0, b, b), gate_scale=Schedule(1.0, 0.5, b, b))  # the level stays
     trainer = make_train(PPOConfig(**base, schedule_clock="full_level"))
     update = jax.jit(trainer.update)
     ts = jax.jit(trainer.init)(jax.random.PRNGKey(0))
@@ -277,6 +277,8 @@ def test_the_full_level_clock_holds_the_schedules_until_the_curriculum_reaches_f
     assert int(ts.full_steps) == 3 * b
     assert np.isclose(float(m3["weights/lr"]), 1e-3) and float(m3["weights/crash_penalty"]) == 5.0
     assert np.isclose(float(m4["weights/lr"]), 1e-4) and float(m4["weights/crash_penalty"]) == 20.0
+    size = float(m1["weights/gate_size_m"])  # the gates shrink on the same clock
+    assert float(m3["weights/gate_size_m"]) == pytest.approx(size) and float(m4["weights/gate_size_m"]) == pytest.approx(size / 2)
 
 
 def test_the_schedule_clocks():

@@ -179,11 +179,11 @@ class PPOConfig:
     (its last crash), so a course that crashed several fills several; slots beyond the crashes get
     fresh courses. Training so returns to the courses it fails on. 0: every course is fresh."""
     schedule_clock: str = "steps"
-    """The step count the lr and crash_penalty schedules follow (not a constant lr's anneal):
+    """The step count the lr, crash_penalty and gate_scale schedules follow (not a constant lr's anneal):
     'steps' (environment steps since the start) or 'full_level' (steps since the curriculum's level
     first reached track_level; the schedules hold their start values until then), so that a
-    learning-rate drop or penalty rise comes when the curriculum has reached full complexity,
-    however long that takes on a track. Without the curriculum both clocks agree."""
+    learning-rate drop, penalty rise or gate shrinking comes when the curriculum has reached full
+    complexity, however long that takes on a track. Without the curriculum both clocks agree."""
     validation_tracks: int = 100
     """Unseen perturbed or random tracks (a fixed set) that every evaluation in training flies; the
     policy with the lowest crash ratio on them is kept (then the fastest)."""

@@ -197,7 +197,7 @@ def discount(cfg: PPOConfig, steps: Array) -> Array:
 
 
 def schedule_steps(cfg: PPOConfig, steps: Array, full_steps: Array) -> Array:
-    """The step count the lr and crash_penalty schedules follow (cfg.schedule_clock): ``steps``, or
+    """The step count the lr, crash_penalty and gate_scale schedules follow (cfg.schedule_clock): ``steps``, or
     the steps since the curriculum's level first reached cfg.track_level (``full_steps``; -1: not
     yet, so 0 and the schedules hold their start values)."""
     if cfg.schedule_clock == "steps":
@@ -211,7 +211,7 @@ def crash_penalty(cfg: PPOConfig, steps: Array) -> Array:
 
 
 def gate_scale(cfg: PPOConfig, steps: Array) -> Array:
-    """Factor on the gates' side length after ``steps`` environment steps (the gate-size curriculum)."""
+    """Factor on the gates' side length after ``steps`` steps of the schedule clock (the gate-size curriculum)."""
     return cfg.gate_scale.at(steps)
 
 
@@ -321,7 +321,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         # a resumed run trains with the weights its (possibly changed) config says; only the pools carry.
         body_rate = cfg.body_rate.at(ts.steps)
         clock = schedule_steps(cfg, ts.steps, ts.full_steps)
-        scale = gate_scale(cfg, ts.steps)
+        scale = gate_scale(cfg, clock)
         bank = ts.env_params.bank
         if sampler is not None:  # a fresh bank of tracks at the current level, the same on every device
             bank = draw_bank(sampler, jax.random.fold_in(k_pool, 1), ts.level, cfg.track_bank)
