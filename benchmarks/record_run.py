@@ -18,6 +18,7 @@ import argparse
 import csv
 import datetime
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -72,7 +73,9 @@ def _validated(run: Path, rows: list[dict]) -> tuple[dict, list[dict]]:
               **{k: _float(r[k]) for k in ("crash_ratio", "success_rate", "lap_time_s", "gates_passed", "min_margin_m",
                                            "level", "best_crash_ratio")}} for r in rows]
     scored = [e for e in evals if e["crash_ratio"] is not None]
-    best = min(scored, key=lambda e: e["crash_ratio"]) if scored else None
+    # the trainer's rule (ppo.loop._validation): the lowest crash ratio, then the fastest mean lap
+    best = min(scored, key=lambda e: (e["crash_ratio"], e["lap_time_s"] if e["lap_time_s"] is not None else math.inf)) \
+        if scored else None
     full = [e for e in evals if e["level"] is not None and e["level"] >= 1.0 - 1e-6]
     tests = {}
     for path in sorted(run.glob("eval_*/summary.json")):

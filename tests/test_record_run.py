@@ -46,7 +46,7 @@ def test_a_run_validated_on_many_tracks_records_its_validation_and_test_evaluati
     header = "wall_s,steps,crash_ratio,success_rate,lap_time_s,gates_passed,min_margin_m,level,best_crash_ratio\n"
     run = _run(tmp_path, [])
     (run / "evals.csv").write_text(header + "10,100,1.0,0.0,,0.5,0.1,0.2,1.0\n20,200,0.3,0.7,12.5,9.1,0.3,1.0,0.3\n"
-                                   "30,300,0.4,0.6,11.0,8.8,0.3,1.0,0.3\n")
+                                   "30,300,0.4,0.6,11.0,8.8,0.3,1.0,0.3\n40,400,0.3,0.7,12.0,9.0,0.3,1.0,0.3\n")
     (run / "eval_random_5_seed1").mkdir()
     (run / "eval_random_5_seed1" / "summary.json").write_text(json.dumps(
         {"tracks": 5, "success_rate": 0.8, "crashes_per_1000": 200.0, "races": [{"index": 0}], "train_config": {}}))
@@ -54,7 +54,8 @@ def test_a_run_validated_on_many_tracks_records_its_validation_and_test_evaluati
     assert record_run.main([str(run), "--what", "random tracks", "--out", str(out)]) == 0
     data = json.loads(out.read_text())
     r = data["result"]
-    assert r["best_validation_crash_ratio"] == 0.3 and r["best_validation_at_steps"] == 200
-    assert r["first_full_level_at_steps"] == 200 and r["train_steps"] == 300 and r["evaluations"] == 3
+    # the trainer's rule: the lowest crash ratio, then the faster mean lap (12.0 s at 400 against 12.5 s at 200)
+    assert r["best_validation_crash_ratio"] == 0.3 and r["best_validation_at_steps"] == 400
+    assert r["first_full_level_at_steps"] == 200 and r["train_steps"] == 400 and r["evaluations"] == 4
     assert r["test_evaluations"] == {"eval_random_5_seed1": {"tracks": 5, "success_rate": 0.8, "crashes_per_1000": 200.0}}
     assert data["evaluations"][0]["lap_time_s"] is None and data["git"]["commit"] == "abc"
