@@ -49,7 +49,7 @@ LEVEL = 1.0
 """Gate randomization level of the test tracks (the full displacement bounds)."""
 
 
-def _row(runs: Path, out: Path, name: str, options: list[str], minutes: float, seed: int, samples: int, train: bool,
+def _row(runs: Path, out: Path, name: str, options: list[str], minutes: float | None, seed: int, samples: int, train: bool,
          quiet: bool, config: str | None) -> dict:
     """Train (``train``) one ablation run, fly its nominal track and ``samples`` perturbed tracks."""
     run = runs / name
@@ -82,7 +82,7 @@ def _footer(rows: list[dict]) -> list[str]:
     return ["", "Crashes by kind:", "", *kinds, "", "Commands:", ""] + [f"- `{r['command']}`" for r in rows]
 
 
-def table4(runs: Path, out: Path, minutes: float, seed: int, samples: int, train: bool, quiet: bool,
+def table4(runs: Path, out: Path, minutes: float | None, seed: int, samples: int, train: bool, quiet: bool,
            config: str | None = None) -> dict:
     """Train (``train``) and evaluate the three runs of Table IV; write table4.md and table4.json."""
     from droneracing.io import provenance
@@ -105,7 +105,7 @@ def table4(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
     return data
 
 
-def table5(runs: Path, out: Path, minutes: float, seed: int, samples: int, train: bool, quiet: bool,
+def table5(runs: Path, out: Path, minutes: float | None, seed: int, samples: int, train: bool, quiet: bool,
            config: str | None = None) -> dict:
     """Train (``train``) and evaluate the three runs of Table V; write table5.md and table5.json."""
     from droneracing.io import provenance

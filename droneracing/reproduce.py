@@ -1,8 +1,11 @@
 """``droneracing reproduce table1|table2|table3|table4|table5``: the paper's tables, our figures beside its own.
 
 Each table is a set of training runs (one directory each under ``--runs``), evaluated on many
-unseen tracks. ``--train`` trains the runs that are missing or unfinished (resuming them) within
-``--minutes`` each; without it the existing runs are evaluated as they are. The table is written
+unseen tracks. ``--train`` trains the runs that are missing or unfinished (resuming them): within
+``--minutes`` each where given (Tables I and III have default budgets), else each to its config's
+``total_steps`` (Tables II, IV and V: the step budget of ``--randomize-gates``' recipe, so that the
+runs are those of the documented figures whatever the machine's speed); without ``--train`` the
+existing runs are evaluated as they are. The table is written
 as markdown and JSON, each row with the command that made its run.
 
 * Table I: min-snap, time-optimal and PPO on the three built-in tracks; PPO trained ``--seeds``
@@ -48,7 +51,7 @@ TABLE2_RUNS = {"randomized": ["--track", "alphapilot", "--randomize-gates", "1.0
 """Run name -> train options of Table II (the randomized run with ``recipe.RANDOMIZED_GATES_SETTINGS``)."""
 
 
-def run_command(run: Path, options: list[str], minutes: float, seed: int, config: str | None = None) -> str:
+def run_command(run: Path, options: list[str], minutes: float | None, seed: int, config: str | None = None) -> str:
     """The commands that trained the run (config.json's ``commands``, joined by '; '), else the one
     ``--train`` would run."""
     try:
@@ -57,19 +60,27 @@ def run_command(run: Path, options: list[str], minutes: float, seed: int, config
         made = None
     if made:
         return "; ".join(made)
-    return shlex.join(["droneracing", "train", "--out", str(run), "--minutes", f"{minutes:g}", "--seed", str(seed),
+    budget = [] if minutes is None else ["--minutes", f"{minutes:g}"]
+    return shlex.join(["droneracing", "train", "--out", str(run), *budget, "--seed", str(seed),
                        "--no-evaluate", *(["--config", config] if config else []), *options])
 
 
-def train_run(run: Path, options: list[str], minutes: float, seed: int, quiet: bool, config: str | None) -> None:
-    """Train (or resume) one run until it has spent ``minutes``."""
+def train_run(run: Path, options: list[str], minutes: float | None, seed: int, quiet: bool, config: str | None) -> None:
+    """Train (or resume) one run until it has spent ``minutes``, or (None) its config's total_steps."""
     from droneracing.cli import build_parser
     from droneracing.ppo import checkpoint as ckpt
     from droneracing.ppo.commands import cmd_train
-    done = ckpt.load_meta(run).get("wall_s", 0.0) if has_policy(run) else 0.0
-    if done >= 60 * minutes - 1:
-        return
-    argv = ["train", "--out", str(run), "--minutes", f"{minutes - done / 60:g}", "--seed", str(seed), "--no-evaluate",
+    meta = ckpt.load_meta(run) if has_policy(run) else {}
+    if minutes is None:
+        budget = []
+        if meta and meta.get("steps", 0) >= ckpt.load_config(run)[0].total_steps:
+            return
+    else:
+        done = meta.get("wall_s", 0.0)
+        if done >= 60 * minutes - 1:
+            return
+        budget = ["--minutes", f"{minutes - done / 60:g}"]
+    argv = ["train", "--out", str(run), *budget, "--seed", str(seed), "--no-evaluate",
             *(["--resume"] if has_policy(run) else []), *(["--config", config] if config else []),
             *options, *(["--quiet"] if quiet else [])]
     args = build_parser().parse_args(argv)
@@ -195,7 +206,7 @@ def table3(runs: Path, out: Path, minutes: float, seed: int, samples: int, train
     return data
 
 
-def table2(runs: Path, out: Path, minutes: float, seed: int, samples: int, train: bool, quiet: bool,
+def table2(runs: Path, out: Path, minutes: float | None, seed: int, samples: int, train: bool, quiet: bool,
            config: str | None = None) -> dict:
     """Train (``train``) and evaluate the two runs of Table II; write table2.md and table2.json."""
     for name, options in TABLE2_RUNS.items():
@@ -466,7 +477,7 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--train", action="store_true", help="train the table's runs that are missing or unfinished first")
     p.add_argument("--minutes", type=float, default=None,
                    help="training budget per run [table1: 20 / 30 / 45 for Split-S / AlphaPilot / AirSim; "
-                        "table2, table4, table5: 30; table3: 60]")
+                        "table3: 60; table2, table4, table5: none, each run trains to its config's total_steps]")
     p.add_argument("--runs", default=None,
                    help="directory of the table's runs [runs/<table>; table4, table5: runs/table2, whose randomized "
                         "run is a row of theirs]")
@@ -486,6 +497,6 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
 
 def _with_default_minutes(args: argparse.Namespace) -> int:
     if args.minutes is None:
-        args.minutes = {"table1": None, "table2": 30.0, "table3": 60.0, "table4": 30.0, "table5": 30.0}[args.table]
+        args.minutes = {"table3": 60.0}.get(args.table)
     return cmd_reproduce(args)
 

@@ -82,3 +82,36 @@ def test_a_run_killed_before_its_first_checkpoint_is_not_trained(tmp_path):
     assert [r["trained"] for r in rows] == [False, False, False]
     assert all("--config exp.yaml" in r["command"] for r in rows)
     assert "--curriculum false" in rows[2]["command"]  # the plain row says so, whatever a config file holds
+
+
+def test_table2_trains_each_run_to_its_step_budget_unless_given_minutes(tmp_path, monkeypatch):
+    import droneracing.ppo.loop as loop
+    import droneracing.reproduce as reproduce
+    from droneracing.ppo import checkpoint as ckpt
+    calls = []
+
+    def stopped(cfg, out, **kw):
+        calls.append((cfg, kw))
+        raise KeyboardInterrupt  # stop the table after its first run is started
+    monkeypatch.setattr(loop, "run_training", stopped)
+    assert main(["reproduce", "table2", "--train", "--runs", str(tmp_path), "--quiet"]) == 130
+    (cfg, kw), = calls
+    assert kw["minutes"] is None and kw["steps"] is None and not kw["resume"]  # no wall-clock budget: total_steps
+    assert cfg.track_sampler == "perturbed" and cfg.total_steps >= 250_000_000
+    calls.clear()
+    assert main(["reproduce", "table2", "--train", "--runs", str(tmp_path), "--minutes", "7", "--quiet"]) == 130
+    assert calls[0][1]["minutes"] == 7.0
+
+    # A run that has trained its total_steps is not trained again; one short of them is resumed.
+    cfg = calls[0][0]
+    monkeypatch.setattr(reproduce, "has_policy", lambda run: True)
+    monkeypatch.setattr(ckpt, "load_config", lambda run: (cfg, {}))
+    for done, trained in ((cfg.total_steps, False), (cfg.total_steps - 1, True)):
+        calls.clear()
+        monkeypatch.setattr(ckpt, "load_meta", lambda run, done=done: {"steps": done, "wall_s": 60.0})
+        try:
+            reproduce.train_run(tmp_path / "randomized", reproduce.TABLE2_RUNS["randomized"], None, 0, True, None)
+        except KeyboardInterrupt:
+            pass
+        assert bool(calls) == trained and (not calls or calls[0][1]["resume"])
+    assert "--minutes" not in reproduce.run_command(tmp_path / "new", ["--track", "alphapilot"], None, 0)
