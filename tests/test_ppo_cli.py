@@ -106,7 +106,7 @@ def test_track_settings_apply_under_the_options():
     assert randomized.lr == Schedule(1e-3, 1e-4, 20_000_000, 25_000_000)
     assert alphapilot["crash_penalty"] == Schedule(10.0, 5.0, 60_000_000, 100_000_000)
     assert randomized.crash_penalty == Schedule(10.0, 40.0, 7_000_000, 22_000_000)  # from the track's start, x4
-    assert randomized.race_start_prob == 0.25 and randomized.total_steps == 250_000_000  # the step budget of its documented runs
+    assert randomized.race_start_prob == 0.25 and randomized.total_steps == 350_000_000  # the step budget of its documented runs
     assert _config(parse("--randomize-gates", "1")).crash_penalty == Schedule(5.0, 20.0, 7_000_000, 22_000_000)  # split_s: none
     assert _config(parse("--track", "alphapilot")).track_replay == 0  # none of it without --randomize-gates
     applied = _track_settings_applied(parse("--track", "alphapilot", "--randomize-gates", "1", "--lr", "0.002"))
