@@ -18,11 +18,11 @@ import argparse
 import csv
 import datetime
 import json
-import math
 import sys
 from pathlib import Path
 
 from droneracing.io import write_json
+from droneracing.ppo.report import better_validation
 from droneracing.track import get_track
 from droneracing.validation import InputError, one_line
 
@@ -73,9 +73,11 @@ def _validated(run: Path, rows: list[dict]) -> tuple[dict, list[dict]]:
               **{k: _float(r[k]) for k in ("crash_ratio", "success_rate", "lap_time_s", "gates_passed", "min_margin_m",
                                            "level", "best_crash_ratio")}} for r in rows]
     scored = [e for e in evals if e["crash_ratio"] is not None]
-    # the trainer's rule (ppo.loop._validation): the lowest crash ratio, then the fastest mean lap
-    best = min(scored, key=lambda e: (e["crash_ratio"], e["lap_time_s"] if e["lap_time_s"] is not None else math.inf)) \
-        if scored else None
+    best = None  # the trainer's rule: the lowest crash ratio, then the fastest mean lap
+    for e in scored:
+        if better_validation({**e, "mean_lap_time_s": e["lap_time_s"]},
+                             best and {**best, "mean_lap_time_s": best["lap_time_s"]}):
+            best = e
     full = [e for e in evals if e["level"] is not None and e["level"] >= 1.0 - 1e-6]
     tests = {}
     for path in sorted(run.glob("eval_*/summary.json")):
