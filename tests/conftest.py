@@ -1,14 +1,15 @@
-"""Test settings: XLA's CPU backend without LLVM optimizations (compiles in about half the time; the
-tests' programs are compiled far more than they are run), JAX's persistent compilation cache makes
-repeated test runs fast; two CPU devices."""
+"""Test settings: XLA's CPU backend without LLVM optimizations and without its fusion emitters (each
+roughly halves compile time; the tests' programs are compiled far more than they are run), JAX's
+persistent compilation cache makes repeated test runs fast; two CPU devices."""
 
 import os
 from pathlib import Path
 
 # Before JAX creates its backend; subprocesses the tests start inherit it. A test whose program runs
 # long compiles it optimized: jax.jit(..., compiler_options={"xla_backend_optimization_level": 2}).
-if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
+for flag in ("--xla_backend_optimization_level=0", "--xla_cpu_use_fusion_emitters=false"):
+    if flag.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + flag).strip()
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

@@ -10,7 +10,7 @@ import pytest
 
 from droneracing.dynamics import paper_quad
 from droneracing.env import EnvConfig, make_env, make_params
-from droneracing.evaluate import evaluate
+from droneracing.evaluate import evaluate, make_rollout
 from droneracing.generate import PrimitiveBounds, course_is_valid, perturb_track, random_track
 from droneracing.multitrack import (
     _race_program,
@@ -99,14 +99,21 @@ def test_padding_keeps_the_course():
         stack_tracks([track, random_track(jax.random.PRNGKey(0), 5)])
 
 
+# XLA's defaults, which the command line compiles with (tests/conftest.py changes two of them).
+PRODUCTION_XLA = {"xla_backend_optimization_level": 3, "xla_cpu_use_fusion_emitters": True}
+
+
 @pytest.mark.parametrize("name", ["split_s", "climb"])
 def test_a_bank_of_one_padded_track_flies_exactly_as_the_fixed_track(name):
     track = _climb_course() if name == "climb" else get_track(name)[0]
     policy = lambda s, o, k: jnp.tanh(o[:4] + o[-4:]) + (name == "climb")  # noqa: E731  deterministic in obs
-    fixed = evaluate(EnvConfig(), make_params(QUAD, track), policy, laps=1, max_time=6.0)
+    # Compiled as the command line compiles them (the suite's own XLA flags round differently).
+    def rollout(cfg):
+        return jax.jit(make_rollout(cfg, policy, 300), compiler_options=PRODUCTION_XLA)
+    fixed = evaluate(EnvConfig(), make_params(QUAD, track), policy, laps=1, rollout_fn=rollout(EnvConfig()))
     padded = pad_track(track, track.num_gates + 5)
     params = make_params(QUAD, padded, bank=jax.tree.map(lambda x: x[None], padded))
-    banked = evaluate(EnvConfig(track_bank=True), params, policy, laps=1, max_time=6.0)
+    banked = evaluate(EnvConfig(track_bank=True), params, policy, laps=1, rollout_fn=rollout(EnvConfig(track_bank=True)))
     assert len(banked.t) == len(fixed.t) > 20 and banked.crashed == fixed.crashed
     assert banked.gates_passed == fixed.gates_passed == (2 if name == "climb" else 0)
     np.testing.assert_array_equal(banked.states, fixed.states)
