@@ -7,6 +7,7 @@ from pathlib import Path
 
 # Before JAX creates its backend; subprocesses the tests start inherit it. A test whose program runs
 # long compiles it optimized: jax.jit(..., compiler_options={"xla_backend_optimization_level": 2}).
+# The command line keeps XLA's defaults: with full optimization, fusion emitters off run slower.
 for flag in ("--xla_backend_optimization_level=0", "--xla_cpu_use_fusion_emitters=false"):
     if flag.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
         os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + flag).strip()
