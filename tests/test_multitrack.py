@@ -109,7 +109,7 @@ def test_a_bank_of_one_padded_track_flies_exactly_as_the_fixed_track(name):
     policy = lambda s, o, k: jnp.tanh(o[:4] + o[-4:]) + (name == "climb")  # noqa: E731  deterministic in obs
     # Compiled as the command line compiles them (the suite's own XLA flags round differently).
     def rollout(cfg):
-        return jax.jit(make_rollout(cfg, policy, 300), compiler_options=PRODUCTION_XLA)
+        return jax.jit(make_rollout(cfg, policy, round(6.0 / cfg.sim.ctrl_dt)), compiler_options=PRODUCTION_XLA)  # 6 s
     fixed = evaluate(EnvConfig(), make_params(QUAD, track), policy, laps=1, rollout_fn=rollout(EnvConfig()))
     padded = pad_track(track, track.num_gates + 5)
     params = make_params(QUAD, padded, bank=jax.tree.map(lambda x: x[None], padded))
