@@ -14,7 +14,16 @@ from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.loop import run_training
 from droneracing.ppo.networks import ActorCritic, gaussian_log_prob, noise_basis
 from droneracing.ppo.ppo import Batch, update_minibatch
-from droneracing.ppo.train import AXIS, _mesh, _state_specs, make_chunk, make_train, place, resolve_devices
+from droneracing.ppo.train import (
+    AXIS,
+    _mesh,
+    _state_specs,
+    average_params,
+    make_chunk,
+    make_train,
+    place,
+    resolve_devices,
+)
 
 TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=2, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 4,
                  num_devices=2, eval_every=1, eval_laps=1, eval_max_lap_s=1.0)
@@ -93,3 +102,41 @@ def test_two_device_run_resumes_exactly(tmp_path):
     assert int(a.steps) == int(b.steps) == 2 * TINY.batch_size
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
         np.testing.assert_array_equal(x, y)
+
+
+def test_policy_average_is_the_mean_of_the_updates_then_a_moving_average():
+    avg, count = {"w": jnp.zeros(2)}, jnp.int32(0)
+    for value in (4.0, 2.0, 6.0):  # decay 0.5: w = 1, 1/2, then 1/2 (the mean's 1/3 is below 1 - decay)
+        avg, count = average_params(avg, count, {"w": jnp.full(2, value)}, 0.5)
+    np.testing.assert_allclose(avg["w"], [4.5, 4.5])  # (4 + 2) / 2 = 3, then 3 + (6 - 3) / 2
+    avg, count = {"w": jnp.zeros(1)}, jnp.int32(0)
+    for value in (4.0, 2.0, 6.0):  # decay 0.9: the plain mean for the first ten
+        avg, count = average_params(avg, count, {"w": jnp.full(1, value)}, 0.9)
+    np.testing.assert_allclose(avg["w"], [4.0], rtol=1e-6)
+    assert int(count) == 3
+
+
+def test_a_run_with_policy_average_evaluates_and_saves_the_average_on_both_devices(tmp_path):
+    cfg = dataclasses.replace(TINY, policy_average=0.9, eval_every=3)
+    trainer = make_train(cfg)
+    ts, step, params = place(trainer, jax.jit(trainer.init)(jax.random.PRNGKey(0))), jax.jit(make_chunk(trainer, 1)), []
+    for _ in range(3):
+        ts = step(ts)[0]
+        params.append(ts.net_params)
+    assert int(ts.avg_count) == 3
+    mean = jax.tree.map(lambda *p: sum(p) / 3, *params)
+    for x, y in zip(jax.tree.leaves(ts.avg_params), jax.tree.leaves(mean)):
+        np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-7)
+
+    run_training(TINY, tmp_path / "run", steps=3 * TINY.batch_size, quiet=True)  # without the average first
+    template = trainer.init(jax.random.PRNGKey(1))
+    plain = ckpt.load_state(tmp_path / "run", template)
+    assert int(plain.avg_count) == 0
+    run_training(cfg, tmp_path / "run", steps=3 * TINY.batch_size, resume=True, quiet=True)
+    resumed = ckpt.load_state(tmp_path / "run", template)
+    assert int(resumed.avg_count) == 3  # started afresh at the resume
+    last = ckpt.load_policy(tmp_path / "run" / ckpt.LAST, template.net_params, template.stats)[0]
+    for x, y in zip(jax.tree.leaves(last), jax.tree.leaves(resumed.avg_params)):
+        np.testing.assert_array_equal(x, y)  # last.msgpack: the average, not the latest weights
+    assert any(not np.allclose(y, z) for y, z in zip(jax.tree.leaves(resumed.avg_params),
+                                                     jax.tree.leaves(resumed.net_params)))

@@ -193,6 +193,11 @@ class PPOConfig:
     """Laps flown by each evaluation from the start at rest."""
     eval_max_lap_s: float = 20.0
     """Time limit (s) per lap of an evaluation rollout."""
+    policy_average: float = 0.0
+    """Decay per update of an exponential moving average of the policy's weights (0: none). When on,
+    the evaluations in training, best.msgpack and last.msgpack are of the averaged weights (a plain
+    mean of the updates so far until 1 / updates falls below 1 - decay), while the rollouts keep
+    sampling with the latest ones; 0.99 averages over about the last 100 updates."""
 
     def __post_init__(self):
         for name in SCHEDULE_FIELDS:  # a number given for a schedule means a constant
@@ -223,7 +228,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
                "gate_bonus", "gate_scale"),
     "curriculum": ("curriculum", "curriculum_start", "curriculum_step", "curriculum_raise_below",
                    "curriculum_lower_above", "track_replay", "schedule_clock"),
-    "evaluation": ("validation_tracks", "eval_every", "eval_laps", "eval_max_lap_s"),
+    "evaluation": ("validation_tracks", "eval_every", "eval_laps", "eval_max_lap_s", "policy_average"),
 }
 """The sections of a config file and of a run's config.json, and the fields of each: PPO, the
 environment (track, quadrotor, starts, track sampler), the reward, the curriculum, the evaluation."""
@@ -245,6 +250,7 @@ RULES: dict[str, Rule] = {
     "pool_success_threshold": Rule(float),
     "pool_per_gate": Rule(bool),
     "eval_every": at_least(1), "eval_laps": at_least(1), "eval_max_lap_s": positive(),
+    "policy_average": unit(hi_open=True),
     "track_sampler": Rule(str, choices=("fixed", "perturbed", "random")), "track_level": unit(),
     "perturb_bounds": Rule(list, lo=0, hi=100), "random_gates": at_least(2), "twr": at_least(0, float),
     "gate_size": at_least(0, float), "track_bank": at_least(1), "curriculum": Rule(bool),

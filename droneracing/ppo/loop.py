@@ -16,7 +16,15 @@ from droneracing.io import atomic_write_text, git_state, remove_stale_temporarie
 from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig, check_config
 from droneracing.ppo.report import better_validation, is_nominal, make_evaluator, make_validator
-from droneracing.ppo.train import TrainState, make_chunk, make_train, place, resolve_devices, track_and_quad
+from droneracing.ppo.train import (
+    TrainState,
+    make_chunk,
+    make_train,
+    place,
+    policy_weights,
+    resolve_devices,
+    track_and_quad,
+)
 from droneracing.track import track_to_yaml
 from droneracing.validation import MAX_STEPS, SEED, InputError, check, positive
 from droneracing.validation import steps as steps_rule
@@ -182,7 +190,7 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
             n_steps = int(ts.steps)
             wall = wall0 + time.time() - t0
             steps_per_s = cfg.eval_every * cfg.batch_size / (time.time() - t_chunk)
-            policy = jax.device_get((ts.net_params, ts.stats))
+            policy = jax.device_get((policy_weights(cfg, ts), ts.stats))
             ev, improved, status = assess(policy, n_steps, wall)
             if improved:
                 best = policy
@@ -200,7 +208,7 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
             _save(out, ts, meta, best)
             if improved:  # after the checkpoint that records it; a resume rewrites it from there
                 ckpt.save_policy(out / ckpt.BEST, *best)
-            ckpt.save_policy(out / ckpt.LAST, ts.net_params, ts.stats)
+            ckpt.save_policy(out / ckpt.LAST, *policy)
             done = (wall - wall0) if budget_s else (n_steps - start_steps)
             bar.update(min(done, bar.total) - bar.n)  # tqdm drops its total once n passes it
             lap = row["episode/lap_time"]

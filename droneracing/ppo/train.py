@@ -87,6 +87,8 @@ class TrainState:
     crash_ema: Array  # () running fraction of finished episodes started hovering that ended in a crash
     level: Array  # () level of the perturbed or random tracks drawn (cfg.track_sampler; the curriculum moves it)
     full_steps: Array  # () int, steps done when the level first reached cfg.track_level; -1 before
+    avg_params: dict  # moving average of net_params (cfg.policy_average; net_params' initial values when off)
+    avg_count: Array  # () int, updates in avg_params (0: none yet; a resumed run without it starts afresh)
 
 
 class Trainer(NamedTuple):
@@ -304,7 +306,8 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
             env_params=env_params0, env_state=env_state, obs=obs, key=key,
             update=jnp.int32(0), steps=jnp.int32(0), crash_ema=jnp.float32(1.0),
             level=jnp.float32(initial_level(cfg)),
-            full_steps=jnp.where(at_full_level(cfg, initial_level(cfg)), 0, -1).astype(jnp.int32))
+            full_steps=jnp.where(at_full_level(cfg, initial_level(cfg)), 0, -1).astype(jnp.int32),
+            avg_params=net_params, avg_count=jnp.int32(0))
 
     def update(ts: TrainState, axis_name: str | None = None) -> tuple[TrainState, dict]:
         """One PPO update; under shard_map (``axis_name`` given) ts.env_state and ts.obs are this
@@ -365,15 +368,33 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
             replayed, crashed_envs = pick_replayed(k_pick, memory, draw_bank(sampler, k_fresh, level, n_replay))
             env_params = env_params.replace(bank=with_replayed(env_params.bank, replayed, n_replay))
             metrics["tracks/crashed_envs"] = crashed_envs.astype(jnp.float32)
+        avg_params, avg_count = ts.avg_params, ts.avg_count
+        if cfg.policy_average > 0:
+            avg_params, avg_count = average_params(avg_params, avg_count, net_params, cfg.policy_average)
         new = TrainState(net_params=net_params, opt_state=opt_state, stats=update_stats(ts.stats, raw_obs),
                          env_params=env_params, env_state=env_state, obs=obs, key=key, update=ts.update + 1,
-                         steps=steps, crash_ema=crash_ema, level=level, full_steps=full_steps)
+                         steps=steps, crash_ema=crash_ema, level=level, full_steps=full_steps,
+                         avg_params=avg_params, avg_count=avg_count)
         return new, metrics
 
     def train(key: Array) -> tuple[TrainState, dict]:
         return jax.lax.scan(lambda ts, _: update(ts), init(key), None, length=cfg.num_updates)
 
     return Trainer(cfg=cfg, env=env, model=model, env_params=env_params0, init=init, update=update, train=train)
+
+
+def average_params(avg: dict, count: Array, params: dict, decay: float) -> tuple[dict, Array]:
+    """(avg, count) after one more update's ``params``: avg moves towards params by max(1 - decay,
+    1 / (count + 1)), so that it is their plain mean until that falls below 1 - decay, then an
+    exponential moving average (count 0: avg becomes params)."""
+    w = jnp.maximum(1.0 - decay, 1.0 / (count + 1).astype(jnp.float32))
+    return jax.tree.map(lambda a, p: a + w * (p - a), avg, params), count + 1
+
+
+def policy_weights(cfg: PPOConfig, ts: TrainState) -> dict:
+    """The weights the run evaluates and saves: the moving average with cfg.policy_average (once it
+    holds an update), else the latest."""
+    return ts.avg_params if cfg.policy_average > 0 and int(ts.avg_count) > 0 else ts.net_params
 
 
 def resolve_devices(cfg: PPOConfig) -> PPOConfig:
@@ -398,7 +419,8 @@ def _state_specs() -> TrainState:
     from jax.sharding import PartitionSpec as P
     rep = P()
     return TrainState(net_params=rep, opt_state=rep, stats=rep, env_params=rep, env_state=P(AXIS), obs=P(AXIS),
-                      key=rep, update=rep, steps=rep, crash_ema=rep, level=rep, full_steps=rep)
+                      key=rep, update=rep, steps=rep, crash_ema=rep, level=rep, full_steps=rep,
+                      avg_params=rep, avg_count=rep)
 
 
 def _mesh(cfg: PPOConfig):
