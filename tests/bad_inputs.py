@@ -234,6 +234,8 @@ CASES = [
          "option --track-replay (0.25) needs perturbed or random tracks", creates_nothing="{d}/new"),
     Case("many tracks", "`train --track-replay 1`", [*TRAIN, "--random-tracks", "--track-replay", "1"],
          "option --track-replay", creates_nothing="{d}/new"),
+    Case("option", "`train --policy-average 1` (no weight left for new updates)", [*TRAIN, "--policy-average", "1"],
+         "option --policy-average must be a number in [0, 1), got 1.0", creates_nothing="{d}/new"),
     Case("many tracks", "`train --track-replay` with a bank of one course",
          [*TRAIN, "--random-tracks", "--track-replay", "0.5", "--track-bank", "1"],
          "needs a track bank of at least 2 courses", creates_nothing="{d}/new"),
