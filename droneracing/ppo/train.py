@@ -88,7 +88,7 @@ class TrainState:
     level: Array  # () level of the perturbed or random tracks drawn (cfg.track_sampler; the curriculum moves it)
     full_steps: Array  # () int, steps done when the level first reached cfg.track_level; -1 before
     avg_params: dict  # moving average of net_params (cfg.policy_average; net_params' initial values when off)
-    avg_count: Array  # () int, updates in avg_params (0: none yet; a resumed run without it starts afresh)
+    avg_count: Array  # () int, updates in avg_params (0: none, as after any update without the average)
 
 
 class Trainer(NamedTuple):
@@ -368,9 +368,10 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
             replayed, crashed_envs = pick_replayed(k_pick, memory, draw_bank(sampler, k_fresh, level, n_replay))
             env_params = env_params.replace(bank=with_replayed(env_params.bank, replayed, n_replay))
             metrics["tracks/crashed_envs"] = crashed_envs.astype(jnp.float32)
-        avg_params, avg_count = ts.avg_params, ts.avg_count
+        # Without the average the count is 0, so that an average switched on at a resume starts afresh.
+        avg_params, avg_count = ts.avg_params, jnp.zeros_like(ts.avg_count)
         if cfg.policy_average > 0:
-            avg_params, avg_count = average_params(avg_params, avg_count, net_params, cfg.policy_average)
+            avg_params, avg_count = average_params(avg_params, ts.avg_count, net_params, cfg.policy_average)
         new = TrainState(net_params=net_params, opt_state=opt_state, stats=update_stats(ts.stats, raw_obs),
                          env_params=env_params, env_state=env_state, obs=obs, key=key, update=ts.update + 1,
                          steps=steps, crash_ema=crash_ema, level=level, full_steps=full_steps,
