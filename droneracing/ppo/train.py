@@ -389,7 +389,7 @@ def average_params(avg: dict, count: Array, params: dict, decay: float) -> tuple
     1 / (count + 1)), so that it is their plain mean until that falls below 1 - decay, then an
     exponential moving average (count 0: avg becomes params)."""
     w = jnp.maximum(1.0 - decay, 1.0 / (count + 1).astype(jnp.float32))
-    return jax.tree.map(lambda a, p: a + w * (p - a), avg, params), count + 1
+    return optax.incremental_update(params, avg, w), count + 1
 
 
 def policy_weights(cfg: PPOConfig, ts: TrainState) -> dict:
