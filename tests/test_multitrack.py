@@ -263,6 +263,23 @@ def test_training_replays_the_courses_its_envs_crashed_on():
     assert not np.array_equal(ts2.env_params.bank.pos[24:], ts1.env_params.bank.pos[24:])  # the rest is fresh
 
 
+def test_training_displaces_gates_within_the_scaled_bounds_and_validation_within_the_bounds():
+    from droneracing.ppo.report import evaluation_tracks
+    from droneracing.ppo.tracks import draw_bank, make_sampler
+    track, _ = get_track("alphapilot")
+    cfg = PPOConfig(track="alphapilot", track_sampler="perturbed", train_bounds_scale=1.5)
+    bounds = np.array(cfg.perturb_bounds[:3])
+    trained = draw_bank(make_sampler(cfg, track), jax.random.PRNGKey(0), jnp.float32(1.0), 200)
+    d = np.abs(np.asarray(trained.pos) - np.asarray(track.pos)).reshape(-1, 3)
+    assert np.all(d <= 1.5 * bounds + 1e-5) and np.all(d.max(axis=0) > 1.4 * bounds)  # beyond the test's bounds
+    validation = evaluation_tracks(cfg, track, jax.random.PRNGKey(1), 200)
+    d = np.abs(np.asarray(validation.pos) - np.asarray(track.pos)).reshape(-1, 3)
+    assert np.all(d <= bounds + 1e-5) and np.all(d.max(axis=0) > 0.95 * bounds)
+    half = draw_bank(make_sampler(cfg, track), jax.random.PRNGKey(0), jnp.float32(0.5), 200)  # the level scales it
+    np.testing.assert_allclose(np.asarray(half.pos) - np.asarray(track.pos),
+                               0.5 * (np.asarray(trained.pos) - np.asarray(track.pos)), atol=1e-5)
+
+
 def test_the_full_level_clock_holds_the_schedules_until_the_curriculum_reaches_full_complexity():
     b = 16 * 64
     base = dict(track_sampler="random", random_gates=6, curriculum=True, curriculum_raise_below=0.0,

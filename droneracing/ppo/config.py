@@ -151,6 +151,10 @@ class PPOConfig:
     """Level in [0, 1] of the perturbed or random tracks (the curriculum's ceiling when it is on)."""
     perturb_bounds: tuple[float, ...] = (1.0, 1.0, 0.5, 0.3)
     """Largest gate displacement [dx, dy, dz (m), dyaw (rad)] of perturbed tracks, at level 1."""
+    train_bounds_scale: float = 1.0
+    """Factor on perturb_bounds for the tracks training draws (the bank of every update and its
+    replayed courses), not for the validation tracks nor evaluations, which keep perturb_bounds: above
+    1, the test's largest displacements lie inside the training distribution, not on its boundary."""
     random_gates: int = 12
     """Gates of a random course (110-150 m long, droneracing.generate.PrimitiveBounds)."""
     twr: float = 0.0
@@ -223,7 +227,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     "env": ("track", "twr", "gate_size", "max_episode_steps", "gate_frame_obs", "num_gates_observed", "init",
             "bounds_margin", "init_trajectory", "init_trajectory_prob", "race_start_prob", "pool_prob", "pool_crash_threshold",
             "pool_hysteresis", "pool_success_threshold", "pool_per_gate", "track_sampler", "track_level", "perturb_bounds",
-            "random_gates", "track_bank"),
+            "train_bounds_scale", "random_gates", "track_bank"),
     "reward": ("progress", "approach", "approach_funnel", "body_rate", "safety", "d_max", "crash", "crash_penalty", "crash_speed",
                "gate_bonus", "gate_scale"),
     "curriculum": ("curriculum", "curriculum_start", "curriculum_step", "curriculum_raise_below",
@@ -252,7 +256,8 @@ RULES: dict[str, Rule] = {
     "eval_every": at_least(1), "eval_laps": at_least(1), "eval_max_lap_s": positive(),
     "policy_average": unit(hi_open=True),
     "track_sampler": Rule(str, choices=("fixed", "perturbed", "random")), "track_level": unit(),
-    "perturb_bounds": Rule(list, lo=0, hi=100), "random_gates": at_least(2), "twr": at_least(0, float),
+    "perturb_bounds": Rule(list, lo=0, hi=100), "train_bounds_scale": positive(), "random_gates": at_least(2),
+    "twr": at_least(0, float),
     "gate_size": at_least(0, float), "track_bank": at_least(1), "curriculum": Rule(bool),
     "curriculum_start": unit(), "curriculum_step": unit(), "curriculum_raise_below": unit(),
     "curriculum_lower_above": unit(), "track_replay": unit(hi_open=True), "validation_tracks": at_least(1),
@@ -284,6 +289,8 @@ def check_config(cfg: PPOConfig, where: Callable[[str], str] = lambda name: f"co
         raise InputError(f"{named('pool_per_gate')} needs a fixed track (its gates are not the same on other tracks)")
     if cfg.init_trajectory and cfg.track_sampler != "fixed":
         raise InputError(f"{named('init_trajectory')} needs a fixed track (its states belong to one track)")
+    if cfg.train_bounds_scale != 1.0 and cfg.track_sampler != "perturbed":
+        raise InputError(f"{named('train_bounds_scale')} needs perturbed tracks (option --randomize-gates)")
     if cfg.track_replay and cfg.track_sampler == "fixed":
         raise InputError(f"{named('track_replay')} needs perturbed or random tracks (option --track-sampler)")
     if cfg.track_replay and cfg.track_bank < 2:

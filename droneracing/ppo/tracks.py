@@ -20,9 +20,10 @@ Sampler = Callable[[Array, Array], Track]
 
 def make_sampler(cfg: PPOConfig, track: Track) -> Sampler | None:
     """The track sampler of cfg.track_sampler around ``track`` (the nominal track; for random tracks
-    it only fixes the gate count and size); None for a fixed track."""
+    it only fixes the gate count and size); None for a fixed track. Perturbed tracks are displaced
+    within cfg.train_bounds_scale x cfg.perturb_bounds at level 1."""
     if cfg.track_sampler == "perturbed":
-        bounds = tuple(float(b) for b in cfg.perturb_bounds)
+        bounds = tuple(cfg.train_bounds_scale * float(b) for b in cfg.perturb_bounds)
         return lambda key, level: perturb_track(key, track, level, bounds)
     if cfg.track_sampler == "random":
         size = float(track.size[0])
