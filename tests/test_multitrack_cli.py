@@ -170,7 +170,7 @@ def test_the_ablation_runs_train_with_their_rows_setting():
         cfg = _config(parser.parse_args(["--out", "x", *options]))
         assert cfg.num_gates_observed == gates and cfg.track_sampler == "perturbed" and cfg.curriculum
         assert cfg.track_replay == 0.25 and cfg.schedule_clock == "full_level"  # --randomize-gates' settings
-        assert cfg.policy_average == 0.995
+        assert cfg.policy_average == 0.995 and cfg.train_bounds_scale == 1.25
     for d_max, (_, options) in TABLE5_RUNS.items():
         cfg = _config(parser.parse_args(["--out", "x", *options]))
         assert (cfg.safety > 0) == (d_max > 0) and (not d_max or cfg.d_max == d_max) and cfg.track_level == 1.0

@@ -109,7 +109,8 @@ RANDOMIZED_GATES_PENALTY_RISE = 4.0
 
 RANDOMIZED_GATES_SETTINGS: dict[str, Any] = {"track_replay": 0.25, "schedule_clock": "full_level", "race_start_prob": 0.25,
                                              "lr": Schedule(1e-3, 1e-4, 20_000_000, 25_000_000),
-                                             "policy_average": 0.995, "total_steps": 350_000_000}
+                                             "policy_average": 0.995, "train_bounds_scale": 1.25,
+                                             "total_steps": 350_000_000}
 """What ``droneracing train --randomize-gates LEVEL`` sets for a new run on top of the track's own
 settings unless a --config file or an option says otherwise: a quarter of the track bank replaying
 the courses environments crashed on; a quarter of the resets at the race start, at rest (the start
@@ -117,7 +118,9 @@ and the first approaches are where the displaced gates are met least often other
 learning-rate and crash-penalty schedules on the curriculum's clock (counted from the update at
 which the level first reaches LEVEL), the learning rate falling from 1e-3 to 1e-4 20-25 M steps
 after that; the crash penalty of :func:`randomized_gates_settings`; the policy evaluated and saved
-being the moving average of its weights over about the last 200 updates; and 350 M steps unless a
+being the moving average of its weights over about the last 200 updates; the training tracks'
+gates displaced within 1.25 times the bounds that the validation and the tests use (so that the
+test's largest displacements lie inside the training distribution); and 350 M steps unless a
 budget says otherwise (the track's own total_steps, which plans a constant learning rate's anneal, is not
 read by these schedules)."""
 
