@@ -23,7 +23,7 @@ from droneracing.ppo.evaluation import evaluate_run
 from droneracing.ppo.loop import run_training
 from droneracing.ppo.recipe import track_config
 from droneracing.ppo.train import resolve_devices
-from droneracing.reproduce import TABLE1_TRACKS
+from droneracing.table1 import TABLE1_TRACKS
 
 # track: (minutes budget, allowed ratio to time-optimal, paper time-optimal s, paper RL s)
 TARGETS = {t: (*TABLE1_TRACKS[t], PAPER_TABLE["time-optimal"][t], PAPER_TABLE["ppo"][t]) for t in TABLE1_TRACKS}

@@ -448,7 +448,7 @@ def test_course_time_ratio_counts_only_courses_both_finished():
 
 
 def test_table2_first_lap_crashes_from_the_summary_or_its_races():
-    from droneracing.reproduce import first_lap_per_1000
+    from droneracing.table_runs import first_lap_per_1000
     races = [{"crashed": True, "gates_passed": 3, "gates": 11}, {"crashed": True, "gates_passed": 11, "gates": 11},
              {"crashed": True, "gates_passed": 12, "gates": 11}, {"crashed": False, "gates_passed": 44, "gates": 11}]
     assert first_lap_per_1000({"tracks": 4, "races": races}) == 500.0  # crashed heading for G1..G11 of lap 1

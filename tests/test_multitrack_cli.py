@@ -71,19 +71,24 @@ def test_random_tracks_train_validate_and_race_many(tmp_path, capsys):
     assert rows["a_split_s.yaml"]["file_twr_differs"] == "3.3" and rows["c_course.yaml"]["file_twr_differs"] == ""
     assert "a_split_s.yaml" in printed and "not their files' own" in printed
 
-    # Table III from these runs (no training): the table and its JSON, each row with its command.
-    for name in ("safety_curriculum", "plain"):  # one run missing: its row says so
-        shutil.copytree(run, tmp_path / "t3" / name, ignore=shutil.ignore_patterns("eval_*"))
-    assert main(["reproduce", "table3", "--runs", str(tmp_path / "t3"), "--samples", "6", "--optimal", "1"]) == 0
+    # Table III from these runs (no training): the table and its JSON, each run with its command.
+    for name, seed in (("safety_curriculum", 0), ("safety_curriculum", 1), ("plain", 0)):  # the others missing
+        shutil.copytree(run, tmp_path / "t3" / name / f"seed{seed}", ignore=shutil.ignore_patterns("eval_*"))
+    assert main(["reproduce", "table3", "--runs", str(tmp_path / "t3"), "--samples", "6", "--optimal", "1",
+                 "--seeds", "2"]) == 0
     table = json.loads((tmp_path / "t3" / "table3.json").read_text())
     planned = json.loads((tmp_path / "t3" / "time_optimal_courses.json").read_text())["courses"]
     assert [c["index"] for c in planned] == [0] and all(2.0 < c["time_s"] < 15.0 for c in planned)  # planned once
     assert "x time-optimal" in (tmp_path / "t3" / "table3.md").read_text()
     assert [r["paper_crashes_per_1000"] for r in table["rows"]] == [26, 47, 71]
-    assert all(r["command"].startswith("droneracing train") for r in table["rows"])
-    assert [r["trained"] for r in table["rows"]] == [True, False, True]
-    assert "| no | yes | not trained | 47 |" in (tmp_path / "t3" / "table3.md").read_text()
-    assert "| yes | yes |" in (tmp_path / "t3" / "table3.md").read_text()
+    assert all(r["command"].startswith("droneracing train") for r in table["runs"])
+    assert [r["seeds_trained"] for r in table["rows"]] == [2, 0, 1] and table["test_seed"] == 1
+    both = table["rows"][0]  # two copies of one run on the same courses: the same figures
+    assert both["crashes_per_1000_seeds"] == [both["crashes_per_1000"]] * 2
+    assert sum(both["crash_kinds"].values()) == round(2 * 6 * both["crashes_per_1000"] / 1000)  # summed over seeds
+    text = (tmp_path / "t3" / "table3.md").read_text()
+    assert "| no | yes | not trained | | 47 |" in text and "| yes | yes |" in text and "2 of 2 |" in text
+    assert "| plain | 1 | not trained |" in text  # the run of seed 1, missing
 
 
 @pytest.mark.slow
@@ -111,15 +116,21 @@ def test_gate_randomization_trains_and_races_perturbed_tracks(tmp_path):
 
     # Table II from a randomized and a nominal run (no training): four levels, the nominal cost.
     t2 = tmp_path / "t2"
-    shutil.copytree(run, t2 / "randomized", ignore=shutil.ignore_patterns("eval_*"))
-    assert main(["train", "--track", "alphapilot", "--out", str(t2 / "nominal"), "--steps", "256", *TINY]) == 0
-    assert main(["reproduce", "table2", "--runs", str(t2), "--samples", "3"]) == 0
+    shutil.copytree(run, t2 / "randomized" / "seed0", ignore=shutil.ignore_patterns("eval_*"))
+    assert main(["train", "--track", "alphapilot", "--out", str(t2 / "nominal" / "seed0"), "--steps", "256",
+                 *TINY]) == 0
+    assert main(["reproduce", "table2", "--runs", str(t2), "--samples", "3", "--seeds", "2"]) == 2  # seed 1 missing
+    assert main(["reproduce", "table2", "--runs", str(t2), "--samples", "3", "--seeds", "1"]) == 0
     table = json.loads((t2 / "table2.json").read_text())
     assert [r["level"] for r in table["rows"]] == [0.0, 0.5, 0.75, 1.0]
     assert [r["paper_crashes_per_1000"] for r in table["rows"]] == [0, 0, 2, 25]
     assert all(r["crashes_per_1000"] in (0.0, 1000 / 3, 2000 / 3, 1000.0) for r in table["rows"])  # of 3 tracks
-    assert set(table["nominal_lap_s"]) == {"randomized", "nominal"}
-    assert table["runs"]["nominal"]["command"].startswith("droneracing train --track alphapilot")
+    assert set(table["nominal_lap_s"]) == {"randomized", "nominal"} and len(table["nominal_lap_s"]["nominal"]) == 1
+    laps = table["nominal_lap_s"]
+    if laps["randomized"][0] and laps["nominal"][0]:  # the cost of the same seed's two runs
+        assert table["nominal_cost_pct"] == pytest.approx(100 * (laps["randomized"][0] / laps["nominal"][0] - 1))
+    assert [(r["run"], r["seed"]) for r in table["runs"]] == [("randomized", 0), ("nominal", 0)]
+    assert table["runs"][1]["command"].startswith("droneracing train --track alphapilot")
     assert "| 0.75 |" in (t2 / "table2.md").read_text() and "of them in the first lap" in (t2 / "table2.md").read_text()
     assert all(0.0 <= r["first_lap_crashes_per_1000"] <= r["crashes_per_1000"] for r in table["rows"])
 
@@ -128,35 +139,37 @@ def test_gate_randomization_trains_and_races_perturbed_tracks(tmp_path):
 def test_tables_4_and_5_from_a_randomized_run_and_the_runs_they_train(tmp_path):
     runs = tmp_path / "t2"
     assert main(["train", "--track", "alphapilot", "--randomize-gates", "1.0", "--curriculum", "--out",
-                 str(runs / "randomized"), "--steps", "256", *TINY]) == 0
+                 str(runs / "randomized" / "seed0"), "--steps", "256", *TINY]) == 0
     # Table V trains its two safety runs beside Table II's randomized run (its row d_max 0); Table IV's
     # rows of 1 and 3 observed gates are copies here (their options are tested apart), only the table is.
     tiny = tmp_path / "tiny.yaml"
     tiny.write_text(yaml.safe_dump({"num_envs": 16, "num_steps": 8, "num_minibatches": 2, "num_epochs": 1,
                                     "hidden": [16, 16], "eval_every": 2, "eval_laps": 1, "eval_max_lap_s": 3.0}))
     assert main(["reproduce", "table5", "--runs", str(runs), "--samples", "3", "--train", "--minutes", "0.02",
-                 "--config", str(tiny), "--quiet"]) == 0
+                 "--config", str(tiny), "--quiet", "--seeds", "1"]) == 0
     table = json.loads((runs / "table5.json").read_text())
     assert [r["d_max"] for r in table["rows"]] == [0.0, 2.5, 5.0] and table["rows"][0]["run"] == "randomized"
     for r, (safety, d_max) in zip(table["rows"][1:], [(0.1, 2.5), (0.1, 5.0)]):
-        trained = json.loads((runs / r["run"] / "config.json").read_text())["config"]["reward"]
+        trained = json.loads((runs / r["run"] / "seed0" / "config.json").read_text())["config"]["reward"]
         assert (trained["safety"], trained["d_max"]) == (safety, d_max)
         assert r["crossings"] == 0 or 0.0 <= r["margin_mean_m"] <= 0.8 and r["margin_std_m"] >= 0.0  # 1.6 m gates
     assert [r["paper_crash_ratio_pct"] for r in table["rows"]] == [2.5, 0.8, 0.6]
     assert "| 2.5 |" in (runs / "table5.md").read_text() and "+-" in (runs / "table5.md").read_text()
+    assert [(r["run"], r["seed"]) for r in table["runs"]] == [("randomized", 0), ("safety_dmax2.5", 0),
+                                                               ("safety_dmax5", 0)]
     for name in ("gates1", "gates3"):
-        shutil.copytree(runs / "randomized", runs / name, ignore=shutil.ignore_patterns("eval_*"))
-    shared = runs / "eval_randomized_level_1" / "summary.json"  # Table V's race of the shared run
+        shutil.copytree(runs / "randomized" / "seed0", runs / name / "seed0", ignore=shutil.ignore_patterns("eval_*"))
+    shared = runs / "eval_randomized_seed0_level_1" / "summary.json"  # Table V's race of the shared run
     before = shared.stat().st_mtime_ns
-    assert main(["reproduce", "table4", "--runs", str(runs), "--samples", "3"]) == 0
+    assert main(["reproduce", "table4", "--runs", str(runs), "--samples", "3", "--seeds", "1"]) == 0
     table = json.loads((runs / "table4.json").read_text())
     assert [(r["gates_observed"], r["run"]) for r in table["rows"]] == [(1, "gates1"), (2, "randomized"), (3, "gates3")]
     assert all(0.0 <= r["crash_ratio_pct"] <= 100.0 for r in table["rows"])
     assert "| 3 |" in (runs / "table4.md").read_text()
     assert shared.stat().st_mtime_ns == before  # raced once for both tables: same checkpoint, same tracks
-    assert (runs / "eval_gates1_level_1" / "summary.json").is_file()
-    from droneracing.reproduce import raced_many
-    other = raced_many(runs / "randomized", shared.parent, randomize_gates=1.0, samples=4, seed=1)  # other tracks
+    assert (runs / "eval_gates1_seed0_level_1" / "summary.json").is_file()
+    from droneracing.table_runs import raced_many
+    other = raced_many(runs / "randomized" / "seed0", shared.parent, randomize_gates=1.0, samples=4, seed=1)
     assert other["tracks"] == 4 and shared.stat().st_mtime_ns != before
 
 

@@ -5,7 +5,8 @@ import json
 import pytest
 
 from droneracing.cli import main
-from droneracing.reproduce import seed_stats
+from droneracing.table1 import seed_stats
+from droneracing.table_runs import over_seeds, seeds_cell, spread
 
 TINY = ["--num-envs", "16", "--num-steps", "8", "--num-minibatches", "2", "--num-epochs", "1", "--hidden", "16,16",
         "--eval-every", "2", "--eval-laps", "1", "--eval-max-lap-s", "3", "--quiet", "--no-evaluate"]
@@ -18,6 +19,16 @@ def test_seed_statistics_count_a_failed_seed_as_the_slowest():
     assert seed_stats([1.0, 1.1])["median_ratio"] == pytest.approx(1.05)
     assert seed_stats([1.0, None])["median_ratio"] is None
     assert seed_stats([])["median_ratio"] is None
+
+
+def test_figures_over_seeds_give_the_median_the_worst_and_each_seed():
+    assert over_seeds([41, 27, 19]) == {"median": 27, "best": 19, "worst": 41, "seeds": [41, 27, 19]}
+    assert over_seeds([0.95, 0.99, 0.97], higher_is_worse=False)["worst"] == 0.95  # a success rate
+    assert over_seeds([9.7, None, 11.9])["median"] == 11.9 and over_seeds([9.7, None, 11.9])["worst"] is None
+    assert over_seeds([9.7, None])["median"] is None  # the median falls on a seed without the figure
+    assert spread("crashes", [3, 1]) == {"crashes": 2.0, "crashes_worst": 3, "crashes_seeds": [3, 1]}
+    assert seeds_cell([41, 27, 19], ".0f") == "27 (41 / 27 / 19)" and seeds_cell([5.0], ".1f") == "5.0"
+    assert seeds_cell([9.73, None, 11.88], ".2f") == "11.88 (9.73 / - / 11.88)"
 
 
 @pytest.mark.slow
@@ -75,27 +86,35 @@ def test_ctrl_c_in_training_stops_the_table(tmp_path, monkeypatch, capsys):
 
 def test_a_run_killed_before_its_first_checkpoint_is_not_trained(tmp_path):
     for name in ("safety_curriculum", "curriculum", "plain"):
-        (tmp_path / name).mkdir()
-        (tmp_path / name / "config.json").write_text("{}")  # what a run has before its first checkpoint
+        (tmp_path / name / "seed0").mkdir(parents=True)
+        (tmp_path / name / "seed0" / "config.json").write_text("{}")  # what a run has before its first checkpoint
     assert main(["reproduce", "table3", "--runs", str(tmp_path), "--config", "exp.yaml"]) == 0
-    rows = json.loads((tmp_path / "table3.json").read_text())["rows"]
-    assert [r["trained"] for r in rows] == [False, False, False]
-    assert all("--config exp.yaml" in r["command"] for r in rows)
-    assert "--curriculum false" in rows[2]["command"]  # the plain row says so, whatever a config file holds
+    table = json.loads((tmp_path / "table3.json").read_text())
+    assert [r["trained"] for r in table["rows"]] == [False, False, False] and table["seeds"] == [0, 1, 2]
+    made = table["runs"]
+    assert [(r["run"], r["seed"]) for r in made[:4]] == [("safety_curriculum", 0), ("safety_curriculum", 1),
+                                                          ("safety_curriculum", 2), ("curriculum", 0)]
+    assert all("--config exp.yaml" in r["command"] and not r["trained"] for r in made) and len(made) == 9
+    assert "--seed 2" in made[2]["command"] and str(tmp_path / "safety_curriculum" / "seed2") in made[2]["command"]
+    assert "--curriculum false" in made[8]["command"]  # the plain row says so, whatever a config file holds
+    assert "| no | no | not trained | | 71 | | | | | 0 of 3 |" in (tmp_path / "table3.md").read_text()
 
 
 def test_table2_trains_each_run_to_its_step_budget_unless_given_minutes(tmp_path, monkeypatch):
     import droneracing.ppo.loop as loop
     import droneracing.reproduce as reproduce
+    import droneracing.table_runs as table_runs
     from droneracing.ppo import checkpoint as ckpt
-    calls = []
+    calls, where = [], []
 
     def stopped(cfg, out, **kw):
         calls.append((cfg, kw))
+        where.append(str(out))
         raise KeyboardInterrupt  # stop the table after its first run is started
     monkeypatch.setattr(loop, "run_training", stopped)
     assert main(["reproduce", "table2", "--train", "--runs", str(tmp_path), "--quiet"]) == 130
     (cfg, kw), = calls
+    assert where == [str(tmp_path / "randomized" / "seed0")] and kw["seed"] == 0
     assert kw["minutes"] is None and kw["steps"] is None and not kw["resume"]  # no wall-clock budget: total_steps
     assert cfg.track_sampler == "perturbed" and cfg.total_steps >= 250_000_000
     calls.clear()
@@ -104,14 +123,14 @@ def test_table2_trains_each_run_to_its_step_budget_unless_given_minutes(tmp_path
 
     # A run that has trained its total_steps is not trained again; one short of them is resumed.
     cfg = calls[0][0]
-    monkeypatch.setattr(reproduce, "has_policy", lambda run: True)
+    monkeypatch.setattr(table_runs, "has_policy", lambda run: True)
     monkeypatch.setattr(ckpt, "load_config", lambda run: (cfg, {}))
     for done, trained in ((cfg.total_steps, False), (cfg.total_steps - 1, True)):
         calls.clear()
         monkeypatch.setattr(ckpt, "load_meta", lambda run, done=done: {"steps": done, "wall_s": 60.0})
         try:
-            reproduce.train_run(tmp_path / "randomized", reproduce.TABLE2_RUNS["randomized"], None, 0, True, None)
+            table_runs.train_run(tmp_path / "randomized", reproduce.TABLE2_RUNS["randomized"], None, 0, True, None)
         except KeyboardInterrupt:
             pass
         assert bool(calls) == trained and (not calls or calls[0][1]["resume"])
-    assert "--minutes" not in reproduce.run_command(tmp_path / "new", ["--track", "alphapilot"], None, 0)
+    assert "--minutes" not in table_runs.run_command(tmp_path / "new", ["--track", "alphapilot"], None, 0)

@@ -1,0 +1,145 @@
+"""``droneracing reproduce table1``: min-snap, time-optimal and PPO on the paper's three tracks.
+
+PPO is trained ``--seeds`` times per track (3) within its budget (20 / 30 / 45 minutes), each run
+flown 4 laps from the start at rest; the table gives the median, best and worst flying lap over the
+seeds against the time-optimal lap (a seed that crashes or does not fly every lap counts as the
+slowest), each seed's run with its command and the commit it was trained on.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from droneracing.io import provenance
+from droneracing.table_runs import (
+    RACE_LAPS,
+    has_policy,
+    over_seeds,
+    raced_run,
+    run_command,
+    seed_run,
+    train_run,
+    trained_figures,
+    trained_on,
+    write_table,
+)
+from droneracing.validation import InputError
+
+TABLE1_TRACKS = {"split_s": (20.0, 1.05), "alphapilot": (30.0, 1.03), "airsim": (45.0, 1.05)}
+"""Track -> (training minutes per seed, the ratio to the time-optimal lap the median seed must reach)."""
+TABLE1_LAPS = RACE_LAPS
+"""Laps of each PPO race, from the start at rest."""
+
+
+def _plans(out: Path, track: str) -> dict:
+    """The summaries of the min-snap and time-optimal plans of a track (``droneracing plan`` with its
+    defaults), planned once into out/plans/<track>_<method>."""
+    from droneracing.cli import build_parser
+    from droneracing.io import read_summary
+    from droneracing.planning.commands import plan_and_fly
+    found = {}
+    for method in ("min-snap", "time-optimal"):
+        where = out / "plans" / f"{track}_{method}"
+        if not (where / "summary.json").exists():
+            plan_and_fly(build_parser().parse_args(["plan", "--method", method, "--track", track, "--out", str(where)]))
+        s = read_summary(where / "summary.json")
+        lap = s.get("lap_time_s")
+        if s.get("solver_status") not in PLANNED or not isinstance(lap, (int, float)) or not lap > 0:
+            raise InputError(f"{where / 'summary.json'}: the {method} plan of {track} did not converge (solver status "
+                             f"{s.get('solver_status')!r}, lap {lap!r}); see `droneracing plan --help`")
+        found[method] = s
+    return found
+
+
+PLANNED = ("ok", "Solve_Succeeded", "Solved_To_Acceptable_Level")
+"""Solver statuses of a converged plan (min-snap's own, IPOPT's)."""
+
+
+def seed_stats(ratios: list[float | None]) -> dict:
+    """Median, best and worst ratio to time-optimal over seeds; None stands for a seed without a
+    crash-free race of every lap and counts as worse than any ratio (a median of None: most failed)."""
+    spread = over_seeds(ratios)
+    return {"seeds": len(ratios), "crash_free": sum(r is not None for r in ratios), "median_ratio": spread["median"],
+            "best_ratio": spread["best"], "worst_ratio": spread["worst"]}
+
+
+def table1(runs: Path, out: Path, minutes: float | None, seed: int, seeds: int, tracks: list[str], train: bool,
+           quiet: bool, config: str | None = None) -> dict:
+    """Plan both baselines on each track, train (``train``) and race ``seeds`` PPO runs per track
+    (seeds ``seed`` ... ``seed + seeds - 1``); write table1.md and table1.json."""
+    from droneracing.planning.commands import PAPER_TABLE
+    per_track, runs_rows = {}, []
+    for track in tracks:
+        budget, target = TABLE1_TRACKS[track]
+        budget = minutes or budget
+        plans = _plans(out, track)
+        optimal = plans["time-optimal"]["lap_time_s"]
+        ratios = []
+        for k in range(seed, seed + seeds):
+            run = seed_run(runs, track, k)
+            options = ["--track", track]
+            if train:
+                train_run(run, options, budget, k, quiet, config)
+            row = {"track": track, "seed": k, "run": str(run), "command": run_command(run, options, budget, k, config),
+                   "trained": has_policy(run)}
+            if row["trained"]:
+                s = raced_run(run)
+                laps = s.get("lap_times_s") or []
+                ok = not s["crashed"] and len(laps) >= TABLE1_LAPS and s["lap_time_s"] is not None
+                row.update({"lap_time_s": s["lap_time_s"], "lap_times_s": laps, "crashed": bool(s["crashed"]),
+                            "crash_free_race": ok, "ratio_to_time_optimal": s["lap_time_s"] / optimal if ok else None,
+                            "git": trained_on(run), **trained_figures(run)})
+            ratios.append(row.get("ratio_to_time_optimal"))  # an untrained seed counts as failed
+            runs_rows.append(row)
+        stats = seed_stats(ratios)
+        met = (stats["seeds"] == seeds and stats["crash_free"] == seeds and stats["median_ratio"] is not None
+               and stats["median_ratio"] <= target)
+        per_track[track] = {"minutes": budget, "target_ratio": target, "met": met, **stats,
+                            "median_lap_s": None if stats["median_ratio"] is None else stats["median_ratio"] * optimal,
+                            "time_optimal_s": optimal, "min_snap_s": plans["min-snap"]["lap_time_s"],
+                            "time_optimal_tracked_s": plans["time-optimal"].get("tracked_lap_time_s"),
+                            "min_snap_tracked_s": plans["min-snap"].get("tracked_lap_time_s"),
+                            "paper": {m: PAPER_TABLE[m][track] for m in ("min-snap", "time-optimal", "ppo")}}
+    data = {"table": "I", "laps": TABLE1_LAPS, "tracks": per_track, "runs": runs_rows,
+            **provenance(seed, {"minutes": minutes, "seeds": seeds, "tracks": tracks})}
+    write_table(out, "table1", data, table1_lines(data))
+    return data
+
+
+def table1_lines(data: dict) -> list[str]:
+    """The markdown of Table I: the paper's layout, then the seeds' figures and the runs."""
+    tracks = data["tracks"]
+    def cell(lap, opt):
+        return "-" if lap is None else f"{lap:.2f} ({lap / opt:.3f})"
+    lines = ["# Table I: lap times on the paper's tracks", "",
+             f"Lap time (s), in brackets the ratio to the time-optimal lap on the same track. PPO: the median over "
+             f"seeds of the mean flying lap of {data['laps']} laps from the start at rest (a seed that crashes or does "
+             "not fly every lap counts as the slowest).", "",
+             "| method | " + " | ".join(f"{t} ours | {t} paper" for t in tracks) + " |",
+             "|---|" + "---|---|" * len(tracks)]
+    for method, ours in (("min-snap", "min_snap_s"), ("time-optimal", "time_optimal_s"), ("ppo", "median_lap_s")):
+        cells = []
+        for t in tracks.values():
+            paper = t["paper"][method]
+            cells += [cell(t[ours], t["time_optimal_s"]), f"{paper:.2f} ({paper / t['paper']['time-optimal']:.3f})"]
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    def ratio(r):
+        return "-" if r is None else f"{r:.3f}"
+    lines += ["", "| track | budget (min) | seeds crash-free | median | best | worst | target | met |",
+              "|---|---|---|---|---|---|---|---|"]
+    for name, t in tracks.items():
+        lines.append(f"| {name} | {t['minutes']:g} | {t['crash_free']} of {t['seeds']} | {ratio(t['median_ratio'])} | "
+                     f"{ratio(t['best_ratio'])} | {ratio(t['worst_ratio'])} | {t['target_ratio']} | "
+                     f"{'yes' if t['met'] else 'no'} |")
+    lines += ["", "| track | seed | trained (min, M steps) | laps (s) | x time-optimal | commit | command |",
+              "|---|---|---|---|---|---|---|"]
+    for r in data["runs"]:
+        if not r["trained"]:
+            lines.append(f"| {r['track']} | {r['seed']} | not trained | | | | `{r['command']}` |")
+            continue
+        laps = ", ".join(f"{x:.2f}" for x in r["lap_times_s"]) + (" (crashed)" if r["crashed"] else "")
+        steps = f"{r['train_steps'] / 1e6:.0f}" if r["train_steps"] else "-"
+        commit = ((r.get("git") or {}).get("commit") or "")[:7]
+        lines.append(f"| {r['track']} | {r['seed']} | {r['train_minutes']:g}, {steps} | {laps or '-'} | "
+                     f"{ratio(r['ratio_to_time_optimal'])} | {commit} | `{r['command']}` |")
+    return lines

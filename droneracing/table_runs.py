@@ -1,0 +1,207 @@
+"""A table's training runs: where each run and seed lives, training or resuming it, racing it once
+(an evaluation already on disk for the same checkpoint and tracks is read, not raced again), and
+its figures over seeds."""
+
+from __future__ import annotations
+
+import json
+import shlex
+from pathlib import Path
+
+from droneracing.io import atomic_write_text, write_json
+from droneracing.validation import InputError
+
+
+def run_command(run: Path, options: list[str], minutes: float | None, seed: int, config: str | None = None) -> str:
+    """The commands that trained the run (config.json's ``commands``, joined by '; '), else the one
+    ``--train`` would run."""
+    try:
+        made = json.loads((run / "config.json").read_text()).get("commands")
+    except (OSError, ValueError, AttributeError):
+        made = None
+    if made:
+        return "; ".join(made)
+    budget = [] if minutes is None else ["--minutes", f"{minutes:g}"]
+    return shlex.join(["droneracing", "train", "--out", str(run), *budget, "--seed", str(seed),
+                       "--no-evaluate", *(["--config", config] if config else []), *options])
+
+
+def train_run(run: Path, options: list[str], minutes: float | None, seed: int, quiet: bool, config: str | None) -> None:
+    """Train (or resume) one run until it has spent ``minutes``, or (None) its config's total_steps."""
+    from droneracing.cli import build_parser
+    from droneracing.ppo import checkpoint as ckpt
+    from droneracing.ppo.commands import cmd_train
+    meta = ckpt.load_meta(run) if has_policy(run) else {}
+    if minutes is None:
+        budget = []
+        if meta and meta.get("steps", 0) >= ckpt.load_config(run)[0].total_steps:
+            return
+    else:
+        done = meta.get("wall_s", 0.0)
+        if done >= 60 * minutes - 1:
+            return
+        budget = ["--minutes", f"{minutes - done / 60:g}"]
+    argv = ["train", "--out", str(run), *budget, "--seed", str(seed), "--no-evaluate",
+            *(["--resume"] if has_policy(run) else []), *(["--config", config] if config else []),
+            *options, *(["--quiet"] if quiet else [])]
+    args = build_parser().parse_args(argv)
+    args.argv = argv
+    cmd_train(args)  # Ctrl-C raises KeyboardInterrupt through here: the table waits for a rerun
+
+
+def has_policy(run: Path) -> bool:
+    """Whether a run has a checkpoint (a run killed before its first one has only config.json)."""
+    from droneracing.ppo import checkpoint as ckpt
+    return (run / ckpt.CHECKPOINT).exists()
+
+
+def need_run(run: Path) -> None:
+    if not has_policy(run):
+        raise InputError(f"{run}: no trained run there; give --train to train it (or --runs DIR where the runs are, "
+                         "or fewer --seeds)")
+
+
+def seed_run(runs: Path, name: str, seed: int) -> Path:
+    """The directory of a table's run ``name`` trained with ``seed``."""
+    return runs / name / f"seed{seed}"
+
+
+def over_seeds(values: list, higher_is_worse: bool = True) -> dict:
+    """The median, best and worst of one figure over seeds, and the figures themselves; None (a seed
+    without the figure: a crashed race has no lap) counts as worse than any value, and a median that
+    falls on one is None."""
+    import math
+    missing = math.inf if higher_is_worse else -math.inf
+    ranked = sorted(values, key=lambda v: missing if v is None else v, reverse=not higher_is_worse)
+    if not ranked:
+        return {"median": None, "best": None, "worst": None, "seeds": []}
+    n = len(ranked)
+    mid = ranked[(n - 1) // 2: n // 2 + 1]
+    return {"median": None if any(v is None for v in mid) else sum(mid) / len(mid), "best": ranked[0],
+            "worst": ranked[-1], "seeds": list(values)}
+
+
+def spread(name: str, values: list, higher_is_worse: bool = True) -> dict:
+    """``name``: the median of the seeds' figures, ``name_worst``: the worst, ``name_seeds``: each seed's."""
+    s = over_seeds(values, higher_is_worse)
+    return {name: s["median"], f"{name}_worst": s["worst"], f"{name}_seeds": s["seeds"]}
+
+
+def seeds_cell(values: list, fmt: str) -> str:
+    """A table cell of a figure over seeds: the median, then each seed's in brackets where there are several."""
+    def one(v):
+        return "-" if v is None else format(v, fmt)
+    median = one(over_seeds(values)["median"])
+    return median if len(values) < 2 else f"{median} ({' / '.join(one(v) for v in values)})"
+
+
+def seeds_text(seeds: range) -> str:
+    """'seed 0' or 'seeds 0, 1, 2'."""
+    return ("seed " if len(seeds) == 1 else "seeds ") + ", ".join(map(str, seeds))
+
+
+def run_rows(runs: Path, table_runs: dict[str, list[str]], seeds: range, minutes: float | None,
+             config: str | None) -> list[dict]:
+    """One row per run and seed: where it is, the command that made it (or would), the commit it was
+    trained on and its steps and minutes (none where it is not trained)."""
+    rows = []
+    for name, options in table_runs.items():
+        for k in seeds:
+            run = seed_run(runs, name, k)
+            row = {"run": name, "seed": k, "dir": str(run), "trained": has_policy(run),
+                   "command": run_command(run, options, minutes, k, config)}
+            if row["trained"]:
+                row.update({"git": trained_on(run), **trained_figures(run)})
+            rows.append(row)
+    return rows
+
+
+def runs_lines(rows: list[dict]) -> list[str]:
+    """The markdown of :func:`run_rows`."""
+    lines = ["| run | seed | trained (min, M steps) | commit | command |", "|---|---|---|---|---|"]
+    for r in rows:
+        if not r["trained"]:
+            lines.append(f"| {r['run']} | {r['seed']} | not trained | | `{r['command']}` |")
+            continue
+        steps = f"{r['train_steps'] / 1e6:.1f}" if r["train_steps"] else "-"
+        commit = ((r.get("git") or {}).get("commit") or "")[:7]
+        lines.append(f"| {r['run']} | {r['seed']} | {r['train_minutes']:g}, {steps} | {commit} | `{r['command']}` |")
+    return lines
+
+
+def trained_figures(run: Path) -> dict:
+    from droneracing.ppo import checkpoint as ckpt
+    meta = ckpt.load_meta(run) if has_policy(run) else {}
+    return {"train_steps": meta.get("steps"), "train_minutes": round(meta.get("wall_s", 0.0) / 60, 2),
+            "best_found_at_steps": meta.get("best_steps")}
+
+
+RACE_LAPS = 4
+"""Laps of a run's race on its own track (its nominal lap), from the start at rest."""
+
+
+def raced_run(run: Path) -> dict:
+    """The 4-lap evaluation of a run's best policy on its own track: its summary.json when it is of the
+    run's last checkpoint, else evaluated again."""
+    from droneracing.io import read_summary
+    from droneracing.ppo import checkpoint as ckpt
+    from droneracing.ppo.evaluation import evaluate_run
+    steps = ckpt.load_meta(run).get("steps") if has_policy(run) else None
+    if (run / "summary.json").exists():
+        s = read_summary(run / "summary.json")
+        if s.get("train_steps") == steps and s.get("laps_requested") == RACE_LAPS and \
+                s.get("policy_file") in (None, ckpt.BEST if (run / ckpt.BEST).exists() else ckpt.LAST):
+            return s
+    return evaluate_run(run, RACE_LAPS)
+
+
+def raced_many(run: Path, out: Path, **options) -> dict:
+    """``evaluate_many(run, out=out, **options)`` (tracks, level, samples, seed) of the run's best policy:
+    the summary.json already in ``out`` when it is of the run's last checkpoint and the same tracks
+    (so tables sharing a run and an output directory race it once), else evaluated again."""
+    from droneracing.io import read_summary
+    from droneracing.ppo import checkpoint as ckpt
+    from droneracing.ppo.config import config_to_dict
+    from droneracing.ppo.evaluation import evaluate_many, many_tracks_options
+    if (out / "summary.json").exists() and has_policy(run):
+        s = read_summary(out / "summary.json")
+        tracks = {k: v for k, v in options.items() if k != "seed"}
+        cfg = s.get("config", {})
+        same_run = cfg.get("train_config") == json.loads(json.dumps(config_to_dict(ckpt.load_config(run)[0])))
+        if (s.get("train_steps") == ckpt.load_meta(run).get("steps") and s.get("policy_file") == ckpt.BEST
+                and s.get("seed") == options.get("seed", 1) and same_run
+                and all(cfg.get(k) == v for k, v in many_tracks_options(**tracks).items())):
+            return s
+    return evaluate_many(run, out=out, **options)
+
+
+def first_lap_per_1000(summary: dict) -> float:
+    """Crashes per 1000 races before the first gate's second pass (a one-lap race from rest) of a
+    many-track summary: its ``first_lap_crashes``, or from its races where an older summary lacks it."""
+    n = summary.get("first_lap_crashes")
+    if n is None:
+        from types import SimpleNamespace
+
+        import numpy as np
+
+        from droneracing.multitrack import crash_places
+        races = summary["races"]
+        result = SimpleNamespace(crashed=np.array([r["crashed"] for r in races], bool),
+                                 gates_passed=np.array([r["gates_passed"] for r in races]))
+        n = crash_places(result, np.array([r["gates"] for r in races]))["first_lap_crashes"]
+    return 1000.0 * n / summary["tracks"]
+
+
+def trained_on(run: Path) -> dict | None:
+    """The git state a run was started on (the first of config.json's ``trained_on``; its ``git``, the
+    last training's, in runs written before that list)."""
+    from droneracing.ppo import checkpoint as ckpt
+    data = ckpt.load_config(run)[1]
+    first = (data.get("trained_on") or [None])[0]
+    return {k: v for k, v in first.items() if k != "from_steps"} if isinstance(first, dict) else data.get("git")
+
+
+def write_table(out: Path, name: str, data: dict, lines: list[str]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / f"{name}.json", data)
+    atomic_write_text(out / f"{name}.md", "\n".join(lines) + "\n")
