@@ -72,8 +72,8 @@ def test_random_tracks_train_validate_and_race_many(tmp_path, capsys):
     assert "a_split_s.yaml" in printed and "not their files' own" in printed
 
     # Table III from these runs (no training): the table and its JSON, each run with its command.
-    for name, seed in (("safety_curriculum", 0), ("safety_curriculum", 1), ("plain", 0)):  # the others missing
-        shutil.copytree(run, tmp_path / "t3" / name / f"seed{seed}", ignore=shutil.ignore_patterns("eval_*"))
+    for seed in (0, 1):  # the other rows' runs missing
+        shutil.copytree(run, tmp_path / "t3" / "safety_curriculum" / f"seed{seed}", ignore=shutil.ignore_patterns("eval_*"))
     assert main(["reproduce", "table3", "--runs", str(tmp_path / "t3"), "--samples", "6", "--optimal", "1",
                  "--seeds", "2"]) == 0
     table = json.loads((tmp_path / "t3" / "table3.json").read_text())
@@ -82,13 +82,13 @@ def test_random_tracks_train_validate_and_race_many(tmp_path, capsys):
     assert "x time-optimal" in (tmp_path / "t3" / "table3.md").read_text()
     assert [r["paper_crashes_per_1000"] for r in table["rows"]] == [26, 47, 71]
     assert all(r["command"].startswith("droneracing train") for r in table["runs"])
-    assert [r["seeds_trained"] for r in table["rows"]] == [2, 0, 1] and table["test_seed"] == 1
+    assert [r["seeds_trained"] for r in table["rows"]] == [2, 0, 0] and table["test_seed"] == 1
     both = table["rows"][0]  # two copies of one run on the same courses: the same figures
     assert both["crashes_per_1000_seeds"] == [both["crashes_per_1000"]] * 2
     assert sum(both["crash_kinds"].values()) == round(2 * 6 * both["crashes_per_1000"] / 1000)  # summed over seeds
     text = (tmp_path / "t3" / "table3.md").read_text()
     assert "| no | yes | not trained | | 47 |" in text and "| yes | yes |" in text and "2 of 2 |" in text
-    assert "| plain | 1 | not trained |" in text  # the run of seed 1, missing
+    assert "| plain | 1 | not trained |" in text and [r["trained"] for r in table["runs"]] == [True] * 2 + [False] * 4
 
 
 @pytest.mark.slow
