@@ -16,20 +16,16 @@ figure over the seeds, each seed's in brackets.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from droneracing.reproduce import SAFETY, TABLE2_RUNS
 from droneracing.table_runs import (
+    TableSpec,
+    crash_kinds,
     need_run,
-    raced_many,
-    raced_run,
-    run_rows,
+    nominal_lap,
     runs_lines,
-    seed_run,
     seeds_cell,
     seeds_text,
     spread,
-    train_run,
     write_table,
 )
 
@@ -57,42 +53,34 @@ FIGURES = ("nominal_lap_s", "mean_lap_time_s", "crash_ratio_pct", "margin_mean_m
 """The figures of an ablation row, each the median over seeds (with each seed's: ``<figure>_seeds``)."""
 
 
-def _row(runs: Path, out: Path, name: str, options: list[str], minutes: float | None, seeds: range, test_seed: int,
-         samples: int, train: bool, quiet: bool, config: str | None) -> dict:
-    """Train (``train``) one ablation run with each seed, fly its nominal track and ``samples`` perturbed
-    tracks (of ``test_seed``)."""
-    per_seed, kinds, crossings = [], {}, 0
-    for k in seeds:
-        run = seed_run(runs, name, k)
-        if train:
-            train_run(run, options, minutes, k, quiet, config)
-        need_run(run)
-        nominal = raced_run(run)
-        s = raced_many(run, out / f"eval_{name}_seed{k}_level_{LEVEL:g}", randomize_gates=LEVEL, samples=samples,
-                       seed=test_seed)
+def _row(spec: TableSpec, name: str, options: list[str]) -> dict:
+    """Train (``spec.train``) one ablation run with each seed, fly its nominal track and the spec's
+    perturbed test tracks."""
+    per_seed, raced = [], []
+    for k in spec.keys:
+        run = need_run(spec.run(name, k, options))
+        s = spec.raced_many(run, f"{name}_seed{k}_level_{LEVEL:g}", randomize_gates=LEVEL, samples=spec.samples)
         margin = s["crossing_margin_m"] or {}
-        per_seed.append({"nominal_lap_s": None if nominal["crashed"] else nominal["lap_time_s"],
-                         "mean_lap_time_s": s["mean_lap_time_s"], "crash_ratio_pct": 100.0 * s["crashes"] / s["tracks"],
-                         "margin_mean_m": margin.get("mean"), "margin_std_m": margin.get("std")})
-        crossings += margin.get("crossings", 0)
-        for kind, n in s["crash_kinds"].items():
-            kinds[kind] = kinds.get(kind, 0) + n
+        per_seed.append({"nominal_lap_s": nominal_lap(spec.raced(run)), "mean_lap_time_s": s["mean_lap_time_s"],
+                         "crash_ratio_pct": 100.0 * s["crashes"] / s["tracks"], "margin_mean_m": margin.get("mean"),
+                         "margin_std_m": margin.get("std"), "crossings": margin.get("crossings", 0)})
+        raced.append(s)
     figures = {}
     for f in FIGURES:  # a smaller margin is the worse one
         figures.update(spread(f, [p[f] for p in per_seed], higher_is_worse=f != "margin_mean_m"))
-    return {"run": name, **figures, "crash_kinds": kinds, "crossings": crossings}
+    return {"run": name, **figures, "crash_kinds": crash_kinds(raced), "crossings": sum(p["crossings"] for p in per_seed)}
 
 
 def _cell(r: dict, figure: str, fmt: str = ".2f") -> str:
     return seeds_cell(r[f"{figure}_seeds"], fmt)
 
 
-def _header(samples: int, seed: int, seeds: range) -> list[str]:
+def _header(spec: TableSpec) -> list[str]:
     return [f"AlphaPilot, every run trained with gate randomization (Table II's randomized run plus the row's option), "
-            f"with {seeds_text(seeds)}: the median over the seeds, each seed's figure in brackets. "
-            f"Nominal lap: 4 laps from the start at rest on the nominal track (- if it crashed). Randomized: "
-            f"{samples} perturbed tracks at level {LEVEL:g} (seed {seed + 1}), 4 laps each; mean lap of the "
-            "crash-free races, crash ratio of all.", ""]
+            f"with {seeds_text(spec.keys)}, raced by its {spec.policy} policy: the median over the seeds, each seed's "
+            f"figure in brackets. Nominal lap: 4 laps from the start at rest on the nominal track (- if it crashed). "
+            f"Randomized: {spec.samples} perturbed tracks at level {LEVEL:g} (seed {spec.test_seed}), 4 laps each; mean "
+            "lap of the crash-free races, crash ratio of all.", ""]
 
 
 def _footer(rows: list[dict], made: list[dict]) -> list[str]:
@@ -100,47 +88,38 @@ def _footer(rows: list[dict], made: list[dict]) -> list[str]:
     return ["", "Crashes by kind, all seeds:", "", *kinds, "", "Runs:", "", *runs_lines(made)]
 
 
-def table4(runs: Path, out: Path, minutes: float | None, seed: int, samples: int, train: bool, quiet: bool,
-           config: str | None = None, seeds: int = 1) -> dict:
-    """Train (``train``) and evaluate ``seeds`` seeds of Table IV's three runs; write table4.md and table4.json."""
-    from droneracing.io import provenance
-    keys = range(seed, seed + seeds)
+def table4(spec: TableSpec) -> dict:
+    """Train (``spec.train``) and evaluate the seeds of Table IV's three runs; write table4.md and table4.json."""
     rows = []
     for gates, (name, options) in TABLE4_RUNS.items():
         nominal, lap, crash = PAPER_TABLE4[gates]
-        rows.append({"gates_observed": gates, **_row(runs, out, name, options, minutes, keys, seed + 1, samples, train,
-                                                      quiet, config),
-                     "paper_nominal_lap_s": nominal, "paper_mean_lap_time_s": lap, "paper_crash_ratio_pct": crash})
-    made = run_rows(runs, dict(TABLE4_RUNS.values()), keys, minutes, config)
-    data = {"table": "IV", "samples": samples, "level": LEVEL, "test_seed": seed + 1, "seeds": list(keys), "rows": rows,
-            "runs": made, **provenance(seed, {"minutes": minutes, "samples": samples, "seeds": seeds})}
-    lines = ["# Table IV: number of observed gates", "", *_header(samples, seed, keys),
+        rows.append({"gates_observed": gates, **_row(spec, name, options), "paper_nominal_lap_s": nominal,
+                     "paper_mean_lap_time_s": lap, "paper_crash_ratio_pct": crash})
+    made = spec.run_rows(dict(TABLE4_RUNS.values()))
+    data = {"table": "IV", "samples": spec.samples, "level": LEVEL, "test_seed": spec.test_seed, "seeds": list(spec.keys),
+            "rows": rows, "runs": made, **spec.provenance()}
+    lines = ["# Table IV: number of observed gates", "", *_header(spec),
              "| gates observed | nominal lap (s), ours | paper | randomized: mean lap (s), ours | crash ratio (%), ours "
              "| paper: mean lap / crash ratio |", "|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['gates_observed']} | {_cell(r, 'nominal_lap_s')} | {r['paper_nominal_lap_s']} | "
                      f"{_cell(r, 'mean_lap_time_s')} | {_cell(r, 'crash_ratio_pct', '.1f')} | "
                      f"{r['paper_mean_lap_time_s']} / {r['paper_crash_ratio_pct']} |")
-    write_table(out, "table4", data, lines + _footer(rows, made))
+    write_table(spec.out, "table4", data, lines + _footer(rows, made))
     return data
 
 
-def table5(runs: Path, out: Path, minutes: float | None, seed: int, samples: int, train: bool, quiet: bool,
-           config: str | None = None, seeds: int = 1) -> dict:
-    """Train (``train``) and evaluate ``seeds`` seeds of Table V's three runs; write table5.md and table5.json."""
-    from droneracing.io import provenance
-    keys = range(seed, seed + seeds)
+def table5(spec: TableSpec) -> dict:
+    """Train (``spec.train``) and evaluate the seeds of Table V's three runs; write table5.md and table5.json."""
     rows = []
     for d_max, (name, options) in TABLE5_RUNS.items():
         nominal, crash, margin, std = PAPER_TABLE5[d_max]
-        rows.append({"d_max": d_max, **_row(runs, out, name, options, minutes, keys, seed + 1, samples, train, quiet,
-                                            config),
-                     "paper_nominal_lap_s": nominal, "paper_crash_ratio_pct": crash, "paper_margin_mean_m": margin,
-                     "paper_margin_std_m": std})
-    made = run_rows(runs, dict(TABLE5_RUNS.values()), keys, minutes, config)
-    data = {"table": "V", "samples": samples, "level": LEVEL, "test_seed": seed + 1, "seeds": list(keys), "rows": rows,
-            "runs": made, **provenance(seed, {"minutes": minutes, "samples": samples, "safety": SAFETY, "seeds": seeds})}
-    lines = ["# Table V: the safety reward's threshold d_max", "", *_header(samples, seed, keys),
+        rows.append({"d_max": d_max, **_row(spec, name, options), "paper_nominal_lap_s": nominal,
+                     "paper_crash_ratio_pct": crash, "paper_margin_mean_m": margin, "paper_margin_std_m": std})
+    made = spec.run_rows(dict(TABLE5_RUNS.values()))
+    data = {"table": "V", "samples": spec.samples, "level": LEVEL, "test_seed": spec.test_seed, "seeds": list(spec.keys),
+            "rows": rows, "runs": made, **spec.provenance(safety=SAFETY)}
+    lines = ["# Table V: the safety reward's threshold d_max", "", *_header(spec),
              f"d_max 0: no safety reward; else weight a = {SAFETY['safety']:g}. Safety margin: the distance from the "
              "drone to the nearest edge of the opening at every gate crossing of the randomized races (mean +- "
              "standard deviation; at most half the gate's side).", "",
@@ -150,6 +129,6 @@ def table5(runs: Path, out: Path, minutes: float | None, seed: int, samples: int
         lines.append(f"| {r['d_max']:g} | {_cell(r, 'nominal_lap_s')} | {r['paper_nominal_lap_s']} | "
                      f"{_cell(r, 'crash_ratio_pct', '.1f')} | {r['paper_crash_ratio_pct']} | {_cell(r, 'margin_mean_m')} "
                      f"+- {_cell(r, 'margin_std_m')} | {r['paper_margin_mean_m']} +- {r['paper_margin_std_m']} |")
-    write_table(out, "table5", data, lines + _footer(rows, made))
+    write_table(spec.out, "table5", data, lines + _footer(rows, made))
     return data
 

@@ -28,18 +28,17 @@ from pathlib import Path
 
 from droneracing.io import provenance, write_json
 from droneracing.table_runs import (
+    TableSpec,
+    crash_kinds,
     first_lap_per_1000,
     has_policy,
     need_run,
-    raced_many,
-    raced_run,
-    run_rows,
+    nominal_lap,
     runs_lines,
     seed_run,
     seeds_cell,
     seeds_text,
     spread,
-    train_run,
     write_table,
 )
 from droneracing.validation import SEED, InputError, at_least, check, positive
@@ -111,101 +110,88 @@ def _ratio_to_optimal(races: list[dict], optimal: list) -> dict:
             "mean_time_optimal_s_on_those": sum(b for _, b in pairs) / len(pairs)}
 
 
-def table3(runs: Path, out: Path, minutes: float, seed: int, samples: int, train: bool, quiet: bool,
-           config: str | None = None, optimal: int = OPTIMAL_COURSES, seeds: int = 1) -> dict:
-    """Train (``train``) and evaluate ``seeds`` seeds of Table III's three runs; write table3.md and
-    table3.json. The first ``optimal`` test courses are also planned time-optimally, for the ratio of
-    course times. A run not trained (without ``train``) is left out of its row, which counts its seeds."""
+def table3(spec: TableSpec, optimal: int = OPTIMAL_COURSES) -> dict:
+    """Train and evaluate the seeds of Table III's three runs; write table3.md and table3.json. The
+    first ``optimal`` test courses are also planned time-optimally, for the ratio of course times. A
+    run not trained (without ``train``) is left out of its row, which counts its seeds."""
     from droneracing.ppo import checkpoint as ckpt
-    keys = range(seed, seed + seeds)
-    rows = []
+    samples, rows = spec.samples, []
     for name, (safety, curriculum, options) in TABLE3_RUNS.items():
         raced = []
-        for k in keys:
-            run = seed_run(runs, name, k)
-            if train:
-                train_run(run, options, minutes, k, quiet, config)
+        for k in spec.keys:
+            run = spec.run(name, k, options)
             if not has_policy(run):  # a table of the runs there are; --train makes the others
                 continue
-            s = raced_many(run, out / f"eval_{name}_seed{k}", random_tracks=samples, seed=seed + 1)
+            s = spec.raced_many(run, f"{name}_seed{k}", random_tracks=samples)
             cfg = ckpt.load_config(run)[0]
-            times = optimal_course_times(out, seed + 1, samples, min(optimal, samples), s["thrust_to_weight"],
+            times = optimal_course_times(spec.out, spec.test_seed, samples, min(optimal, samples), s["thrust_to_weight"],
                                          cfg.random_gates, float(cfg.gate_size or 1.6)) if optimal else []
             raced.append({**s, **_ratio_to_optimal(s["races"], times)})
         row = {"run": name, "safety_reward": safety, "curriculum": curriculum, "seeds_trained": len(raced),
                "trained": bool(raced), "paper_crashes_per_1000": PAPER_TABLE3[name]}
         if raced:
-            kinds = {}
-            for s in raced:
-                for kind, n in s["crash_kinds"].items():
-                    kinds[kind] = kinds.get(kind, 0) + n
             row.update({**spread("crashes_per_1000", [s["crashes_per_1000"] for s in raced]),
                         **spread("success_rate", [s["success_rate"] for s in raced], higher_is_worse=False),
-                        "incomplete_seeds": [s["incomplete"] for s in raced], "crash_kinds": kinds,
+                        "incomplete_seeds": [s["incomplete"] for s in raced], "crash_kinds": crash_kinds(raced),
                         **spread("mean_lap_time_s", [s["mean_lap_time_s"] for s in raced]),
                         **spread("mean_ratio_to_time_optimal", [s["mean_ratio_to_time_optimal"] for s in raced]),
                         "optimal_courses_flown_seeds": [s["optimal_courses_flown"] for s in raced]})
         rows.append(row)
-    made = run_rows(runs, {name: options for name, (_, _, options) in TABLE3_RUNS.items()}, keys, minutes, config)
-    data = {"table": "III", "test_tracks": samples, "test_seed": seed + 1, "seeds": list(keys), "rows": rows,
-            "runs": made, **provenance(seed, {"minutes": minutes, "samples": samples, "safety": SAFETY, "seeds": seeds})}
+    made = spec.run_rows({name: options for name, (_, _, options) in TABLE3_RUNS.items()})
+    data = {"table": "III", "test_tracks": samples, "test_seed": spec.test_seed, "seeds": list(spec.keys),
+            "rows": rows, "runs": made, **spec.provenance(safety=SAFETY)}
     lines = ["# Table III: universal policy on random tracks", "",
-             f"{samples} unseen random courses of full complexity (seed {seed + 1}), each flown once from its start "
-             f"at rest, by the runs of {seeds_text(keys)}: the median over the seeds, each seed's figure "
-             "in brackets. `incomplete`: neither crashed nor finished within the time limit.", "",
-             f"`x time-optimal`: the policy's course time over the time-optimal planner's, mean over those of the first "
-             f"{min(optimal, samples)} courses the policy finished.", "",
+             f"{samples} unseen random courses of full complexity (seed {spec.test_seed}), each flown once from its "
+             f"start at rest by the {spec.policy} policy of the runs of {seeds_text(spec.keys)}: the median over the "
+             "seeds, each seed's figure in brackets. `incomplete`: neither crashed nor finished within the time limit.",
+             "", f"`x time-optimal`: the policy's course time over the time-optimal planner's, mean over those of the "
+             f"first {min(optimal, samples)} courses the policy finished.", "",
              "| safety reward | curriculum | crashes / 1000 (ours) | worst seed | paper | success (%) | incomplete "
              "| mean course time (s) | x time-optimal | seeds trained |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if not r["trained"]:
             lines.append(f"| {r['safety_reward']} | {r['curriculum']} | not trained | | {r['paper_crashes_per_1000']} "
-                         f"| | | | | 0 of {seeds} |")
+                         f"| | | | | 0 of {spec.seeds} |")
             continue
         lines.append(f"| {r['safety_reward']} | {r['curriculum']} | {seeds_cell(r['crashes_per_1000_seeds'], '.0f')} | "
                      f"{r['crashes_per_1000_worst']:.0f} | {r['paper_crashes_per_1000']} | "
                      f"{seeds_cell([100 * v for v in r['success_rate_seeds']], '.1f')} | "
                      f"{' / '.join(map(str, r['incomplete_seeds']))} | {seeds_cell(r['mean_lap_time_s_seeds'], '.2f')} | "
-                     f"{seeds_cell(r['mean_ratio_to_time_optimal_seeds'], '.2f')} | {r['seeds_trained']} of {seeds} |")
+                     f"{seeds_cell(r['mean_ratio_to_time_optimal_seeds'], '.2f')} | {r['seeds_trained']} of {spec.seeds} |")
     kinds = [f"- {r['safety_reward']} / {r['curriculum']}: " + (", ".join(f"{n} {k}" for k, n in r["crash_kinds"].items())
                                                                  or "none") for r in rows if r["trained"]]
     lines += ["", "Crashes by kind, all seeds (safety reward / curriculum):", "", *kinds, "", "Runs:", "",
               *runs_lines(made)]
-    write_table(out, "table3", data, lines)
+    write_table(spec.out, "table3", data, lines)
     return data
 
 
-def table2(runs: Path, out: Path, minutes: float | None, seed: int, samples: int, train: bool, quiet: bool,
-           config: str | None = None, seeds: int = 1) -> dict:
-    """Train (``train``) and evaluate ``seeds`` seeds of Table II's two runs; write table2.md and
-    table2.json. The nominal-lap cost is each seed's randomized run against its nominal run."""
-    keys = range(seed, seed + seeds)
-    for k in keys:
+def table2(spec: TableSpec) -> dict:
+    """Train and evaluate the seeds of Table II's two runs; write table2.md and table2.json. The
+    nominal-lap cost is each seed's randomized run against its nominal run."""
+    for k in spec.keys:
         for name, options in TABLE2_RUNS.items():
-            if train:
-                train_run(seed_run(runs, name, k), options, minutes, k, quiet, config)
-            need_run(seed_run(runs, name, k))
+            need_run(spec.run(name, k, options))
+    randomized = [seed_run(spec.runs, "randomized", k) for k in spec.keys]
     rows = []
     for level, (paper_lap, paper_crashes) in PAPER_TABLE2.items():
-        raced = [raced_many(seed_run(runs, "randomized", k), out / f"eval_randomized_seed{k}_level_{level:g}",
-                            randomize_gates=level, samples=samples, seed=seed + 1) for k in keys]
+        raced = [spec.raced_many(run, f"randomized_seed{k}_level_{level:g}", randomize_gates=level, samples=spec.samples)
+                 for k, run in zip(spec.keys, randomized)]
         rows.append({"level": level, **spread("crashes_per_1000", [s["crashes_per_1000"] for s in raced]),
                      **spread("first_lap_crashes_per_1000", [first_lap_per_1000(s) for s in raced]),
                      **spread("mean_lap_time_s", [s["mean_lap_time_s"] for s in raced]),
                      **spread("success_rate", [s["success_rate"] for s in raced], higher_is_worse=False),
                      "paper_mean_lap_time_s": paper_lap, "paper_crashes_per_1000": paper_crashes})
-    nominal = {name: [None if s["crashed"] else s["lap_time_s"] for s in (raced_run(seed_run(runs, name, k))
-                                                                         for k in keys)] for name in TABLE2_RUNS}
+    nominal = {name: [nominal_lap(spec.raced(seed_run(spec.runs, name, k))) for k in spec.keys] for name in TABLE2_RUNS}
     costs = [100 * (a / b - 1) if a and b else None for a, b in zip(nominal["randomized"], nominal["nominal"])]
-    made = run_rows(runs, TABLE2_RUNS, keys, minutes, config)
-    data = {"table": "II", "samples": samples, "test_seed": seed + 1, "seeds": list(keys), "rows": rows,
-            "nominal_lap_s": nominal, **spread("nominal_cost_pct", costs),
-            "paper_nominal_cost_pct": PAPER_TABLE2_NOMINAL_COST, "runs": made,
-            **provenance(seed, {"minutes": minutes, "samples": samples, "seeds": seeds})}
+    made = spec.run_rows(TABLE2_RUNS)
+    data = {"table": "II", "samples": spec.samples, "test_seed": spec.test_seed, "seeds": list(spec.keys),
+            "rows": rows, "nominal_lap_s": nominal, **spread("nominal_cost_pct", costs),
+            "paper_nominal_cost_pct": PAPER_TABLE2_NOMINAL_COST, "runs": made, **spec.provenance()}
     lines = ["# Table II: gate randomization on AlphaPilot", "",
-             f"{samples} perturbed tracks per level (seed {seed + 1}), 4 laps each from the start at rest, by the "
-             f"randomized runs of {seeds_text(keys)}: the median over the seeds, each seed's figure in "
-             "brackets.", "",
+             f"{spec.samples} perturbed tracks per level (seed {spec.test_seed}), 4 laps each from the start at rest, "
+             f"by the {spec.policy} policy of the randomized runs of {seeds_text(spec.keys)}: the median over the "
+             "seeds, each seed's figure in brackets.", "",
              "| level | mean lap (s), ours | paper | crashes / 1000, ours | worst seed | of them in the first lap | paper |",
              "|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -218,7 +204,7 @@ def table2(runs: Path, out: Path, minutes: float | None, seed: int, samples: int
               f"{seeds_cell(costs, '+.2f')} (paper +{PAPER_TABLE2_NOMINAL_COST}); nominal laps (s) randomized "
               f"{seeds_cell(nominal['randomized'], '.2f')}, nominal {seeds_cell(nominal['nominal'], '.2f')}.", "",
               "Runs:", "", *runs_lines(made)]
-    write_table(out, "table2", data, lines)
+    write_table(spec.out, "table2", data, lines)
     return data
 
 
@@ -234,28 +220,28 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     check(args.samples, at_least(1), "option --samples")
     seeds = check(args.seeds, at_least(1), "option --seeds")
     runs = Path(args.runs or f"runs/{SHARED_RUNS.get(args.table, args.table)}")
-    out = Path(args.out or runs)
+    spec = TableSpec(runs=runs, out=Path(args.out or runs), minutes=args.minutes, seed=args.seed, seeds=seeds,
+                     samples=args.samples, train=args.train, quiet=args.quiet, config=args.config, policy=args.policy)
     if args.table == "table1":
         from droneracing.table1 import TABLE1_TRACKS, table1
         tracks = [t.strip() for t in args.tracks.split(",") if t.strip()]
         unknown = [t for t in tracks if t not in TABLE1_TRACKS]
         if unknown or not tracks:
             raise InputError(f"option --tracks: {args.tracks!r}: give some of {', '.join(TABLE1_TRACKS)}, comma-separated")
-        data = table1(runs, out, args.minutes, args.seed, seeds, tracks, args.train, args.quiet, args.config)
+        data = table1(spec, tracks)
+    elif args.table == "table3":
+        data = table3(spec, check(args.optimal, at_least(0), "option --optimal"))
     else:
         from droneracing.ablations import table4, table5
-        fn = {"table2": table2, "table3": table3, "table4": table4, "table5": table5}[args.table]
-        extra = {"optimal": check(args.optimal, at_least(0), "option --optimal")} if args.table == "table3" else {}
-        data = fn(runs, out, args.minutes, args.seed, args.samples, args.train, args.quiet, args.config, seeds=seeds,
-                  **extra)
-    print((out / f"{args.table}.md").read_text())
-    print(f"wrote {out / (args.table + '.md')}, {out / (args.table + '.json')}")
+        data = {"table2": table2, "table4": table4, "table5": table5}[args.table](spec)
+    print((spec.out / f"{args.table}.md").read_text())
+    print(f"wrote {spec.out / (args.table + '.md')}, {spec.out / (args.table + '.json')}")
     return 0 if data else 1
 
 
 def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
     """``reproduce table1|table2|table3|table4|table5 [--train] [--minutes M] [--runs DIR] [--out DIR] [--samples N] [--seed S]
-    [--seeds N] [--tracks A,B]``."""
+    [--seeds N] [--tracks A,B] [--policy best|last]``."""
     from droneracing.table1 import TABLE1_TRACKS
     p = subparsers.add_parser("reproduce", help="regenerate one of the paper's Tables I-V (our figures beside its own)")
     p.add_argument("table", choices=["table1", "table2", "table3", "table4", "table5"])
@@ -277,6 +263,8 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, default=3,
                    help="training seeds per run (seed, seed + 1, ...), each in <runs>/<run>/seed<k> [3]")
     p.add_argument("--tracks", default=",".join(TABLE1_TRACKS), help=f"table1: tracks [{','.join(TABLE1_TRACKS)}]")
+    p.add_argument("--policy", choices=["best", "last"], default="best",
+                   help="which policy of each run races: the one its validation kept, or the last [best]")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_with_default_minutes)
     return p

@@ -10,12 +10,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from droneracing.io import provenance
 from droneracing.table_runs import (
     RACE_LAPS,
+    TableSpec,
     has_policy,
     over_seeds,
-    raced_run,
     run_command,
     seed_run,
     train_run,
@@ -63,27 +62,26 @@ def seed_stats(ratios: list[float | None]) -> dict:
             "best_ratio": spread["best"], "worst_ratio": spread["worst"]}
 
 
-def table1(runs: Path, out: Path, minutes: float | None, seed: int, seeds: int, tracks: list[str], train: bool,
-           quiet: bool, config: str | None = None) -> dict:
-    """Plan both baselines on each track, train (``train``) and race ``seeds`` PPO runs per track
-    (seeds ``seed`` ... ``seed + seeds - 1``); write table1.md and table1.json."""
+def table1(spec: TableSpec, tracks: list[str]) -> dict:
+    """Plan both baselines on each track, train (``spec.train``: within the track's budget unless
+    ``spec.minutes``) and race the PPO runs of the spec's seeds per track; write table1.md and table1.json."""
     from droneracing.planning.commands import PAPER_TABLE
     per_track, runs_rows = {}, []
     for track in tracks:
         budget, target = TABLE1_TRACKS[track]
-        budget = minutes or budget
-        plans = _plans(out, track)
+        budget = spec.minutes or budget
+        plans = _plans(spec.out, track)
         optimal = plans["time-optimal"]["lap_time_s"]
         ratios = []
-        for k in range(seed, seed + seeds):
-            run = seed_run(runs, track, k)
+        for k in spec.keys:
+            run = seed_run(spec.runs, track, k)
             options = ["--track", track]
-            if train:
-                train_run(run, options, budget, k, quiet, config)
-            row = {"track": track, "seed": k, "run": str(run), "command": run_command(run, options, budget, k, config),
-                   "trained": has_policy(run)}
+            if spec.train:
+                train_run(run, options, budget, k, spec.quiet, spec.config)
+            row = {"track": track, "seed": k, "run": str(run),
+                   "command": run_command(run, options, budget, k, spec.config), "trained": has_policy(run)}
             if row["trained"]:
-                s = raced_run(run)
+                s = spec.raced(run)
                 laps = s.get("lap_times_s") or []
                 ok = not s["crashed"] and len(laps) >= TABLE1_LAPS and s["lap_time_s"] is not None
                 row.update({"lap_time_s": s["lap_time_s"], "lap_times_s": laps, "crashed": bool(s["crashed"]),
@@ -92,7 +90,7 @@ def table1(runs: Path, out: Path, minutes: float | None, seed: int, seeds: int, 
             ratios.append(row.get("ratio_to_time_optimal"))  # an untrained seed counts as failed
             runs_rows.append(row)
         stats = seed_stats(ratios)
-        met = (stats["seeds"] == seeds and stats["crash_free"] == seeds and stats["median_ratio"] is not None
+        met = (stats["seeds"] == spec.seeds and stats["crash_free"] == spec.seeds and stats["median_ratio"] is not None
                and stats["median_ratio"] <= target)
         per_track[track] = {"minutes": budget, "target_ratio": target, "met": met, **stats,
                             "median_lap_s": None if stats["median_ratio"] is None else stats["median_ratio"] * optimal,
@@ -100,9 +98,8 @@ def table1(runs: Path, out: Path, minutes: float | None, seed: int, seeds: int, 
                             "time_optimal_tracked_s": plans["time-optimal"].get("tracked_lap_time_s"),
                             "min_snap_tracked_s": plans["min-snap"].get("tracked_lap_time_s"),
                             "paper": {m: PAPER_TABLE[m][track] for m in ("min-snap", "time-optimal", "ppo")}}
-    data = {"table": "I", "laps": TABLE1_LAPS, "tracks": per_track, "runs": runs_rows,
-            **provenance(seed, {"minutes": minutes, "seeds": seeds, "tracks": tracks})}
-    write_table(out, "table1", data, table1_lines(data))
+    data = {"table": "I", "laps": TABLE1_LAPS, "tracks": per_track, "runs": runs_rows, **spec.provenance(tracks=tracks)}
+    write_table(spec.out, "table1", data, table1_lines(data))
     return data
 
 

@@ -6,10 +6,66 @@ from __future__ import annotations
 
 import json
 import shlex
+from dataclasses import dataclass
 from pathlib import Path
 
 from droneracing.io import atomic_write_text, write_json
 from droneracing.validation import InputError
+
+
+@dataclass(frozen=True)
+class TableSpec:
+    """What a table is made of: its runs directory and output directory; whether to ``train`` the
+    runs first (within ``minutes`` each, or to their total_steps; with ``config``, ``quiet``); the
+    training seeds ``seed`` ... ``seed + seeds - 1``; ``samples`` test tracks per row, seeded by
+    ``seed`` + 1 for every training seed; and which policy of each run races (``policy``: best, the
+    one its validation kept, or last)."""
+
+    runs: Path
+    out: Path
+    minutes: float | None = None
+    seed: int = 0
+    seeds: int = 1
+    samples: int = 1000
+    train: bool = False
+    quiet: bool = False
+    config: str | None = None
+    policy: str = "best"
+
+    @property
+    def keys(self) -> range:
+        return range(self.seed, self.seed + self.seeds)
+
+    @property
+    def test_seed(self) -> int:
+        return self.seed + 1
+
+    def run(self, name: str, seed: int, options: list[str]) -> Path:
+        """The directory of run ``name`` of ``seed``, trained (or resumed) first where ``train``."""
+        run = seed_run(self.runs, name, seed)
+        if self.train:
+            train_run(run, options, self.minutes, seed, self.quiet, self.config)
+        return run
+
+    def raced(self, run: Path) -> dict:
+        """:func:`raced_run` of the table's policy."""
+        return raced_run(run, self.policy)
+
+    def raced_many(self, run: Path, name: str, **tracks) -> dict:
+        """:func:`raced_many` of the table's policy on its test tracks, into ``out``/eval_<name> (with
+        _last for the last policy)."""
+        where = self.out / (f"eval_{name}" + ("_last" if self.policy == "last" else ""))
+        return raced_many(run, where, policy=self.policy, seed=self.test_seed, **tracks)
+
+    def run_rows(self, table_runs: dict[str, list[str]]) -> list[dict]:
+        """:func:`run_rows` of the table's seeds."""
+        return run_rows(self.runs, table_runs, self.keys, self.minutes, self.config)
+
+    def provenance(self, **extra) -> dict:
+        """The result's provenance: seed, the table's settings and ``extra``, config, versions, commit."""
+        from droneracing.io import provenance
+        return provenance(self.seed, {"minutes": self.minutes, "samples": self.samples, "seeds": self.seeds,
+                                      "policy": self.policy, **extra})
 
 
 def run_command(run: Path, options: list[str], minutes: float | None, seed: int, config: str | None = None) -> str:
@@ -55,10 +111,12 @@ def has_policy(run: Path) -> bool:
     return (run / ckpt.CHECKPOINT).exists()
 
 
-def need_run(run: Path) -> None:
+def need_run(run: Path) -> Path:
+    """``run``, if it is trained; else InputError naming it."""
     if not has_policy(run):
         raise InputError(f"{run}: no trained run there; give --train to train it (or --runs DIR where the runs are, "
                          "or fewer --seeds)")
+    return run
 
 
 def seed_run(runs: Path, name: str, seed: int) -> Path:
@@ -140,25 +198,27 @@ RACE_LAPS = 4
 """Laps of a run's race on its own track (its nominal lap), from the start at rest."""
 
 
-def raced_run(run: Path) -> dict:
-    """The 4-lap evaluation of a run's best policy on its own track: its summary.json when it is of the
-    run's last checkpoint, else evaluated again."""
+def raced_run(run: Path, policy: str = "best") -> dict:
+    """The 4-lap evaluation of a run's ``policy`` (best or last) on its own track: its summary.json
+    (``evaluate``'s, in the run directory for the best policy, in its eval_last/ for the last) when
+    it is of the run's last checkpoint, else evaluated again."""
     from droneracing.io import read_summary
     from droneracing.ppo import checkpoint as ckpt
     from droneracing.ppo.evaluation import evaluate_run
     steps = ckpt.load_meta(run).get("steps") if has_policy(run) else None
-    if (run / "summary.json").exists():
-        s = read_summary(run / "summary.json")
-        if s.get("train_steps") == steps and s.get("laps_requested") == RACE_LAPS and \
-                s.get("policy_file") in (None, ckpt.BEST if (run / ckpt.BEST).exists() else ckpt.LAST):
+    where = run if policy == "best" else run / "eval_last"
+    kept = (None, ckpt.BEST if (run / ckpt.BEST).exists() else ckpt.LAST) if policy == "best" else (ckpt.LAST,)
+    if (where / "summary.json").exists():
+        s = read_summary(where / "summary.json")
+        if s.get("train_steps") == steps and s.get("laps_requested") == RACE_LAPS and s.get("policy_file") in kept:
             return s
-    return evaluate_run(run, RACE_LAPS)
+    return evaluate_run(run, RACE_LAPS, policy)
 
 
-def raced_many(run: Path, out: Path, **options) -> dict:
-    """``evaluate_many(run, out=out, **options)`` (tracks, level, samples, seed) of the run's best policy:
-    the summary.json already in ``out`` when it is of the run's last checkpoint and the same tracks
-    (so tables sharing a run and an output directory race it once), else evaluated again."""
+def raced_many(run: Path, out: Path, policy: str = "best", **options) -> dict:
+    """``evaluate_many(run, out=out, policy=policy, **options)`` (tracks, level, samples, seed): the
+    summary.json already in ``out`` when it is of the same policy of the run's last checkpoint and
+    the same tracks (so tables sharing a run and an output directory race it once), else evaluated again."""
     from droneracing.io import read_summary
     from droneracing.ppo import checkpoint as ckpt
     from droneracing.ppo.config import config_to_dict
@@ -168,11 +228,26 @@ def raced_many(run: Path, out: Path, **options) -> dict:
         tracks = {k: v for k, v in options.items() if k != "seed"}
         cfg = s.get("config", {})
         same_run = cfg.get("train_config") == json.loads(json.dumps(config_to_dict(ckpt.load_config(run)[0])))
-        if (s.get("train_steps") == ckpt.load_meta(run).get("steps") and s.get("policy_file") == ckpt.BEST
+        if (s.get("train_steps") == ckpt.load_meta(run).get("steps")
+                and s.get("policy_file") == (ckpt.BEST if policy == "best" else ckpt.LAST)
                 and s.get("seed") == options.get("seed", 1) and same_run
                 and all(cfg.get(k) == v for k, v in many_tracks_options(**tracks).items())):
             return s
-    return evaluate_many(run, out=out, **options)
+    return evaluate_many(run, out=out, policy=policy, **options)
+
+
+def nominal_lap(summary: dict) -> float | None:
+    """The mean flying lap of a race on a run's own track; None where it crashed."""
+    return None if summary["crashed"] else summary["lap_time_s"]
+
+
+def crash_kinds(summaries: list[dict]) -> dict[str, int]:
+    """Crashes by kind, summed over many-track summaries (seeds)."""
+    kinds: dict[str, int] = {}
+    for s in summaries:
+        for kind, n in s["crash_kinds"].items():
+            kinds[kind] = kinds.get(kind, 0) + n
+    return kinds
 
 
 def first_lap_per_1000(summary: dict) -> float:

@@ -133,6 +133,13 @@ def test_gate_randomization_trains_and_races_perturbed_tracks(tmp_path):
     assert table["runs"][1]["command"].startswith("droneracing train --track alphapilot")
     assert "| 0.75 |" in (t2 / "table2.md").read_text() and "of them in the first lap" in (t2 / "table2.md").read_text()
     assert all(0.0 <= r["first_lap_crashes_per_1000"] <= r["crashes_per_1000"] for r in table["rows"])
+    # The same table of the runs' last policies, raced beside the best ones' races.
+    assert main(["reproduce", "table2", "--runs", str(t2), "--samples", "3", "--seeds", "1", "--policy", "last"]) == 0
+    last = json.loads((t2 / "eval_randomized_seed0_level_1_last" / "summary.json").read_text())
+    assert last["policy_file"] == "last.msgpack" and (t2 / "eval_randomized_seed0_level_1" / "summary.json").is_file()
+    assert json.loads((t2 / "nominal" / "seed0" / "eval_last" / "summary.json").read_text())["policy_file"] == "last.msgpack"
+    assert json.loads((t2 / "table2.json").read_text())["config"]["policy"] == "last"
+    assert "by the last policy" in (t2 / "table2.md").read_text()
 
 
 @pytest.mark.slow
