@@ -16,7 +16,8 @@ import jax
 from droneracing.devices import split_cpu
 from droneracing.io import provenance, write_json
 from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.train import make_chunk, make_train, place, resolve_devices
+from droneracing.ppo.parallel import make_chunk, place, resolve_devices
+from droneracing.ppo.train import make_train
 
 
 def measure(cfg: PPOConfig, updates: int, repeats: int) -> dict:

@@ -21,8 +21,8 @@ from droneracing.ppo.checkpoint import load_meta, run_config_fields
 from droneracing.ppo.config import config_to_dict
 from droneracing.ppo.evaluation import evaluate_run
 from droneracing.ppo.loop import run_training
+from droneracing.ppo.parallel import resolve_devices
 from droneracing.ppo.recipe import track_config
-from droneracing.ppo.train import resolve_devices
 from droneracing.table1 import TABLE1_TRACKS
 
 # track: (minutes budget, allowed ratio to time-optimal, paper time-optimal s, paper RL s)

@@ -21,7 +21,7 @@ def _rows(path):
 
 
 @pytest.mark.slow
-def test_random_tracks_train_validate_and_race_many(tmp_path, capsys):
+def test_random_tracks_train_validate_and_race_many(tmp_path, capsys, monkeypatch):
     run = tmp_path / "uni"
     config = tmp_path / "exp.yaml"
     config.write_text(yaml.safe_dump({"curriculum_start": 0.5, "curriculum_step": 0.5, "curriculum_raise_below": 1.0,
@@ -71,7 +71,12 @@ def test_random_tracks_train_validate_and_race_many(tmp_path, capsys):
     assert rows["a_split_s.yaml"]["file_twr_differs"] == "3.3" and rows["c_course.yaml"]["file_twr_differs"] == ""
     assert "a_split_s.yaml" in printed and "not their files' own" in printed
 
-    # Table III from these runs (no training): the table and its JSON, each run with its command.
+    # Table III from these runs (no training): the table and its JSON, each run with its command. The
+    # time-optimal plan of its course with a node per metre, not 3.3 (a tenth of the time; the planner is tested apart).
+    from droneracing.planning import timeopt
+    plan = timeopt.plan_time_optimal
+    monkeypatch.setattr(timeopt, "plan_time_optimal", lambda track, quad: plan(track, quad, timeopt.TimeOptConfig(
+        nodes_per_m=1.0)))
     for seed in (0, 1):  # the other rows' runs missing
         shutil.copytree(run, tmp_path / "t3" / "safety_curriculum" / f"seed{seed}", ignore=shutil.ignore_patterns("eval_*"))
     assert main(["reproduce", "table3", "--runs", str(tmp_path / "t3"), "--samples", "6", "--optimal", "1",

@@ -10,8 +10,9 @@ import pytest
 from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig, Schedule
 from droneracing.ppo.networks import make_policy
+from droneracing.ppo.parallel import make_chunk
 from droneracing.ppo.pool import per_gate_pool
-from droneracing.ppo.train import crash_penalty, discount, learning_rate, make_chunk, make_train
+from droneracing.ppo.train import crash_penalty, discount, learning_rate, make_train
 from droneracing.track import make_track
 
 TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=1, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 2)

@@ -15,16 +15,9 @@ from droneracing import starts
 from droneracing.io import atomic_write_text, git_state, remove_stale_temporaries, write_json
 from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig, check_config
+from droneracing.ppo.parallel import make_chunk, place, resolve_devices
 from droneracing.ppo.report import better_validation, is_nominal, make_evaluator, make_validator
-from droneracing.ppo.train import (
-    TrainState,
-    make_chunk,
-    make_train,
-    place,
-    policy_weights,
-    resolve_devices,
-    track_and_quad,
-)
+from droneracing.ppo.train import TrainState, make_train, policy_weights, track_and_quad
 from droneracing.track import track_to_yaml
 from droneracing.validation import MAX_STEPS, SEED, InputError, check, positive
 from droneracing.validation import steps as steps_rule

@@ -1,7 +1,7 @@
 """make_train(cfg) -> Trainer whose ``train(key)`` is pure (jit it, or vmap it over seeds).
 
 One update = rollout of all envs for num_steps (vmap at the edge) + GAE + num_epochs of minibatch
-SGD, all in one jitted function. With cfg.num_devices > 1, :func:`make_chunk` runs the same update
+SGD, all in one jitted function. With cfg.num_devices > 1, ``parallel.make_chunk`` runs the same update
 data-parallel under ``shard_map``: each device steps its share of the envs, the rollouts' logs,
 pool states and observations are gathered so that everything but the envs stays replicated, and
 the minibatch gradients are averaged over devices.
@@ -66,9 +66,6 @@ from droneracing.ppo.tracks import (
 )
 from droneracing.rewards import ExtraTerm, reward_params, split_extra_terms, weighted_terms
 from droneracing.track import DEFAULT_GATE_SIZE, Track, course_length, get_track
-
-AXIS = "envs"
-"""Name of the device axis the environments are split over."""
 
 
 @struct.dataclass
@@ -396,61 +393,3 @@ def policy_weights(cfg: PPOConfig, ts: TrainState) -> dict:
     """The weights the run evaluates and saves: the moving average with cfg.policy_average (once it
     holds an update), else the latest."""
     return ts.avg_params if cfg.policy_average > 0 and int(ts.avg_count) > 0 else ts.net_params
-
-
-def resolve_devices(cfg: PPOConfig) -> PPOConfig:
-    """cfg with num_devices fixed to a number of local devices (0: as many as there are, at most as
-    many as divide num_envs), or a ValueError saying why the number does not work here."""
-    available = jax.local_device_count()
-    n = cfg.num_devices or max(d for d in range(1, available + 1) if cfg.num_envs % d == 0)
-    if n < 1:
-        raise ValueError(f"num_devices must be 0 (all) or positive, got {cfg.num_devices}")
-    if n > available:
-        raise ValueError(f"num_devices={n}, but JAX sees {available} {jax.default_backend()} device(s); on a CPU "
-                         f"call jax.config.update('jax_num_cpu_devices', {n}) before JAX's first operation "
-                         "(the droneracing command makes one CPU device per core)")
-    if cfg.num_envs % n or (cfg.batch_size // n) < cfg.num_minibatches:
-        raise ValueError(f"num_envs={cfg.num_envs} x num_steps={cfg.num_steps} does not split into {n} equal "
-                         f"shares of at least num_minibatches={cfg.num_minibatches} samples")
-    return dataclasses.replace(cfg, num_devices=n)
-
-
-def _state_specs() -> TrainState:
-    """PartitionSpecs (a prefix of the TrainState tree): the envs are split, the rest replicated."""
-    from jax.sharding import PartitionSpec as P
-    rep = P()
-    return TrainState(net_params=rep, opt_state=rep, stats=rep, env_params=rep, env_state=P(AXIS), obs=P(AXIS),
-                      key=rep, update=rep, steps=rep, crash_ema=rep, level=rep, full_steps=rep,
-                      avg_params=rep, avg_count=rep)
-
-
-def _mesh(cfg: PPOConfig):
-    return jax.sharding.Mesh(jax.local_devices()[:max(cfg.num_devices, 1)], (AXIS,))
-
-
-def place(trainer: Trainer, ts: TrainState) -> TrainState:
-    """Put a TrainState where :func:`make_chunk` expects it (the envs split over the devices)."""
-    if trainer.cfg.num_devices <= 1:
-        return ts
-    mesh = _mesh(trainer.cfg)
-    shardings = jax.tree.map(lambda spec: jax.sharding.NamedSharding(mesh, spec), _state_specs(),
-                             is_leaf=lambda x: isinstance(x, jax.sharding.PartitionSpec))
-    return jax.device_put(ts, shardings)
-
-
-def make_chunk(trainer: Trainer, num_updates: int) -> Callable[[TrainState], tuple[TrainState, dict]]:
-    """``chunk(ts)``: num_updates updates in one scan; the caller jits it (metrics stacked per update).
-
-    With trainer.cfg.num_devices > 1 the chunk is data-parallel over that many local devices
-    (give it a state from :func:`place`); the metrics are the same global figures either way.
-    """
-    axis = AXIS if trainer.cfg.num_devices > 1 else None
-    def chunk(ts):
-        return jax.lax.scan(lambda s, _: trainer.update(s, axis), ts, None, length=num_updates)
-    if axis is None:
-        return chunk
-    from jax.sharding import PartitionSpec as P
-    # check_vma off: all_gather's results count as device-varying, but what the update computes from
-    # them (stats, pool, crash_ema, metrics) is the same on every device, as are the pmean'd params.
-    return jax.shard_map(chunk, mesh=_mesh(trainer.cfg), in_specs=(_state_specs(),), out_specs=(_state_specs(), P()),
-                         check_vma=False)
