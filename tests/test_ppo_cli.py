@@ -62,11 +62,13 @@ def test_train_and_evaluate_write_every_file(tmp_path):
 @pytest.mark.parametrize("args, needle", [
     (["train", "--track", "no_such_track", "--out", "{tmp}/x", "--steps", "1"], "no_such_track"),
     (["evaluate", "{tmp}/missing"], "missing"),
+    (["train", "--track", "split_s", "--out", "{tmp}/x", "--steps", "1", "--init-policy", "{tmp}/nope.msgpack"],
+     "option --init-policy ({tmp}/nope.msgpack): no such policy file or run directory"),
 ])
 def test_bad_input_gives_one_line_error(tmp_path, args, needle):
     r = _cli(*[a.format(tmp=tmp_path) for a in args], timeout=120)
     assert r.returncode != 0
-    assert "Traceback" not in r.stderr and needle in r.stderr
+    assert "Traceback" not in r.stderr and needle.format(tmp=tmp_path) in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
 
 

@@ -20,6 +20,8 @@ CHECKPOINT = "checkpoint.msgpack"
 BEST = "best.msgpack"
 LAST = "last.msgpack"
 CONFIG = "config.json"
+INIT_POLICY = "init_policy.msgpack"
+"""A run's copy of the policy it started from (config field init_policy)."""
 
 
 def save_state(run_dir: str | Path, state, meta: dict | None = None, best: tuple | None = None) -> None:
@@ -102,10 +104,15 @@ def _restore(path: Path, template, saved):
         raise ValueError(f"{path}: does not fit this run's config: {err}") from None
     want, got = jax.tree.leaves(template), jax.tree.leaves(restored)
     for w, g in zip(want, got):
-        if np.shape(w) != np.shape(g):
+        if _shape(w) != np.shape(g):
             raise ValueError(f"{path}: does not fit this run's config: an array of shape {np.shape(g)} where "
-                             f"the config makes {np.shape(w)} (other network sizes or num_envs?)")
+                             f"the config makes {_shape(w)} (other network sizes or num_envs?)")
     return restored
+
+
+def _shape(x) -> tuple:
+    """The shape of an array or of a jax.ShapeDtypeStruct (a template from jax.eval_shape)."""
+    return tuple(x.shape) if hasattr(x, "shape") else np.shape(x)
 
 
 def _fill_missing(saved, template):
@@ -128,6 +135,50 @@ def load_policy(path: str | Path, net_params, stats: RunningStats):
         raise ValueError(f"{path}: not a policy file")
     out = _restore(Path(path), template, saved)
     return out["net_params"], out["stats"]
+
+
+def init_policy_file(value: str, where: str = "init_policy") -> Path:
+    """The policy file an init_policy value names (the file, or a run directory's best.msgpack), once it
+    exists and holds a policy; an InputError naming ``where`` and the value otherwise."""
+    path = Path(value)
+    if path.is_dir():
+        path = path / BEST
+        if not path.is_file():
+            raise InputError(f"{where} ({value}): a run directory without {BEST} (no evaluation yet); name a "
+                             f"policy file, such as its {LAST}")
+    elif not path.is_file():
+        raise InputError(f"{where} ({value}): no such policy file or run directory")
+    try:
+        saved = _read(path)
+    except ValueError as err:
+        raise InputError(f"{where}: {err}") from None
+    if not (isinstance(saved, dict) and {"net_params", "stats"} <= set(saved)):
+        raise InputError(f"{where}: {path}: not a policy file (a run's {BEST} or {LAST})")
+    return path
+
+
+def start_from_policy(state, value: str, run_dir: str | Path, where: str = "init_policy"):
+    """``state`` (a new run's TrainState) with the weights and observation statistics of the policy
+    that ``value`` names (:func:`init_policy_file`), the moving average of the weights starting there
+    too; the file is copied to run_dir/INIT_POLICY. An InputError if its arrays do not have the
+    config's shapes (other network sizes, or another observation)."""
+    path = init_policy_file(value, where)
+    net_params, stats = _fitting_policy(path, state, where)
+    atomic_write_bytes(Path(run_dir) / INIT_POLICY, path.read_bytes())
+    return state.replace(net_params=net_params, avg_params=net_params, stats=stats)
+
+
+def check_init_policy(value: str, state, where: str = "init_policy") -> None:
+    """An InputError naming ``where`` unless ``value`` names a policy (:func:`init_policy_file`) whose
+    arrays fit ``state``, a TrainState or its shapes (``jax.eval_shape`` of the trainer's init)."""
+    _fitting_policy(init_policy_file(value, where), state, where)
+
+
+def _fitting_policy(path: Path, state, where: str) -> tuple:
+    try:
+        return load_policy(path, state.net_params, state.stats)
+    except ValueError as err:
+        raise InputError(f"{where}: {err}") from None
 
 
 def save_config(run_dir: str | Path, cfg: PPOConfig, extra: dict | None = None) -> None:

@@ -66,6 +66,12 @@ class PPOConfig:
     """Multiplier on the reward before GAE."""
     total_steps: int = 200_000_000
     """Environment steps the schedule (learning rate, stages) is planned for."""
+    init_policy: str = ""
+    """Policy whose weights and observation statistics a new run starts from instead of random
+    weights (not in the paper): a policy file (a run's best.msgpack or last.msgpack) or a run
+    directory (its best.msgpack); '' means random weights. Its networks and observation must have
+    this config's sizes. The optimizer, schedules and step count start afresh; the run directory
+    keeps the file as init_policy.msgpack."""
     max_episode_steps: int = 500
     """Episode length in control steps before truncation (500 = 10 s at 50 Hz)."""
     gate_frame_obs: bool = True
@@ -223,7 +229,7 @@ class PPOConfig:
 SECTIONS: dict[str, tuple[str, ...]] = {
     "ppo": ("num_envs", "num_devices", "num_steps", "num_epochs", "num_minibatches", "gamma", "gae_lambda", "clip_eps",
             "vf_coef", "ent_coef", "lr", "anneal_lr", "max_grad_norm", "hidden", "init_log_std", "rotor_modes_noise",
-            "min_log_std", "reward_scale", "total_steps"),
+            "min_log_std", "reward_scale", "total_steps", "init_policy"),
     "env": ("track", "twr", "gate_size", "max_episode_steps", "gate_frame_obs", "num_gates_observed", "init",
             "bounds_margin", "init_trajectory", "init_trajectory_prob", "race_start_prob", "pool_prob", "pool_crash_threshold",
             "pool_hysteresis", "pool_success_threshold", "pool_per_gate", "track_sampler", "track_level", "perturb_bounds",
@@ -244,7 +250,7 @@ RULES: dict[str, Rule] = {
     "gae_lambda": unit(), "clip_eps": positive(), "vf_coef": _WEIGHT, "ent_coef": _WEIGHT, "lr": positive(),
     "anneal_lr": Rule(bool), "max_grad_norm": positive(), "hidden": Rule(tuple), "init_log_std": Rule(float),
     "rotor_modes_noise": Rule(bool), "min_log_std": Rule(float), "reward_scale": positive(),
-    "total_steps": steps(1), "max_episode_steps": steps(1), "gate_frame_obs": Rule(bool),
+    "total_steps": steps(1), "init_policy": Rule(str), "max_episode_steps": steps(1), "gate_frame_obs": Rule(bool),
     "num_gates_observed": at_least(1), "init": Rule(str, choices=("distributed", "start")),
     "bounds_margin": positive(), "progress": _WEIGHT, "approach": _WEIGHT, "approach_funnel": _WEIGHT,
     "body_rate": _WEIGHT,

@@ -1,0 +1,68 @@
+"""A run that starts from another run's policy (config field init_policy)."""
+
+import dataclasses
+
+import jax
+import numpy as np
+import pytest
+
+from droneracing.ppo import checkpoint as ckpt
+from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.loop import run_training
+from droneracing.ppo.train import make_train
+from droneracing.validation import InputError
+
+TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=2, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 4,
+                 num_devices=2, eval_every=1, eval_laps=1, eval_max_lap_s=1.0)
+
+
+def _largest_difference(a, b) -> float:
+    return max(float(np.max(np.abs(np.asarray(x) - np.asarray(y)))) for x, y in zip(jax.tree.leaves(a),
+                                                                                   jax.tree.leaves(b)))
+
+
+def test_a_run_starts_from_the_policy_it_names_keeps_a_copy_and_resumes_without_it(tmp_path):
+    run_training(TINY, tmp_path / "first", steps=2 * TINY.batch_size, quiet=True)
+    source = tmp_path / "first" / ckpt.LAST
+    template = make_train(TINY).init(jax.random.PRNGKey(1))
+    params, stats = ckpt.load_policy(source, template.net_params, template.stats)
+
+    cfg = dataclasses.replace(TINY, init_policy=str(source))
+    fresh = make_train(cfg).init(jax.random.PRNGKey(7))  # the first run started from key 0
+    started = ckpt.start_from_policy(fresh, cfg.init_policy, tmp_path)
+    assert _largest_difference(started.net_params, params) == 0.0
+    assert _largest_difference(started.avg_params, params) == 0.0
+    assert _largest_difference(started.stats, stats) == 0.0
+    assert _largest_difference(fresh.net_params, params) > 0.05  # random weights are far from trained ones
+    assert int(started.steps) == 0 and (tmp_path / ckpt.INIT_POLICY).read_bytes() == source.read_bytes()
+
+    run_training(cfg, tmp_path / "second", steps=TINY.batch_size, quiet=True)
+    second = tmp_path / "second"
+    assert (second / ckpt.INIT_POLICY).read_bytes() == source.read_bytes()
+    loaded, data = ckpt.load_config(second)
+    assert loaded.init_policy == str(source) and data["config"]["ppo"]["init_policy"] == str(source)
+    assert data["init_policy_file"] == ckpt.INIT_POLICY
+    after = ckpt.load_state(second, template)
+    assert int(after.steps) == TINY.batch_size  # the step count starts afresh
+    assert _largest_difference(after.net_params, params) < 0.02 < _largest_difference(after.net_params,
+                                                                                       fresh.net_params)
+    source.unlink()  # a resume takes its weights from its own checkpoint, not from init_policy
+    run_training(cfg, second, steps=TINY.batch_size, resume=True, quiet=True)
+    assert int(ckpt.load_state(second, template).steps) == 2 * TINY.batch_size
+
+
+def test_a_missing_foreign_or_misfitting_policy_is_one_clear_error(tmp_path):
+    with pytest.raises(InputError, match="no such policy file or run directory"):
+        ckpt.init_policy_file(str(tmp_path / "nope.msgpack"), "option --init-policy")
+    with pytest.raises(InputError, match="without best.msgpack"):
+        ckpt.init_policy_file(str(tmp_path), "option --init-policy")
+    (tmp_path / "text.msgpack").write_text("not a policy")
+    with pytest.raises(InputError, match="text.msgpack: unreadable"):
+        ckpt.init_policy_file(str(tmp_path / "text.msgpack"))
+    ts = make_train(TINY).init(jax.random.PRNGKey(0))
+    ckpt.save_policy(tmp_path / ckpt.BEST, ts.net_params, ts.stats)
+    assert ckpt.init_policy_file(str(tmp_path)) == tmp_path / ckpt.BEST  # a run directory: its kept policy
+    wider = make_train(dataclasses.replace(TINY, hidden=(32, 32))).init(jax.random.PRNGKey(0))
+    with pytest.raises(InputError, match=r"init_policy: .*best.msgpack: does not fit this run's config"):
+        ckpt.start_from_policy(wider, str(tmp_path), tmp_path / "out")
+    assert not (tmp_path / "out").exists()
