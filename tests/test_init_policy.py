@@ -56,10 +56,10 @@ def test_a_missing_foreign_or_misfitting_policy_is_one_clear_error(tmp_path):
         ckpt.init_policy_file(str(tmp_path / "nope.msgpack"), "option --init-policy")
     with pytest.raises(InputError, match="without best.msgpack"):
         ckpt.init_policy_file(str(tmp_path), "option --init-policy")
+    ts = make_train(TINY).init(jax.random.PRNGKey(0))
     (tmp_path / "text.msgpack").write_text("not a policy")
     with pytest.raises(InputError, match="text.msgpack: unreadable"):
-        ckpt.init_policy_file(str(tmp_path / "text.msgpack"))
-    ts = make_train(TINY).init(jax.random.PRNGKey(0))
+        ckpt.check_init_policy(str(tmp_path / "text.msgpack"), ts)
     ckpt.save_policy(tmp_path / ckpt.BEST, ts.net_params, ts.stats)
     assert ckpt.init_policy_file(str(tmp_path)) == tmp_path / ckpt.BEST  # a run directory: its kept policy
     wider = make_train(dataclasses.replace(TINY, hidden=(32, 32))).init(jax.random.PRNGKey(0))

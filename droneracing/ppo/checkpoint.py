@@ -139,7 +139,7 @@ def load_policy(path: str | Path, net_params, stats: RunningStats):
 
 def init_policy_file(value: str, where: str = "init_policy") -> Path:
     """The policy file an init_policy value names (the file, or a run directory's best.msgpack), once it
-    exists and holds a policy; an InputError naming ``where`` and the value otherwise."""
+    exists; an InputError naming ``where`` and the value otherwise."""
     path = Path(value)
     if path.is_dir():
         path = path / BEST
@@ -148,12 +148,6 @@ def init_policy_file(value: str, where: str = "init_policy") -> Path:
                              f"policy file, such as its {LAST}")
     elif not path.is_file():
         raise InputError(f"{where} ({value}): no such policy file or run directory")
-    try:
-        saved = _read(path)
-    except ValueError as err:
-        raise InputError(f"{where}: {err}") from None
-    if not (isinstance(saved, dict) and {"net_params", "stats"} <= set(saved)):
-        raise InputError(f"{where}: {path}: not a policy file (a run's {BEST} or {LAST})")
     return path
 
 
@@ -175,6 +169,8 @@ def check_init_policy(value: str, state, where: str = "init_policy") -> None:
 
 
 def _fitting_policy(path: Path, state, where: str) -> tuple:
+    """(net_params, stats) of the policy file ``path`` in ``state``'s structure; an InputError naming
+    ``where`` if the file is unreadable, not a policy or of other shapes."""
     try:
         return load_policy(path, state.net_params, state.stats)
     except ValueError as err:

@@ -191,12 +191,12 @@ def check_train_args(args: argparse.Namespace) -> PPOConfig:
         cfg = dataclasses.replace(cfg, total_steps=args.steps)
     where = _where(args, base_file)
     check_config(cfg, where)
-    track_and_quad(cfg)  # the track: TrackError naming the file and field
+    track, quad = track_and_quad(cfg)  # the track: TrackError naming the file and field
     if cfg.init_policy and base is None:  # a resumed run's weights come from its checkpoint
         import jax
 
         from droneracing.ppo.train import make_train
-        shapes = jax.eval_shape(make_train(cfg, *track_and_quad(cfg)).init, jax.random.PRNGKey(0))
+        shapes = jax.eval_shape(make_train(cfg, track, quad).init, jax.random.PRNGKey(0))
         ckpt.check_init_policy(cfg.init_policy, shapes, where("init_policy"))
     return cfg
 
