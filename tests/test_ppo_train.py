@@ -70,9 +70,12 @@ def test_discount_schedule_moves_gamma_between_its_steps():
 
 def test_crash_penalty_schedule_moves_the_penalty_between_its_steps():
     cfg = dataclasses.replace(TINY, crash_penalty=Schedule(10.0, 5.0, TINY.batch_size, 3 * TINY.batch_size),
+                              crash_speed=Schedule(0.4, 0.0, TINY.batch_size, 3 * TINY.batch_size),
                               total_steps=TINY.batch_size * 5)
     _, metrics = jax.jit(make_train(cfg).train)(jax.random.PRNGKey(0))
     np.testing.assert_allclose(metrics["weights/crash_penalty"], [10.0, 10.0, 7.5, 5.0, 5.0], rtol=1e-6)
+    np.testing.assert_allclose(metrics["weights/crash_speed"], [0.4, 0.4, 0.2, 0.0, 0.0], rtol=1e-6, atol=1e-7)
+    assert dataclasses.replace(TINY, crash_speed=0.3).crash_speed == Schedule(0.3)  # a number: a constant
     assert float(crash_penalty(dataclasses.replace(TINY, crash_penalty=3.0), jnp.int32(10 ** 9))) == 3.0
 
 

@@ -8,7 +8,7 @@ from typing import Any, Callable
 from droneracing.ppo.schedule import Schedule, schedule_from_data
 from droneracing.validation import MAX_STEPS, InputError, Rule, at_least, check_fields, positive, short, steps, unit
 
-SCHEDULE_FIELDS = ("gamma", "lr", "body_rate", "gate_scale", "crash_penalty")
+SCHEDULE_FIELDS = ("gamma", "lr", "body_rate", "gate_scale", "crash_penalty", "crash_speed")
 """The PPOConfig fields that are schedules (a number, or a value that moves during training)."""
 
 
@@ -111,10 +111,11 @@ class PPOConfig:
     the distance to the next gate grows first) clipping the frame scores better than passing. A
     schedule may lower it: a large penalty gets the policy through gates it would rather dive
     under, a smaller one then lets it take risks for speed."""
-    crash_speed: float = 0.0
+    crash_speed: Schedule = Schedule(0.0)
     """Seconds of flight paid on every crash, times the speed at the crash (not in the paper):
     a crash at v m/s costs crash_speed * v, about what the approach reward can lose while turning
-    away from the next gate at that speed for crash_speed seconds."""
+    away from the next gate at that speed for crash_speed seconds. A schedule may lower it, as
+    the crash penalty, once the fast gates are passed."""
     gate_bonus: float = 0.0
     """Constant earned on every gate passed (not in the paper)."""
     init_trajectory: str = ""
@@ -189,11 +190,12 @@ class PPOConfig:
     (its last crash), so a course that crashed several fills several; slots beyond the crashes get
     fresh courses. Training so returns to the courses it fails on. 0: every course is fresh."""
     schedule_clock: str = "steps"
-    """The step count the lr, crash_penalty and gate_scale schedules follow (not a constant lr's anneal):
-    'steps' (environment steps since the start) or 'full_level' (steps since the curriculum's level
-    first reached track_level; the schedules hold their start values until then), so that a
-    learning-rate drop, penalty rise or gate shrinking comes when the curriculum has reached full
-    complexity, however long that takes on a track. Without the curriculum both clocks agree."""
+    """The step count the lr, crash_penalty, crash_speed and gate_scale schedules follow (not a
+    constant lr's anneal): 'steps' (environment steps since the start) or 'full_level' (steps since
+    the curriculum's level first reached track_level; the schedules hold their start values until
+    then), so that a learning-rate drop, penalty rise or gate shrinking comes when the curriculum
+    has reached full complexity, however long that takes on a track. Without the curriculum both
+    clocks agree."""
     validation_tracks: int = 100
     """Unseen perturbed or random tracks (a fixed set) that every evaluation in training flies; the
     policy with the lowest crash ratio on them is kept (then the fastest)."""

@@ -88,7 +88,7 @@ def settings_of_track(name: str, twr: float = 0.0) -> dict[str, Any]:
 
 
 RANDOM_TRACKS_SETTINGS: dict[str, Any] = {"hidden": (128, 128), "gamma": Schedule(0.99), "max_episode_steps": 1000,
-                                          "pool_success_threshold": 0.8, "crash_speed": 0.3,
+                                          "pool_success_threshold": 0.8, "crash_speed": Schedule(0.3),
                                           "gate_scale": Schedule(0.8), "validation_tracks": 200, "eval_every": 40,
                                           "lr": Schedule(1e-3, 1e-4, 50_000_000, 55_000_000),
                                           "crash_penalty": Schedule(5.0, 40.0, 40_000_000, 55_000_000),

@@ -114,7 +114,7 @@ def build_env_params(cfg: PPOConfig, track: Track, quad: QuadParams, starts: tup
     track sampler, a first bank of cfg.track_bank tracks at the initial level."""
     reward = reward_params(progress=cfg.progress, approach=cfg.approach, safety=cfg.safety,
                            body_rate=cfg.body_rate.start, crash=cfg.crash, crash_penalty=cfg.crash_penalty.start,
-                           crash_speed=cfg.crash_speed, gate_bonus=cfg.gate_bonus, d_max=cfg.d_max,
+                           crash_speed=cfg.crash_speed.start, gate_bonus=cfg.gate_bonus, d_max=cfg.d_max,
                            funnel=cfg.approach_funnel)
     demo = None if starts is None else demo_pool(*starts, 0.0)  # drawn once the pool is on (refresh_pool)
     sampler = make_sampler(cfg, track)
@@ -185,6 +185,7 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
     m["episode/gate_success_hover"] = hover_passes / jnp.maximum(hover_passes + hover_crashes, 1)
     m["weights/body_rate"] = env_params.reward.body_rate
     m["weights/crash_penalty"] = env_params.reward.crash_penalty
+    m["weights/crash_speed"] = env_params.reward.crash_speed
     m["weights/gate_size_m"] = (env_params.track if env_params.bank is None else env_params.bank).size.mean()
     m["pool/trajectory_prob"], m["pool/prob"] = start_shares(env_params.pool, env_params.demo)  # as drawn
     return m
@@ -196,7 +197,7 @@ def discount(cfg: PPOConfig, steps: Array) -> Array:
 
 
 def schedule_steps(cfg: PPOConfig, steps: Array, full_steps: Array) -> Array:
-    """The step count the lr, crash_penalty and gate_scale schedules follow (cfg.schedule_clock): ``steps``, or
+    """The step count the lr, crash_penalty, crash_speed and gate_scale schedules follow (cfg.schedule_clock): ``steps``, or
     the steps since the curriculum's level first reached cfg.track_level (``full_steps``; -1: not
     yet, so 0 and the schedules hold their start values)."""
     if cfg.schedule_clock == "steps":
@@ -330,7 +331,8 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
                 bank = with_replayed(bank, ts.env_params.bank, n_replay)
         ts = ts.replace(env_params=ts.env_params.replace(
             quad=env_params0.quad,
-            reward=env_params0.reward.replace(body_rate=body_rate, crash_penalty=crash_penalty(cfg, clock)),
+            reward=env_params0.reward.replace(body_rate=body_rate, crash_penalty=crash_penalty(cfg, clock),
+                                              crash_speed=cfg.crash_speed.at(clock)),
             track=env_params0.track.replace(size=env_params0.track.size * scale), bank=bank))
         env_state, obs, tr, raw_obs, logged, pooled, memory = rollout(k_roll, env, model, ts, cfg)
         raw_obs, logged, pooled = gather((raw_obs, logged, pooled))  # (num_steps, num_envs, ...)
