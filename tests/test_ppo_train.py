@@ -68,7 +68,7 @@ def test_discount_schedule_moves_gamma_between_its_steps():
     assert float(discount(constant, jnp.int32(10 ** 9))) == pytest.approx(0.97)
 
 
-def test_crash_penalty_schedule_moves_the_penalty_between_its_steps():
+def test_crash_cost_schedules_move_the_penalty_and_the_speed_cost_between_their_steps():
     cfg = dataclasses.replace(TINY, crash_penalty=Schedule(10.0, 5.0, TINY.batch_size, 3 * TINY.batch_size),
                               crash_speed=Schedule(0.4, 0.0, TINY.batch_size, 3 * TINY.batch_size),
                               total_steps=TINY.batch_size * 5)

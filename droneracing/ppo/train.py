@@ -197,9 +197,9 @@ def discount(cfg: PPOConfig, steps: Array) -> Array:
 
 
 def schedule_steps(cfg: PPOConfig, steps: Array, full_steps: Array) -> Array:
-    """The step count the lr, crash_penalty, crash_speed and gate_scale schedules follow (cfg.schedule_clock): ``steps``, or
-    the steps since the curriculum's level first reached cfg.track_level (``full_steps``; -1: not
-    yet, so 0 and the schedules hold their start values)."""
+    """The step count the lr, crash_penalty, crash_speed and gate_scale schedules follow
+    (cfg.schedule_clock): ``steps``, or the steps since the curriculum's level first reached
+    cfg.track_level (``full_steps``; -1: not yet, so 0 and the schedules hold their start values)."""
     if cfg.schedule_clock == "steps":
         return steps
     return jnp.where(full_steps >= 0, steps - full_steps, 0)
