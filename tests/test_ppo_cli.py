@@ -108,6 +108,8 @@ def test_track_settings_apply_under_the_options():
     assert randomized.lr == Schedule(1e-3, 1e-4, 20_000_000, 25_000_000)
     assert alphapilot["crash_penalty"] == Schedule(10.0, 5.0, 60_000_000, 100_000_000)
     assert randomized.crash_penalty == Schedule(10.0, 40.0, 7_000_000, 22_000_000)  # from the track's start, x4
+    assert randomized.crash_speed == Schedule(0.0)  # the penalty alone, not the fast-leg rule's speed cost
+    assert randomized.min_log_std == -3.0  # nor its noise floor
     assert randomized.race_start_prob == 0.25 and randomized.total_steps == 350_000_000  # the step budget of its documented runs
     assert _config(parse("--randomize-gates", "1")).crash_penalty == Schedule(5.0, 20.0, 7_000_000, 22_000_000)  # split_s: none
     assert _config(parse("--track", "alphapilot")).track_replay == 0  # none of it without --randomize-gates
@@ -182,8 +184,13 @@ def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
     assert facts["leg_top_speed_mps"] == pytest.approx((9.81 * (6.4 ** 2 - 1) ** 0.5 * facts["longest_leg_m"]) ** 0.5)
     own = settings_of_track("alphapilot")
     assert own["bounds_margin"] == 8.0 and own["gamma"] == Schedule(0.99) and own["total_steps"] == 300_000_000
+    assert own["crash_speed"] == Schedule(0.3, 0.0, 50_000_000, 70_000_000) and own["min_log_std"] == -2.5  # fast leg
+    assert track_config("alphapilot").crash_speed == own["crash_speed"]
+    assert track_config("split_s").crash_speed == Schedule(0.0)  # a 21 m/s leg: none
+    assert track_config("split_s").min_log_std == -3.0
     slow = settings_of_track("alphapilot", twr=1.5)  # 11 m/s^2: no fast leg, but 3.7 s on the longest
-    assert slow == {**{k: v for k, v in own.items() if k != "crash_penalty"}, "gamma": Schedule(0.995),
+    assert slow == {**{k: v for k, v in own.items() if k not in ("crash_penalty", "crash_speed", "min_log_std")},
+                    "gamma": Schedule(0.995),
                     "approach_funnel": 4.0, "pool_success_threshold": 0.8, "pool_hysteresis": 0.2}
     assert facts["leg_time_s"] == pytest.approx(2 * facts["longest_leg_m"] / facts["leg_top_speed_mps"])
     assert "approach_funnel" not in own  # a 1.6 s leg: the 2 s horizon (gamma 0.99, above)

@@ -12,7 +12,19 @@ from droneracing.ppo.schedule import Schedule, as_schedule
 LONG_COURSE_M = 100.0
 """Courses (a lap, or start to finish) longer than this train with a 2 s horizon (discount 0.99)."""
 FAST_LEG_MPS = 40.0
-"""Tracks whose longest leg can be flown faster than this start with a doubled crash penalty."""
+"""Tracks whose longest leg can be flown faster than this start with a doubled crash penalty and a
+crash cost that grows with the speed at impact (FAST_LEG_CRASH_SPEED), and explore with at least
+the noise of FAST_LEG_MIN_LOG_STD."""
+FAST_LEG_CRASH_SPEED = Schedule(0.3, 0.0, 50_000_000, 70_000_000)
+"""The speed-scaled crash cost of the fast-leg rule (``crash_speed``, s): 0.3 s of flight times the
+speed, so that a crash at 40 m/s costs 12 more than one at rest and diving past a fast gate is
+never cheaper than braking for it, falling to 0 over 50-70 M steps, once the gates are passed, so
+that speed is learned without it."""
+FAST_LEG_MIN_LOG_STD = -2.5
+"""The floor of the policy's log standard deviation under the fast-leg rule (``min_log_std``; -2.5:
+std >= 0.08 at thrust-to-weight 3.3, PPOConfig's -3 is 0.05): a cost that grows with the speed at a
+crash makes every exploratory deviation at speed expensive, and the policy shrinks its noise to the
+floor; the higher floor keeps it searching for faster lines."""
 LONG_ANNEAL_M = 200.0
 """Courses longer than this anneal the learning rate over 300 M steps instead of 200 M."""
 LONG_LEG_S = 2.0
@@ -54,12 +66,14 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
     - a crash box of a fifth of the longest leg beyond the gates' box, rounded up to a metre,
       where that exceeds the default 5 m (room to swing wide out of fast legs);
     - a top speed of the longest leg above FAST_LEG_MPS: crash penalty 10, falling to 5 between
-      60 M and 100 M steps (so that passing fast gates is learned before speed is);
+      60 M and 100 M steps (so that passing fast gates is learned before speed is), the
+      speed-scaled crash cost FAST_LEG_CRASH_SPEED (a dive past a gate costs more the faster it
+      is flown), falling to 0 over 50-70 M steps, and the noise floor FAST_LEG_MIN_LOG_STD;
     - a course longer than LONG_ANNEAL_M: the learning rate annealed over 300 M steps.
 
     On the paper's tracks: Split-S (68 m, 14 m leg, 21 m/s, 1.3 s) takes the defaults; AlphaPilot
-    (235 m, 38.5 m leg, 49 m/s, 1.6 s) the discount 0.99, crash box 8 m, penalty schedule and 300 M
-    anneal; AirSim (426 m, 97 m leg, 77 m/s, 2.5 s) the long-leg discount, funnel and pool with
+    (235 m, 38.5 m leg, 49 m/s, 1.6 s) the discount 0.99, crash box 8 m, penalty schedule, speed-scaled
+    crash cost, noise floor and 300 M anneal; AirSim (426 m, 97 m leg, 77 m/s, 2.5 s) the long-leg discount, funnel and pool with
     the other three (crash box 20 m)."""
     facts = track_facts(track, thrust_to_weight)
     out: dict[str, Any] = {}
@@ -74,6 +88,8 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
         out["bounds_margin"] = margin
     if facts["leg_top_speed_mps"] > FAST_LEG_MPS:
         out["crash_penalty"] = Schedule(10.0, 5.0, 60_000_000, 100_000_000)
+        out["crash_speed"] = FAST_LEG_CRASH_SPEED
+        out["min_log_std"] = FAST_LEG_MIN_LOG_STD
     if facts["length_m"] > LONG_ANNEAL_M:
         out["total_steps"] = 300_000_000
     return out
@@ -131,10 +147,13 @@ def randomized_gates_settings(own: dict[str, Any]) -> dict[str, Any]:
     RANDOMIZED_GATES_PENALTY_RISE times that 7-22 M steps after the level first reaches LEVEL, so
     that the policy settles on safety while its learning rate falls. (A track's schedule that lowers
     the penalty once passing fast gates is learned would, on that clock, lower it while the policy
-    learns the perturbed gates.)"""
+    learns the perturbed gates.) The crash cost is that penalty alone, with PPOConfig's noise floor:
+    no speed-scaled part, whatever the track's rule sets for nominal training (on that clock it
+    would hold until 50 M steps past the full level)."""
     penalty = own.get("crash_penalty", PPOConfig.crash_penalty).start
     rise = Schedule(penalty, RANDOMIZED_GATES_PENALTY_RISE * penalty, 7_000_000, 22_000_000)
-    return {**RANDOMIZED_GATES_SETTINGS, "crash_penalty": rise}
+    return {**RANDOMIZED_GATES_SETTINGS, "crash_penalty": rise, "crash_speed": Schedule(0.0),
+            "min_log_std": PPOConfig.min_log_std}
 
 
 def track_config(track: str, **overrides) -> PPOConfig:
