@@ -91,3 +91,26 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
         steps = _steps_column(killed / name)
         assert steps == _steps_column(straight / name) == list(range(16 * 8, TOTAL + 1, 16 * 8)), name
     assert not list(killed.glob(".*.tmp")), "temporary files left behind"
+
+
+def test_an_interrupted_run_waits_for_its_tensorboard_writer_only_so_long():
+    import threading
+
+    from droneracing.ppo.loop import _close_writer
+
+    release, closed = threading.Event(), []
+
+    class Stuck:  # a writer whose logging thread never saw its stop signal
+        def close(self):
+            release.wait()
+
+    class Writer:
+        def close(self):
+            closed.append(True)
+
+    t0 = time.time()
+    _close_writer(Stuck(), timeout_s=0.2)
+    assert time.time() - t0 < 5.0
+    release.set()
+    _close_writer(Writer(), timeout_s=None)
+    assert closed == [True]

@@ -173,6 +173,7 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     budget_s = wall0 - prepare_s + minutes * 60 if minutes else None
     bar = _progress(budget_s - wall0 if budget_s else (steps or cfg.total_steps), "s" if budget_s else "steps", quiet)
     t0 = time.time()
+    interrupted = False
     try:
         while True:
             wall = wall0 + time.time() - t0
@@ -213,11 +214,25 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     except KeyboardInterrupt:  # the last checkpoint stands: a state saved now would lack its logs and evaluation
         print(f"\ninterrupted: {out} resumes from its checkpoint at {ckpt.load_meta(out).get('steps', 0)} steps"
               if (out / ckpt.CHECKPOINT).exists() else f"\ninterrupted before the first checkpoint in {out}")
+        interrupted = True
         raise  # the command line's main turns it into exit status 130; a caller stops too
     finally:
         bar.close()
-        tb.close()
+        _close_writer(tb, timeout_s=10.0 if interrupted else None)
     return meta
+
+
+def _close_writer(tb, timeout_s: float | None) -> None:
+    """Close the TensorBoard writer; with ``timeout_s``, in a daemon thread waited on that long, so
+    that a writer whose logging thread missed its stop signal (an interrupt inside one of its queue
+    operations) cannot hang the process. Its events since the checkpoint are redone on resume."""
+    if timeout_s is None:
+        tb.close()
+        return
+    import threading
+    closer = threading.Thread(target=tb.close, daemon=True)
+    closer.start()
+    closer.join(timeout_s)
 
 
 def _nominal(trainer, meta: dict):
