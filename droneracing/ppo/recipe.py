@@ -23,8 +23,8 @@ that speed is learned without it."""
 FAST_LEG_MIN_LOG_STD = -2.5
 """The floor of the policy's log standard deviation under the fast-leg rule (``min_log_std``; -2.5:
 std >= 0.08 at thrust-to-weight 3.3, PPOConfig's -3 is 0.05): a cost that grows with the speed at a
-crash makes every exploratory deviation at speed expensive, and the policy shrinks its noise to the
-floor; the higher floor keeps it searching for faster lines."""
+crash makes every exploratory deviation at speed expensive, which pushes the policy's noise down;
+the higher floor keeps it exploring faster lines."""
 LONG_ANNEAL_M = 200.0
 """Courses longer than this anneal the learning rate over 300 M steps instead of 200 M."""
 LONG_LEG_S = 2.0
@@ -72,9 +72,9 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
     - a course longer than LONG_ANNEAL_M: the learning rate annealed over 300 M steps.
 
     On the paper's tracks: Split-S (68 m, 14 m leg, 21 m/s, 1.3 s) takes the defaults; AlphaPilot
-    (235 m, 38.5 m leg, 49 m/s, 1.6 s) the discount 0.99, crash box 8 m, penalty schedule, speed-scaled
-    crash cost, noise floor and 300 M anneal; AirSim (426 m, 97 m leg, 77 m/s, 2.5 s) the long-leg discount, funnel and pool with
-    the other three (crash box 20 m)."""
+    (235 m, 38.5 m leg, 49 m/s, 1.6 s) the discount 0.99, crash box 8 m, penalty schedule,
+    speed-scaled crash cost, noise floor and 300 M anneal; AirSim (426 m, 97 m leg, 77 m/s, 2.5 s)
+    the long-leg discount, funnel and pool with the fast-leg and other settings (crash box 20 m)."""
     facts = track_facts(track, thrust_to_weight)
     out: dict[str, Any] = {}
     if facts["leg_time_s"] > LONG_LEG_S:
