@@ -5,9 +5,11 @@
   ``reproduce.SAFETY``).
 
 Every run trains as Table II's randomized run (``--track alphapilot --randomize-gates 1.0
---curriculum``) plus the option of its row; the row of 2 observed gates and the row of d_max 0 are
-that run itself (named ``randomized`` in both tables and in Table II), so the three tables share a
-runs directory (``runs/table2`` by default) and it is trained once per seed. Each run's best policy flies the
+--curriculum``, fine-tuning the last policy of a nominal run of the same seed) plus the option of
+its row; the row of 2 observed gates and the row of d_max 0 are that run itself (named
+``randomized`` in both tables and in Table II), so the three tables share a runs directory
+(``runs/table2`` by default) and it is trained once per seed, as is the nominal run the runs of
+Table V start from (those of 1 and 3 observed gates start from nominal runs that observe as many). Each run's best policy flies the
 nominal track for 4 laps from the start at rest (its nominal lap; a crash has none) and
 ``--samples`` perturbed tracks at level 1 (mean lap of the crash-free races, crash ratio, and the
 safety margin of every gate crossing: mean and standard deviation); a row gives the median of each
@@ -16,7 +18,7 @@ figure over the seeds, each seed's in brackets.
 
 from __future__ import annotations
 
-from droneracing.reproduce import SAFETY, TABLE2_RUNS
+from droneracing.reproduce import SAFETY, TABLE2_RUNS, randomized_run
 from droneracing.table_runs import (
     TableSpec,
     crash_kinds,
@@ -30,17 +32,22 @@ from droneracing.table_runs import (
 )
 
 RANDOMIZED = TABLE2_RUNS["randomized"]
-"""Train options every ablation run shares: Table II's randomized run."""
+"""Train options of Table II's randomized run, the row of 2 observed gates and of d_max 0."""
 
-TABLE4_RUNS = {1: ("gates1", [*RANDOMIZED, "--num-gates-observed", "1"]), 2: ("randomized", RANDOMIZED),
-               3: ("gates3", [*RANDOMIZED, "--num-gates-observed", "3"])}
-"""Future gates observed -> (run name, train options) of Table IV."""
+
+def _observing(gates: int) -> tuple[str, list]:
+    return f"gates{gates}", randomized_run(observe=("--num-gates-observed", str(gates)), nominal=f"nominal_gates{gates}")
+
+
+TABLE4_RUNS = {1: _observing(1), 2: ("randomized", RANDOMIZED), 3: _observing(3)}
+"""Future gates observed -> (run name, train options) of Table IV: a run observing 1 or 3 gates starts
+from a nominal run that observes as many."""
 PAPER_TABLE4 = {1: (8.20, 9.92, 23.0), 2: (8.14, 8.32, 2.5), 3: (8.16, 8.36, 2.3)}
 """Gates observed -> (nominal lap s, mean lap on randomized tracks s, crash ratio %) of the paper's Table IV."""
 
 TABLE5_RUNS = {0.0: ("randomized", RANDOMIZED),
-               2.5: ("safety_dmax2.5", [*RANDOMIZED, "--safety", str(SAFETY["safety"]), "--d-max", "2.5"]),
-               5.0: ("safety_dmax5", [*RANDOMIZED, "--safety", str(SAFETY["safety"]), "--d-max", "5"])}
+               2.5: ("safety_dmax2.5", randomized_run("--safety", str(SAFETY["safety"]), "--d-max", "2.5")),
+               5.0: ("safety_dmax5", randomized_run("--safety", str(SAFETY["safety"]), "--d-max", "5"))}
 """d_max (m; 0: no safety reward) -> (run name, train options) of Table V."""
 PAPER_TABLE5 = {0.0: (8.32, 2.5, 0.67, 0.28), 2.5: (8.42, 0.8, 0.95, 0.34), 5.0: (8.48, 0.6, 0.94, 0.35)}
 """d_max -> (nominal lap s, crash ratio %, safety margin mean m, its std m) of the paper's Table V."""

@@ -28,6 +28,7 @@ from pathlib import Path
 
 from droneracing.io import provenance, write_json
 from droneracing.table_runs import (
+    PolicyOf,
     TableSpec,
     crash_kinds,
     first_lap_per_1000,
@@ -59,9 +60,26 @@ TABLE3_RUNS = {
     "plain": ("no", "no", ["--random-tracks", "--curriculum", "false", "--safety", "0"]),
 }
 """Run name -> (safety reward, curriculum, train options) of Table III."""
-TABLE2_RUNS = {"randomized": ["--track", "alphapilot", "--randomize-gates", "1.0", "--curriculum"],
-               "nominal": ["--track", "alphapilot"]}
-"""Run name -> train options of Table II (the randomized run with ``recipe.RANDOMIZED_GATES_SETTINGS``)."""
+NOMINAL_STEPS = 227_409_920
+"""Steps of Table II's nominal run: Table I's AlphaPilot run (30 min of this 2-core CPU on the day it was measured)."""
+FINE_TUNE_STEPS = 250_000_000
+"""Steps of Table II's randomized run, fine-tuning the nominal run's last policy."""
+TABLE2_NOMINAL = ("--track", "alphapilot", "--total-steps", str(NOMINAL_STEPS))
+"""Train options of Table II's nominal run (the track's own settings, Table I's recipe)."""
+RANDOMIZED = ("--track", "alphapilot", "--randomize-gates", "1.0", "--curriculum", "--total-steps", str(FINE_TUNE_STEPS))
+"""Train options of every run with gate randomization (``recipe.RANDOMIZED_GATES_SETTINGS``) of Tables II, IV and V."""
+
+
+def randomized_run(*options: str, observe: tuple[str, ...] = (), nominal: str = "nominal") -> list:
+    """Train options of a run with gate randomization: RANDOMIZED, ``observe`` (options of the
+    observation, which its nominal run shares) and ``options``, starting from the last policy of the
+    same seed's nominal run ``nominal``, trained with TABLE2_NOMINAL and ``observe``."""
+    return [*RANDOMIZED, *observe, *options, "--init-policy", PolicyOf(nominal, (*TABLE2_NOMINAL, *observe))]
+
+
+TABLE2_RUNS = {"nominal": list(TABLE2_NOMINAL), "randomized": randomized_run()}
+"""Run name -> train options of Table II: the nominal run, then the randomized run (with
+``recipe.RANDOMIZED_GATES_SETTINGS``) starting from the nominal run's last policy of the same seed."""
 
 
 OPTIMAL_COURSES = 20

@@ -14,6 +14,37 @@ from droneracing.validation import InputError
 
 
 @dataclass(frozen=True)
+class PolicyOf:
+    """A train option's value that names the ``policy`` file (last.msgpack: where training stopped) of
+    another run of the same table and seed, ``name`` trained with ``options``: a run that starts from
+    it (``--init-policy``) has that run trained first."""
+
+    name: str
+    options: tuple[str, ...]
+    policy: str = "last.msgpack"
+
+    def path(self, runs: Path, seed: int) -> Path:
+        return seed_run(runs, self.name, seed) / self.policy
+
+
+def resolved(options: list, runs: Path, seed: int) -> list[str]:
+    """``options`` with every :class:`PolicyOf` replaced by its file's path for ``seed``."""
+    return [str(o.path(runs, seed)) if isinstance(o, PolicyOf) else o for o in options]
+
+
+def with_dependencies(table_runs: dict[str, list]) -> dict[str, list]:
+    """``table_runs`` (run name -> options) with the runs their :class:`PolicyOf` options name before
+    them, each once."""
+    out: dict[str, list] = {}
+    for name, options in table_runs.items():
+        for o in options:
+            if isinstance(o, PolicyOf):
+                out.update({k: v for k, v in with_dependencies({o.name: list(o.options)}).items() if k not in out})
+        out.setdefault(name, options)
+    return out
+
+
+@dataclass(frozen=True)
 class TableSpec:
     """What a table is made of: its runs directory and output directory; whether to ``train`` the
     runs first (within ``minutes`` each, or to their total_steps; with ``config``, ``quiet``); the
@@ -40,11 +71,16 @@ class TableSpec:
     def test_seed(self) -> int:
         return self.seed + 1
 
-    def run(self, name: str, seed: int, options: list[str]) -> Path:
-        """The directory of run ``name`` of ``seed``, trained (or resumed) first where ``train``."""
+    def run(self, name: str, seed: int, options: list) -> Path:
+        """The directory of run ``name`` of ``seed``, trained (or resumed) first where ``train``, after
+        the runs whose policies its options name (:class:`PolicyOf`) where it has not started yet."""
         run = seed_run(self.runs, name, seed)
+        if self.train and not has_policy(run):
+            for o in options:
+                if isinstance(o, PolicyOf):
+                    self.run(o.name, seed, list(o.options))
         if self.train:
-            train_run(run, options, self.minutes, seed, self.quiet, self.config)
+            train_run(run, resolved(options, self.runs, seed), self.minutes, seed, self.quiet, self.config)
         return run
 
     def raced(self, run: Path) -> dict:
@@ -57,9 +93,9 @@ class TableSpec:
         where = self.out / (f"eval_{name}" + ("_last" if self.policy == "last" else ""))
         return raced_many(run, where, policy=self.policy, seed=self.test_seed, **tracks)
 
-    def run_rows(self, table_runs: dict[str, list[str]]) -> list[dict]:
-        """:func:`run_rows` of the table's seeds."""
-        return run_rows(self.runs, table_runs, self.keys, self.minutes, self.config)
+    def run_rows(self, table_runs: dict[str, list]) -> list[dict]:
+        """:func:`run_rows` of the table's seeds, the runs that others start from included."""
+        return run_rows(self.runs, with_dependencies(table_runs), self.keys, self.minutes, self.config)
 
     def provenance(self, **extra) -> dict:
         """The result's provenance: seed, the table's settings and ``extra``, config, versions, commit."""
@@ -158,7 +194,7 @@ def seeds_text(seeds: range) -> str:
     return ("seed " if len(seeds) == 1 else "seeds ") + ", ".join(map(str, seeds))
 
 
-def run_rows(runs: Path, table_runs: dict[str, list[str]], seeds: range, minutes: float | None,
+def run_rows(runs: Path, table_runs: dict[str, list], seeds: range, minutes: float | None,
              config: str | None) -> list[dict]:
     """One row per run and seed: where it is, the command that made it (or would), the commit it was
     trained on and its steps and minutes (none where it is not trained)."""
@@ -167,7 +203,7 @@ def run_rows(runs: Path, table_runs: dict[str, list[str]], seeds: range, minutes
         for k in seeds:
             run = seed_run(runs, name, k)
             row = {"run": name, "seed": k, "dir": str(run), "trained": has_policy(run),
-                   "command": run_command(run, options, minutes, k, config)}
+                   "command": run_command(run, resolved(options, runs, k), minutes, k, config)}
             if row["trained"]:
                 row.update({"git": trained_on(run), **trained_figures(run)})
             rows.append(row)

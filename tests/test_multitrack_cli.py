@@ -3,6 +3,7 @@
 import csv
 import json
 import shutil
+from pathlib import Path
 
 import pytest
 import yaml
@@ -134,8 +135,8 @@ def test_gate_randomization_trains_and_races_perturbed_tracks(tmp_path):
     laps = table["nominal_lap_s"]
     if laps["randomized"][0] and laps["nominal"][0]:  # the cost of the same seed's two runs
         assert table["nominal_cost_pct"] == pytest.approx(100 * (laps["randomized"][0] / laps["nominal"][0] - 1))
-    assert [(r["run"], r["seed"]) for r in table["runs"]] == [("randomized", 0), ("nominal", 0)]
-    assert table["runs"][1]["command"].startswith("droneracing train --track alphapilot")
+    assert [(r["run"], r["seed"]) for r in table["runs"]] == [("nominal", 0), ("randomized", 0)]
+    assert table["runs"][0]["command"].startswith("droneracing train --track alphapilot")
     assert "| 0.75 |" in (t2 / "table2.md").read_text() and "of them in the first lap" in (t2 / "table2.md").read_text()
     assert all(0.0 <= r["first_lap_crashes_per_1000"] <= r["crashes_per_1000"] for r in table["rows"])
     # The same table of the runs' last policies, raced beside the best ones' races.
@@ -190,12 +191,15 @@ def test_the_ablation_runs_train_with_their_rows_setting():
 
     from droneracing.ablations import TABLE4_RUNS, TABLE5_RUNS
     from droneracing.ppo.commands import _config, add_train_parser
+    from droneracing.table_runs import resolved
     parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
     for gates, (_, options) in TABLE4_RUNS.items():
-        cfg = _config(parser.parse_args(["--out", "x", *options]))
+        cfg = _config(parser.parse_args(["--out", "x", *resolved(options, Path("runs"), 0)]))
         assert cfg.num_gates_observed == gates and cfg.track_sampler == "perturbed" and cfg.curriculum
         assert cfg.track_replay == 0.25 and cfg.schedule_clock == "full_level"  # --randomize-gates' settings
         assert cfg.policy_average == 0.995 and cfg.train_bounds_scale == 1.25
+        assert cfg.init_policy == f"runs/{'nominal' if gates == 2 else f'nominal_gates{gates}'}/seed0/last.msgpack"
     for d_max, (_, options) in TABLE5_RUNS.items():
-        cfg = _config(parser.parse_args(["--out", "x", *options]))
+        cfg = _config(parser.parse_args(["--out", "x", *resolved(options, Path("runs"), 0)]))
+        assert cfg.init_policy == "runs/nominal/seed0/last.msgpack"
         assert (cfg.safety > 0) == (d_max > 0) and (not d_max or cfg.d_max == d_max) and cfg.track_level == 1.0

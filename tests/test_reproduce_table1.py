@@ -114,9 +114,9 @@ def test_table2_trains_each_run_to_its_step_budget_unless_given_minutes(tmp_path
     monkeypatch.setattr(loop, "run_training", stopped)
     assert main(["reproduce", "table2", "--train", "--runs", str(tmp_path), "--quiet"]) == 130
     (cfg, kw), = calls
-    assert where == [str(tmp_path / "randomized" / "seed0")] and kw["seed"] == 0
+    assert where == [str(tmp_path / "nominal" / "seed0")] and kw["seed"] == 0  # the run the randomized one starts from
     assert kw["minutes"] is None and kw["steps"] is None and not kw["resume"]  # no wall-clock budget: total_steps
-    assert cfg.track_sampler == "perturbed" and cfg.total_steps >= 250_000_000
+    assert cfg.track_sampler == "fixed" and cfg.total_steps == reproduce.NOMINAL_STEPS and not cfg.init_policy
     calls.clear()
     assert main(["reproduce", "table2", "--train", "--runs", str(tmp_path), "--minutes", "7", "--quiet"]) == 130
     assert calls[0][1]["minutes"] == 7.0
@@ -129,8 +129,45 @@ def test_table2_trains_each_run_to_its_step_budget_unless_given_minutes(tmp_path
         calls.clear()
         monkeypatch.setattr(ckpt, "load_meta", lambda run, done=done: {"steps": done, "wall_s": 60.0})
         try:
-            table_runs.train_run(tmp_path / "randomized", reproduce.TABLE2_RUNS["randomized"], None, 0, True, None)
+            table_runs.train_run(tmp_path / "nominal", reproduce.TABLE2_RUNS["nominal"], None, 0, True, None)
         except KeyboardInterrupt:
             pass
         assert bool(calls) == trained and (not calls or calls[0][1]["resume"])
     assert "--minutes" not in table_runs.run_command(tmp_path / "new", ["--track", "alphapilot"], None, 0)
+
+
+def test_a_randomized_run_fine_tunes_the_last_policy_of_its_seeds_nominal_run_trained_first(tmp_path, monkeypatch):
+    import argparse
+
+    import droneracing.table_runs as table_runs
+    from droneracing.ablations import TABLE4_RUNS, TABLE5_RUNS
+    from droneracing.ppo.commands import _config, add_train_parser
+    from droneracing.reproduce import FINE_TUNE_STEPS, TABLE2_RUNS
+    trained = []
+
+    def train_run(run, options, minutes, seed, quiet, config):
+        assert all(isinstance(o, str) for o in options) and seed == 2
+        trained.append((run, options))
+    monkeypatch.setattr(table_runs, "train_run", train_run)
+    monkeypatch.setattr(table_runs, "has_policy", lambda run: any(r == run for r, _ in trained))
+    spec = table_runs.TableSpec(runs=tmp_path, out=tmp_path, train=True, seed=2)
+    spec.run("gates1", 2, TABLE4_RUNS[1][1])
+    assert [r for r, _ in trained] == [tmp_path / "nominal_gates1" / "seed2", tmp_path / "gates1" / "seed2"]
+    parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
+    nominal, tuned = (_config(parser.parse_args(["--out", "x", *o])) for _, o in trained)
+    assert nominal.num_gates_observed == tuned.num_gates_observed == 1 and nominal.track_sampler == "fixed"
+    assert tuned.init_policy == str(tmp_path / "nominal_gates1" / "seed2" / "last.msgpack")
+    assert tuned.track_sampler == "perturbed" and tuned.total_steps == FINE_TUNE_STEPS
+    trained.clear()
+    spec.run("safety_dmax5", 2, TABLE5_RUNS[5.0][1])  # Table V's runs start from Table II's nominal run
+    assert [r.parent.name for r, _ in trained] == ["nominal", "safety_dmax5"]
+    assert trained[0][1] == TABLE2_RUNS["nominal"]
+    spec.run("safety_dmax5", 2, TABLE5_RUNS[5.0][1])  # started: trained on, its nominal run left alone
+    assert [r.parent.name for r, _ in trained] == ["nominal", "safety_dmax5", "safety_dmax5"]
+    # The table's run rows list the nominal runs before the runs that start from them, each once.
+    monkeypatch.setattr(table_runs, "has_policy", lambda run: False)
+    rows = spec.run_rows(dict(TABLE4_RUNS.values()))
+    assert [r["run"] for r in rows if r["seed"] == 2] == ["nominal_gates1", "gates1", "nominal", "randomized",
+                                                          "nominal_gates3", "gates3"]
+    tuned = next(r for r in rows if r["run"] == "gates3")
+    assert f"--init-policy {tmp_path / 'nominal_gates3' / 'seed2' / 'last.msgpack'}" in tuned["command"]
