@@ -5,14 +5,16 @@ Each table is a set of training runs, each trained with ``--seeds`` seeds (``--s
 same unseen tracks (seeded by ``--seed`` + 1), and a row gives the median over the seeds, the worst
 seed and each seed's figure. ``--train`` trains the runs that are missing or unfinished (resuming
 them): within ``--minutes`` each where given (Tables I and III have default budgets), else each to
-its config's ``total_steps`` (Tables II, IV and V: the step budget of ``--randomize-gates``' recipe,
-so that the runs are those of the documented figures whatever the machine's speed); without
+its config's ``total_steps`` (Tables II, IV and V: NOMINAL_STEPS and FINE_TUNE_STEPS, so that the
+runs are those of the documented figures whatever the machine's speed); without
 ``--train`` the existing runs are evaluated as they are. The table is written as markdown and JSON,
 each run with the command that made it and the commit it was trained on.
 
 * Table I (:mod:`droneracing.table1`): min-snap, time-optimal and PPO on the three built-in tracks.
-* Table II: AlphaPilot trained with gate randomization at level 1 (and, for the nominal-lap cost,
-  without, on the same seeds), raced on ``--samples`` perturbed tracks at levels 0, 0.5, 0.75 and 1.
+* Table II: AlphaPilot trained without gate randomization (the nominal run), then from its last
+  policy with gate randomization at level 1 (the randomized run, the same seed), raced on
+  ``--samples`` perturbed tracks at levels 0, 0.5, 0.75 and 1; the nominal-lap cost is the
+  randomized run's nominal lap against the nominal run's.
 * Table III: the universal policy on random tracks with the safety reward and the curriculum, and
   the two ablations (no safety reward with and without the curriculum), raced on ``--samples``
   unseen random courses of full complexity.
@@ -61,7 +63,7 @@ TABLE3_RUNS = {
 }
 """Run name -> (safety reward, curriculum, train options) of Table III."""
 NOMINAL_STEPS = 227_409_920
-"""Steps of Table II's nominal run: Table I's AlphaPilot run (30 min of this 2-core CPU on the day it was measured)."""
+"""Steps of Table II's nominal run: those of the README's AlphaPilot PPO figure (Table I)."""
 FINE_TUNE_STEPS = 250_000_000
 """Steps of Table II's randomized run, fine-tuning the nominal run's last policy."""
 TABLE2_NOMINAL = ("--track", "alphapilot", "--total-steps", str(NOMINAL_STEPS))
@@ -185,8 +187,9 @@ def table3(spec: TableSpec, optimal: int = OPTIMAL_COURSES) -> dict:
 
 
 def table2(spec: TableSpec) -> dict:
-    """Train and evaluate the seeds of Table II's two runs; write table2.md and table2.json. The
-    nominal-lap cost is each seed's randomized run against its nominal run."""
+    """Train and evaluate the seeds of Table II's two runs (the nominal run first: the randomized run
+    starts from its last policy); write table2.md and table2.json. The nominal-lap cost is each
+    seed's randomized run against its nominal run."""
     for k in spec.keys:
         for name, options in TABLE2_RUNS.items():
             need_run(spec.run(name, k, options))
