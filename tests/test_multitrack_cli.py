@@ -153,8 +153,9 @@ def test_tables_4_and_5_from_a_randomized_run_and_the_runs_they_train(tmp_path):
     runs = tmp_path / "t2"
     assert main(["train", "--track", "alphapilot", "--randomize-gates", "1.0", "--curriculum", "--out",
                  str(runs / "randomized" / "seed0"), "--steps", "256", *TINY]) == 0
-    # Table V trains its two safety runs beside Table II's randomized run (its row d_max 0); Table IV's
-    # rows of 1 and 3 observed gates are copies here (their options are tested apart), only the table is.
+    # Table V trains its two safety runs beside Table II's randomized run (its row d_max 0), from the last
+    # policy of Table II's nominal run, which it trains first; Table IV's rows of 1 and 3 observed gates are
+    # copies here (their options are tested apart), only the table is.
     tiny = tmp_path / "tiny.yaml"
     tiny.write_text(yaml.safe_dump({"num_envs": 16, "num_steps": 8, "num_minibatches": 2, "num_epochs": 1,
                                     "hidden": [16, 16], "eval_every": 2, "eval_laps": 1, "eval_max_lap_s": 3.0}))
@@ -163,13 +164,14 @@ def test_tables_4_and_5_from_a_randomized_run_and_the_runs_they_train(tmp_path):
     table = json.loads((runs / "table5.json").read_text())
     assert [r["d_max"] for r in table["rows"]] == [0.0, 2.5, 5.0] and table["rows"][0]["run"] == "randomized"
     for r, (safety, d_max) in zip(table["rows"][1:], [(0.1, 2.5), (0.1, 5.0)]):
-        trained = json.loads((runs / r["run"] / "seed0" / "config.json").read_text())["config"]["reward"]
-        assert (trained["safety"], trained["d_max"]) == (safety, d_max)
+        trained = json.loads((runs / r["run"] / "seed0" / "config.json").read_text())["config"]
+        assert (trained["reward"]["safety"], trained["reward"]["d_max"]) == (safety, d_max)
+        assert trained["ppo"]["init_policy"] == str(runs / "nominal" / "seed0" / "last.msgpack")
         assert r["crossings"] == 0 or 0.0 <= r["margin_mean_m"] <= 0.8 and r["margin_std_m"] >= 0.0  # 1.6 m gates
     assert [r["paper_crash_ratio_pct"] for r in table["rows"]] == [2.5, 0.8, 0.6]
     assert "| 2.5 |" in (runs / "table5.md").read_text() and "+-" in (runs / "table5.md").read_text()
-    assert [(r["run"], r["seed"]) for r in table["runs"]] == [("randomized", 0), ("safety_dmax2.5", 0),
-                                                               ("safety_dmax5", 0)]
+    assert [(r["run"], r["seed"]) for r in table["runs"]] == [("nominal", 0), ("randomized", 0),
+                                                               ("safety_dmax2.5", 0), ("safety_dmax5", 0)]
     for name in ("gates1", "gates3"):
         shutil.copytree(runs / "randomized" / "seed0", runs / name / "seed0", ignore=shutil.ignore_patterns("eval_*"))
     shared = runs / "eval_randomized_seed0_level_1" / "summary.json"  # Table V's race of the shared run
