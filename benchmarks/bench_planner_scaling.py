@@ -80,7 +80,8 @@ def main() -> None:
     args = ap.parse_args()
     t0 = time.perf_counter()
     rows = run(args.gates, args.seed, args.twr)
-    out = {"rows": rows, "seed": args.seed, "twr": args.twr, "cpus": os.cpu_count(), **provenance(args.seed, vars(args)),
+    out = {"rows": rows, "seed": args.seed, "twr": args.twr, "cpus": os.cpu_count(),
+           **provenance(args.seed, vars(args)),
            "wall_s": time.perf_counter() - t0}
     write_json(RESULTS / "planner_scaling.json", out)
     plot(rows, RESULTS / "planner_scaling.png")

@@ -52,7 +52,8 @@ def bench_track(name: str, margin: float) -> dict:
     attach_resim(params, track, to)
     fine = plan_time_optimal(track, params, TimeOptConfig(nodes_per_m=2 / 0.3))
     to_weak = plan_time_optimal(track, weak)
-    row.update({"timeopt_lap_s": to.lap_time, "timeopt_compute_s": to.compute_time_s, "timeopt_status": to.solver_status,
+    row.update({"timeopt_lap_s": to.lap_time, "timeopt_compute_s": to.compute_time_s,
+                "timeopt_status": to.solver_status,
                 "timeopt_iters": to.iterations, "timeopt_nodes": int(to.extras["nodes"].sum()),
                 "timeopt_resim_max_gate_error_m": to.max_gate_error,
                 "timeopt_planned_max_gate_error_m": float(to.gate_error.max()),
@@ -84,7 +85,8 @@ def main() -> None:
     for name in args.tracks:
         rows.append(bench_track(name, args.margin))
         print({k: v for k, v in rows[-1].items() if not k.endswith("laps_s")}, flush=True)
-    write_json(RESULTS / "planners_builtin.json", {"rows": rows, "laps": LAPS, "env": {"bounds_margin": ENV.bounds_margin},
+    write_json(RESULTS / "planners_builtin.json", {"rows": rows, "laps": LAPS,
+                                                   "env": {"bounds_margin": ENV.bounds_margin},
                                                    "cpus": os.cpu_count(), **provenance(config=vars(args))})
 
 

@@ -34,8 +34,10 @@ def measure(cfg: PPOConfig, updates: int, repeats: int) -> dict:
         t = time.perf_counter()
         ts = jax.block_until_ready(chunk(ts)[0])
         rates.append(updates * cfg.batch_size / (time.perf_counter() - t))
-    return {"track": cfg.track, "track_sampler": cfg.track_sampler, "num_devices": cfg.num_devices, "num_envs": cfg.num_envs, "num_steps": cfg.num_steps,
-            "num_epochs": cfg.num_epochs, "num_minibatches": cfg.num_minibatches, "hidden": list(cfg.hidden), "steps_per_s": max(rates),
+    return {"track": cfg.track, "track_sampler": cfg.track_sampler, "num_devices": cfg.num_devices,
+            "num_envs": cfg.num_envs, "num_steps": cfg.num_steps,
+            "num_epochs": cfg.num_epochs, "num_minibatches": cfg.num_minibatches, "hidden": list(cfg.hidden),
+            "steps_per_s": max(rates),
             "steps_per_s_median": sorted(rates)[len(rates) // 2], "compile_and_first_chunk_s": compile_s}
 
 
@@ -43,7 +45,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--updates", type=int, default=10, help="updates per timed chunk")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--sweep", action="store_true", help="also time one device, other num_envs, network sizes and epochs")
+    parser.add_argument("--sweep", action="store_true",
+                        help="also time one device, other num_envs, network sizes and epochs")
     parser.add_argument("--samplers", action="store_true",
                         help="time the track samplers instead: fixed Split-S and AlphaPilot, perturbed AlphaPilot, "
                              "random courses (12 gates)")
@@ -66,7 +69,8 @@ def main() -> None:
     for cfg in configs:
         row = measure(cfg, args.updates, args.repeats)
         rows.append(row)
-        print(f"{row['track']}/{row['track_sampler']} devices={row['num_devices']} num_envs={row['num_envs']:5d} hidden={row['hidden']} "
+        print(f"{row['track']}/{row['track_sampler']} devices={row['num_devices']} "
+              f"num_envs={row['num_envs']:5d} hidden={row['hidden']} "
               f"epochs={row['num_epochs']}: {row['steps_per_s']:,.0f} env steps/s (incl. PPO updates)")
     write_json(args.out, {"default": rows[0], "runs": rows, "target_steps_per_s": 100_000,
                           "cpu_count": __import__("os").cpu_count(), **provenance(config=vars(args))})

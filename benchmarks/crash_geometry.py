@@ -57,11 +57,13 @@ def analyse(eval_dir: Path) -> dict:
     from droneracing import multitrack as mt
     path = eval_dir / "summary.json"
     if not path.is_file():
-        raise InputError(f"{path}: not found (give a directory written by `droneracing evaluate RUN --random-tracks N`)")
+        raise InputError(f"{path}: not found (give a directory written by "
+                         f"`droneracing evaluate RUN --random-tracks N`)")
     s = json.loads(path.read_text())
     cfg = s.get("config", {})
     if not cfg.get("random_tracks"):
-        raise InputError(f"{path}: not an evaluation on random courses (config.random_tracks is {cfg.get('random_tracks')})")
+        raise InputError(f"{path}: not an evaluation on random courses "
+                         f"(config.random_tracks is {cfg.get('random_tracks')})")
     env = cfg["train_config"]["env"]
     tracks = mt.random_tracks(jax.random.PRNGKey(int(s["seed"])), int(cfg["random_tracks"]), int(env["random_gates"]),
                               float(cfg["level"]), float(env["gate_size"] or 1.6))

@@ -9,7 +9,8 @@ Every run trains as Table II's randomized run (``--track alphapilot --randomize-
 its row; the row of 2 observed gates and the row of d_max 0 are that run itself (named
 ``randomized`` in both tables and in Table II), so the three tables share a runs directory
 (``runs/table2`` by default) and it is trained once per seed, as is the nominal run the runs of
-Table V start from (those of 1 and 3 observed gates start from nominal runs that observe as many). Each run's best policy flies the
+Table V start from (those of 1 and 3 observed gates start from nominal runs that observe as many).
+Each run's best policy flies the
 nominal track for 4 laps from the start at rest (its nominal lap; a crash has none) and
 ``--samples`` perturbed tracks at level 1 (mean lap of the crash-free races, crash ratio, and the
 safety margin of every gate crossing: mean and standard deviation); a row gives the median of each
@@ -36,7 +37,8 @@ RANDOMIZED = TABLE2_RUNS["randomized"]
 
 
 def _observing(gates: int) -> tuple[str, list]:
-    return f"gates{gates}", randomized_run(observe=("--num-gates-observed", str(gates)), nominal=f"nominal_gates{gates}")
+    return f"gates{gates}", randomized_run(observe=("--num-gates-observed", str(gates)),
+                                           nominal=f"nominal_gates{gates}")
 
 
 TABLE4_RUNS = {1: _observing(1), 2: ("randomized", RANDOMIZED), 3: _observing(3)}
@@ -75,7 +77,8 @@ def _row(spec: TableSpec, name: str, options: list[str]) -> dict:
     figures = {}
     for f in FIGURES:  # a smaller margin is the worse one
         figures.update(spread(f, [p[f] for p in per_seed], higher_is_worse=f != "margin_mean_m"))
-    return {"run": name, **figures, "crash_kinds": crash_kinds(raced), "crossings": sum(p["crossings"] for p in per_seed)}
+    return {"run": name, **figures, "crash_kinds": crash_kinds(raced),
+            "crossings": sum(p["crossings"] for p in per_seed)}
 
 
 def _cell(r: dict, figure: str, fmt: str = ".2f") -> str:
@@ -86,7 +89,8 @@ def _header(spec: TableSpec) -> list[str]:
     return [f"AlphaPilot, every run trained with gate randomization (Table II's randomized run plus the row's option), "
             f"with {seeds_text(spec.keys)}, raced by its {spec.policy} policy: the median over the seeds, each seed's "
             f"figure in brackets. Nominal lap: 4 laps from the start at rest on the nominal track (- if it crashed). "
-            f"Randomized: {spec.samples} perturbed tracks at level {LEVEL:g} (seed {spec.test_seed}), 4 laps each; mean "
+            f"Randomized: {spec.samples} perturbed tracks at level {LEVEL:g} (seed {spec.test_seed}), "
+            "4 laps each; mean "
             "lap of the crash-free races, crash ratio of all.", ""]
 
 
@@ -103,10 +107,12 @@ def table4(spec: TableSpec) -> dict:
         rows.append({"gates_observed": gates, **_row(spec, name, options), "paper_nominal_lap_s": nominal,
                      "paper_mean_lap_time_s": lap, "paper_crash_ratio_pct": crash})
     made = spec.run_rows(dict(TABLE4_RUNS.values()))
-    data = {"table": "IV", "samples": spec.samples, "level": LEVEL, "test_seed": spec.test_seed, "seeds": list(spec.keys),
+    data = {"table": "IV", "samples": spec.samples, "level": LEVEL, "test_seed": spec.test_seed,
+            "seeds": list(spec.keys),
             "rows": rows, "runs": made, **spec.provenance()}
     lines = ["# Table IV: number of observed gates", "", *_header(spec),
-             "| gates observed | nominal lap (s), ours | paper | randomized: mean lap (s), ours | crash ratio (%), ours "
+             "| gates observed | nominal lap (s), ours | paper | randomized: mean lap (s), ours "
+             "| crash ratio (%), ours "
              "| paper: mean lap / crash ratio |", "|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['gates_observed']} | {_cell(r, 'nominal_lap_s')} | {r['paper_nominal_lap_s']} | "
@@ -124,7 +130,8 @@ def table5(spec: TableSpec) -> dict:
         rows.append({"d_max": d_max, **_row(spec, name, options), "paper_nominal_lap_s": nominal,
                      "paper_crash_ratio_pct": crash, "paper_margin_mean_m": margin, "paper_margin_std_m": std})
     made = spec.run_rows(dict(TABLE5_RUNS.values()))
-    data = {"table": "V", "samples": spec.samples, "level": LEVEL, "test_seed": spec.test_seed, "seeds": list(spec.keys),
+    data = {"table": "V", "samples": spec.samples, "level": LEVEL, "test_seed": spec.test_seed,
+            "seeds": list(spec.keys),
             "rows": rows, "runs": made, **spec.provenance(safety=SAFETY)}
     lines = ["# Table V: the safety reward's threshold d_max", "", *_header(spec),
              f"d_max 0: no safety reward; else weight a = {SAFETY['safety']:g}. Safety margin: the distance from the "
@@ -134,7 +141,8 @@ def table5(spec: TableSpec) -> dict:
              "mean +- std | paper |", "|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['d_max']:g} | {_cell(r, 'nominal_lap_s')} | {r['paper_nominal_lap_s']} | "
-                     f"{_cell(r, 'crash_ratio_pct', '.1f')} | {r['paper_crash_ratio_pct']} | {_cell(r, 'margin_mean_m')} "
+                     f"{_cell(r, 'crash_ratio_pct', '.1f')} | {r['paper_crash_ratio_pct']} | "
+                     f"{_cell(r, 'margin_mean_m')} "
                      f"+- {_cell(r, 'margin_std_m')} | {r['paper_margin_mean_m']} +- {r['paper_margin_std_m']} |")
     write_table(spec.out, "table5", data, lines + _footer(rows, made))
     return data

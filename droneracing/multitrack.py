@@ -54,7 +54,8 @@ def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, rec
     def race(params: EnvParams, key: Array):
         state, obs = env.reset(key, params)
         nan = jnp.float32(jnp.nan)
-        acc0 = dict(done=jnp.bool_(False), crashed=jnp.bool_(False), kind=jnp.int32(0), finished=jnp.bool_(False), laps=jnp.int32(0),
+        acc0 = dict(done=jnp.bool_(False), crashed=jnp.bool_(False), kind=jnp.int32(0), finished=jnp.bool_(False),
+                    laps=jnp.int32(0),
                     lap_sum=jnp.float32(0.0), course_time=nan, gates=jnp.int32(0), margin=jnp.float32(jnp.inf),
                     margin_sum=jnp.float32(0.0), margin_sq=jnp.float32(0.0), end=jnp.float32(num_steps * dt))
 
@@ -98,7 +99,8 @@ def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, rec
         success = ~acc["crashed"] & ((acc["laps"] >= laps) if closed else acc["finished"])
         lap_time = jnp.where(acc["laps"] > 0, acc["lap_sum"] / jnp.maximum(acc["laps"], 1), nan) if closed \
             else acc["course_time"]
-        result = RaceResult(success=success, crashed=acc["crashed"], crash_kind=acc["kind"], lap_time=lap_time, gates_passed=acc["gates"],
+        result = RaceResult(success=success, crashed=acc["crashed"], crash_kind=acc["kind"], lap_time=lap_time,
+                            gates_passed=acc["gates"],
                             min_margin=jnp.where(acc["gates"] > 0, acc["margin"], nan), margin_sum=acc["margin_sum"],
                             margin_sq_sum=acc["margin_sq"], duration=acc["end"])
         return (result, trace) if record else result
@@ -179,7 +181,8 @@ def aggregate(result: RaceResult) -> dict:
             "crashes": int(np.asarray(result.crashed).sum()),
             "crashes_per_1000": float(1000.0 * np.asarray(result.crashed).mean()) if n else None,
             "incomplete": int((~ok & ~np.asarray(result.crashed, bool)).sum()),
-            "crash_kinds": {name: int((kinds == i).sum()) for i, name in enumerate(CRASHES) if i and (kinds == i).any()},
+            "crash_kinds": {name: int((kinds == i).sum()) for i, name in enumerate(CRASHES)
+                            if i and (kinds == i).any()},
             "crash_ratio": float(1.0 - ok.mean()) if n else None,
             "mean_lap_time_s": float(laps.mean()) if len(laps) else None,
             "mean_gates_passed": float(np.mean(result.gates_passed)) if n else None,

@@ -54,7 +54,8 @@ def resolve_track(summary: dict, where: Path) -> tuple[Track, dict]:
 def same_track(a: Track, b: Track) -> bool:
     """Two tracks with the same gates (positions, orientations, sizes)."""
     return a.num_gates == b.num_gates and all(
-        np.allclose(np.asarray(x), np.asarray(y), atol=1e-4) for x, y in ((a.pos, b.pos), (a.rot, b.rot), (a.size, b.size)))
+        np.allclose(np.asarray(x), np.asarray(y), atol=1e-4)
+        for x, y in ((a.pos, b.pos), (a.rot, b.rot), (a.size, b.size)))
 
 
 def gate_passages(track: Track, t: np.ndarray, pos: np.ndarray) -> list[tuple[float, int]]:
@@ -312,7 +313,8 @@ def build_figure(runs: list[Run], track: Track, title: str, num_frames: int = 20
         updatemenus=[dict(type="buttons", direction="left", showactive=False, buttons=[play, pause],
                           x=0.01, y=0.02, xanchor="left", yanchor="bottom")],
         sliders=[dict(active=0, steps=steps, x=0.16, y=0.02, len=right - 0.17, xanchor="left", yanchor="bottom",
-                      currentvalue=dict(prefix="t = ", suffix=" s", xanchor="left"), ticklen=0, tickcolor="rgba(0,0,0,0)",
+                      currentvalue=dict(prefix="t = ", suffix=" s", xanchor="left"), ticklen=0,
+                      tickcolor="rgba(0,0,0,0)",
                       font=dict(color="rgba(0,0,0,0)"), pad=dict(t=0, b=0))])
     return fig
 

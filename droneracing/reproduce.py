@@ -68,7 +68,8 @@ FINE_TUNE_STEPS = 250_000_000
 """Steps of Table II's randomized run, fine-tuning the nominal run's last policy."""
 TABLE2_NOMINAL = ("--track", "alphapilot", "--total-steps", str(NOMINAL_STEPS))
 """Train options of Table II's nominal run (the track's own settings, Table I's recipe)."""
-RANDOMIZED = ("--track", "alphapilot", "--randomize-gates", "1.0", "--curriculum", "--total-steps", str(FINE_TUNE_STEPS))
+RANDOMIZED = ("--track", "alphapilot", "--randomize-gates", "1.0", "--curriculum", "--total-steps",
+              str(FINE_TUNE_STEPS))
 """Train options of every run with gate randomization (``recipe.RANDOMIZED_GATES_SETTINGS``) of Tables II, IV and V."""
 
 
@@ -125,7 +126,8 @@ def _ratio_to_optimal(races: list[dict], optimal: list) -> dict:
              if t and races[i]["success"] and races[i]["lap_time_s"]]
     if not pairs:
         return {"optimal_courses_flown": 0, "mean_ratio_to_time_optimal": None}
-    return {"optimal_courses_flown": len(pairs), "mean_ratio_to_time_optimal": sum(a / b for a, b in pairs) / len(pairs),
+    return {"optimal_courses_flown": len(pairs),
+            "mean_ratio_to_time_optimal": sum(a / b for a, b in pairs) / len(pairs),
             "mean_course_time_s_on_those": sum(a for a, _ in pairs) / len(pairs),
             "mean_time_optimal_s_on_those": sum(b for _, b in pairs) / len(pairs)}
 
@@ -144,7 +146,8 @@ def table3(spec: TableSpec, optimal: int = OPTIMAL_COURSES) -> dict:
                 continue
             s = spec.raced_many(run, f"{name}_seed{k}", random_tracks=samples)
             cfg = ckpt.load_config(run)[0]
-            times = optimal_course_times(spec.out, spec.test_seed, samples, min(optimal, samples), s["thrust_to_weight"],
+            times = optimal_course_times(spec.out, spec.test_seed, samples, min(optimal, samples),
+                                         s["thrust_to_weight"],
                                          cfg.random_gates, float(cfg.gate_size or 1.6)) if optimal else []
             raced.append({**s, **_ratio_to_optimal(s["races"], times)})
         row = {"run": name, "safety_reward": safety, "curriculum": curriculum, "seeds_trained": len(raced),
@@ -176,10 +179,13 @@ def table3(spec: TableSpec, optimal: int = OPTIMAL_COURSES) -> dict:
         lines.append(f"| {r['safety_reward']} | {r['curriculum']} | {seeds_cell(r['crashes_per_1000_seeds'], '.0f')} | "
                      f"{r['crashes_per_1000_worst']:.0f} | {r['paper_crashes_per_1000']} | "
                      f"{seeds_cell([100 * v for v in r['success_rate_seeds']], '.1f')} | "
-                     f"{' / '.join(map(str, r['incomplete_seeds']))} | {seeds_cell(r['mean_lap_time_s_seeds'], '.2f')} | "
-                     f"{seeds_cell(r['mean_ratio_to_time_optimal_seeds'], '.2f')} | {r['seeds_trained']} of {spec.seeds} |")
-    kinds = [f"- {r['safety_reward']} / {r['curriculum']}: " + (", ".join(f"{n} {k}" for k, n in r["crash_kinds"].items())
-                                                                 or "none") for r in rows if r["trained"]]
+                     f"{' / '.join(map(str, r['incomplete_seeds']))} | "
+                     f"{seeds_cell(r['mean_lap_time_s_seeds'], '.2f')} | "
+                     f"{seeds_cell(r['mean_ratio_to_time_optimal_seeds'], '.2f')} | "
+                     f"{r['seeds_trained']} of {spec.seeds} |")
+    kinds = [f"- {r['safety_reward']} / {r['curriculum']}: "
+             + (", ".join(f"{n} {k}" for k, n in r["crash_kinds"].items()) or "none")
+             for r in rows if r["trained"]]
     lines += ["", "Crashes by kind, all seeds (safety reward / curriculum):", "", *kinds, "", "Runs:", "",
               *runs_lines(made)]
     write_table(spec.out, "table3", data, lines)
@@ -196,7 +202,8 @@ def table2(spec: TableSpec) -> dict:
     randomized = [seed_run(spec.runs, "randomized", k) for k in spec.keys]
     rows = []
     for level, (paper_lap, paper_crashes) in PAPER_TABLE2.items():
-        raced = [spec.raced_many(run, f"randomized_seed{k}_level_{level:g}", randomize_gates=level, samples=spec.samples)
+        raced = [spec.raced_many(run, f"randomized_seed{k}_level_{level:g}", randomize_gates=level,
+                                 samples=spec.samples)
                  for k, run in zip(spec.keys, randomized)]
         rows.append({"level": level, **spread("crashes_per_1000", [s["crashes_per_1000"] for s in raced]),
                      **spread("first_lap_crashes_per_1000", [first_lap_per_1000(s) for s in raced]),
@@ -213,10 +220,12 @@ def table2(spec: TableSpec) -> dict:
              f"{spec.samples} perturbed tracks per level (seed {spec.test_seed}), 4 laps each from the start at rest, "
              f"by the {spec.policy} policy of the randomized runs of {seeds_text(spec.keys)}: the median over the "
              "seeds, each seed's figure in brackets.", "",
-             "| level | mean lap (s), ours | paper | crashes / 1000, ours | worst seed | of them in the first lap | paper |",
+             "| level | mean lap (s), ours | paper | crashes / 1000, ours | worst seed "
+             "| of them in the first lap | paper |",
              "|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['level']:g} | {seeds_cell(r['mean_lap_time_s_seeds'], '.2f')} | {r['paper_mean_lap_time_s']} "
+        lines.append(f"| {r['level']:g} | {seeds_cell(r['mean_lap_time_s_seeds'], '.2f')} | "
+                     f"{r['paper_mean_lap_time_s']} "
                      f"| {seeds_cell(r['crashes_per_1000_seeds'], '.0f')} | {r['crashes_per_1000_worst']:.0f} | "
                      f"{seeds_cell(r['first_lap_crashes_per_1000_seeds'], '.0f')} | {r['paper_crashes_per_1000']} |")
     lines += ["", "The first-lap crashes are those before the first gate's second pass: the crashes a one-lap race "
@@ -248,7 +257,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         tracks = [t.strip() for t in args.tracks.split(",") if t.strip()]
         unknown = [t for t in tracks if t not in TABLE1_TRACKS]
         if unknown or not tracks:
-            raise InputError(f"option --tracks: {args.tracks!r}: give some of {', '.join(TABLE1_TRACKS)}, comma-separated")
+            raise InputError(f"option --tracks: {args.tracks!r}: give some of {', '.join(TABLE1_TRACKS)}, "
+                             "comma-separated")
         data = table1(spec, tracks)
     elif args.table == "table3":
         data = table3(spec, check(args.optimal, at_least(0), "option --optimal"))
@@ -261,8 +271,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
-    """``reproduce table1|table2|table3|table4|table5 [--train] [--minutes M] [--runs DIR] [--out DIR] [--samples N] [--seed S]
-    [--seeds N] [--tracks A,B] [--policy best|last]``."""
+    """``reproduce table1|table2|table3|table4|table5 [--train] [--minutes M] [--runs DIR] [--out DIR] [--samples N]
+    [--seed S] [--seeds N] [--tracks A,B] [--policy best|last]``."""
     from droneracing.table1 import TABLE1_TRACKS
     p = subparsers.add_parser("reproduce", help="regenerate one of the paper's Tables I-V (our figures beside its own)")
     p.add_argument("table", choices=["table1", "table2", "table3", "table4", "table5"])
@@ -280,7 +290,8 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, metavar="FILE",
                    help="config file every run trains with (train --config); the table's options override it")
     p.add_argument("--optimal", type=int, default=OPTIMAL_COURSES,
-                   help=f"table3: test courses also planned time-optimally (about 10 s each; 0: none) [{OPTIMAL_COURSES}]")
+                   help=f"table3: test courses also planned time-optimally (about 10 s each; 0: none) "
+                        f"[{OPTIMAL_COURSES}]")
     p.add_argument("--seeds", type=int, default=3,
                    help="training seeds per run (seed, seed + 1, ...), each in <runs>/<run>/seed<k> [3]")
     p.add_argument("--tracks", default=",".join(TABLE1_TRACKS), help=f"table1: tracks [{','.join(TABLE1_TRACKS)}]")

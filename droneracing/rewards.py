@@ -43,7 +43,8 @@ def reward_params(progress=1.0, safety=0.0, body_rate=0.0, crash=1.0, d_max=2.5,
         return jnp.asarray(v, jnp.float32)
     return RewardParams(progress=f(progress), approach=f(approach), safety=f(safety), body_rate=f(body_rate),
                         crash=f(crash), crash_penalty=f(crash_penalty), crash_speed=f(crash_speed),
-                        gate_bonus=f(gate_bonus), d_max=f(d_max), funnel=f(funnel), extra={k: f(v) for k, v in (extra or {}).items()})
+                        gate_bonus=f(gate_bonus), d_max=f(d_max), funnel=f(funnel),
+                        extra={k: f(v) for k, v in (extra or {}).items()})
 
 
 ExtraTerm = Callable[..., Array]

@@ -204,8 +204,8 @@ def parse_track(data: dict, source: str = "track", traversal_axis: str = "-x") -
     default_size = _number(data.get("gate_size", DEFAULT_GATE_SIZE), f"{source}: field 'gate_size'")
     pos, rot, size = [], [], []
     for i, gate in enumerate(gates):
-        where = f"{source}: gate {i + 1}" + (f" ({' '.join(str(gate['name']).split())[:30]})" if isinstance(gate, dict) and "name" in gate
-                                             else "")
+        where = f"{source}: gate {i + 1}" + (f" ({' '.join(str(gate['name']).split())[:30]})"
+                                             if isinstance(gate, dict) and "name" in gate else "")
         if not isinstance(gate, dict):
             raise TrackError(f"{where} must be a mapping, got {short(gate)}")
         if "position" not in gate:
@@ -220,7 +220,8 @@ def parse_track(data: dict, source: str = "track", traversal_axis: str = "-x") -
         size.append(_number(gate.get("size", default_size), f"{where}: field 'size'"))
     start = data.get("start", {}) or {}
     if not isinstance(start, dict):
-        raise TrackError(f"{source}: field 'start' must be a mapping with 'position' and/or 'yaw_deg', got {short(start)}")
+        raise TrackError(f"{source}: field 'start' must be a mapping with 'position' and/or 'yaw_deg', "
+                         f"got {short(start)}")
     closed = data.get("closed", True)
     if not isinstance(closed, bool):
         raise TrackError(f"{source}: field 'closed' must be true or false, got {short(closed)}")
@@ -232,7 +233,8 @@ def parse_track(data: dict, source: str = "track", traversal_axis: str = "-x") -
                              f"able to hover), got {short(meta['thrust_to_weight'])}")
         meta["thrust_to_weight"] = twr
     start_pos = _vector(start["position"], 3, f"{source}: field 'start.position'") if "position" in start else None
-    start_yaw = math.radians(_number(start["yaw_deg"], f"{source}: field 'start.yaw_deg'")) if "yaw_deg" in start else None
+    start_yaw = math.radians(_number(start["yaw_deg"],
+                                     f"{source}: field 'start.yaw_deg'")) if "yaw_deg" in start else None
     track = make_track(pos, rot=np.array(rot) if rot else None, size=size, start_pos=start_pos,
                        start_yaw=start_yaw, closed=closed, source=source)
     return track, meta
@@ -342,7 +344,8 @@ def track_to_yaml(track: Track, name: str = "track", **meta) -> str:
 def _rot_quat(r: np.ndarray) -> np.ndarray:
     w = math.sqrt(max(0.0, 1.0 + r[0, 0] + r[1, 1] + r[2, 2])) / 2.0
     if w > 1e-6:
-        return np.array([w, (r[2, 1] - r[1, 2]) / (4 * w), (r[0, 2] - r[2, 0]) / (4 * w), (r[1, 0] - r[0, 1]) / (4 * w)])
+        return np.array([w, (r[2, 1] - r[1, 2]) / (4 * w), (r[0, 2] - r[2, 0]) / (4 * w),
+                         (r[1, 0] - r[0, 1]) / (4 * w)])
     i = int(np.argmax(np.diag(r)))
     j, k = (i + 1) % 3, (i + 2) % 3
     s = math.sqrt(max(0.0, 1.0 + r[i, i] - r[j, j] - r[k, k])) * 2.0

@@ -44,7 +44,8 @@ def main(argv=None) -> None:
     if run is None:
         run = args.out / "ppo"
         cfg = track_config(args.track, num_envs=args.num_envs, num_steps=args.num_steps, eval_laps=args.laps)
-        run_training(cfg, run, minutes=args.minutes if args.minutes is not None or args.steps is not None else 10.0, steps=args.steps)
+        run_training(cfg, run, minutes=args.minutes if args.minutes is not None or args.steps is not None else 10.0,
+                     steps=args.steps)
     evaluate_run(run, laps=args.laps)  # writes the run's summary.json
     compare_runs(cli.parse_args(["compare", *map(str, dirs + [run]), "--out", str(args.out)]))
 

@@ -54,7 +54,8 @@ def main(argv=None) -> None:
     minutes = args.minutes if args.minutes is not None or args.steps is not None else 10.0
     best = run_training(cfg, args.out, minutes=minutes, steps=args.steps)
     lap = best["best_lap_time_s"]
-    print(f"trained on {track}: " + ("no crash-free evaluation yet" if lap is None else f"best evaluation lap {lap:.2f} s"))
+    print(f"trained on {track}: " + ("no crash-free evaluation yet" if lap is None
+                                     else f"best evaluation lap {lap:.2f} s"))
     summary = evaluate_run(args.out, laps=args.eval_laps)
     lap = "no lap" if summary["lap_time_s"] is None else f"lap {summary['lap_time_s']:.2f} s"
     print(f"evaluation: {lap}, {summary['gates_passed']} gates, crashed: {summary['crashed']} "

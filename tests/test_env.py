@@ -196,7 +196,8 @@ def test_start_shares_are_what_the_probabilities_say():
     pool, keys = SPLIT_S.pool, jax.random.split(jax.random.PRNGKey(1), 20_000)
     pooled = pool.replace(quad=pool.quad.replace(vel=jnp.array([[4.0, 0.0, 0.0]])), count=jnp.int32(1),
                           prob=jnp.float32(0.5))
-    shown = jax.tree.map(lambda x: jnp.repeat(x, 10, axis=0), pool.quad).replace(vel=jnp.tile(jnp.array([[0.0, 7.0, 0.0]]), (10, 1)))
+    shown = jax.tree.map(lambda x: jnp.repeat(x, 10, axis=0),
+                         pool.quad).replace(vel=jnp.tile(jnp.array([[0.0, 7.0, 0.0]]), (10, 1)))
     for demo, want_demo, want_pool in [(SPLIT_S.demo.replace(prob=jnp.float32(0.25)), 0.0, 0.5),
                                        (demo_pool(shown, jnp.zeros(10, jnp.int32), 0.25), 0.25, 0.375)]:
         params = SPLIT_S.replace(pool=pooled, demo=demo)

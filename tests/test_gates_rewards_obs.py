@@ -94,7 +94,8 @@ def test_approach_reward_is_the_decrease_of_the_distance_to_the_gate():
     g = jnp.array([0.0, 0.0, 2.0])
     # from 5 m to 3 m away: +2; sideways on a circle around the gate: 0; away: negative
     assert float(approach_reward(jnp.array([5.0, 0.0, 2.0]), jnp.array([3.0, 0.0, 2.0]), g)) == pytest.approx(2.0)
-    assert float(approach_reward(jnp.array([3.0, 4.0, 2.0]), jnp.array([0.0, 5.0, 2.0]), g)) == pytest.approx(0.0, abs=1e-6)
+    assert float(approach_reward(jnp.array([3.0, 4.0, 2.0]),
+                                 jnp.array([0.0, 5.0, 2.0]), g)) == pytest.approx(0.0, abs=1e-6)
     assert float(approach_reward(jnp.array([0.0, 1.0, 2.0]), jnp.array([0.0, 2.0, 2.0]), g)) == pytest.approx(-1.0)
     # unlike the projection progress, flying parallel to the segment but off to the side earns less
     g1 = jnp.array([-10.0, 0.0, 2.0])
@@ -117,8 +118,10 @@ def test_approach_funnel_pays_more_for_lining_up_with_the_gate_axis():
     assert float(approach_reward(p0, along, g, n, 4.0)) == pytest.approx(52 ** 0.5 - 45 ** 0.5, rel=1e-6)
     assert float(approach_reward(p0, sideways, g, n, 4.0)) == pytest.approx(52 ** 0.5 - 32 ** 0.5, rel=1e-6)
     # on the axis the funnel changes nothing, behind the gate as in front of it
-    assert float(approach_reward(jnp.array([-4.0, 0.0, 2.0]), jnp.array([-3.0, 0.0, 2.0]), g, n, 4.0)) == pytest.approx(1.0)
-    assert float(approach_reward(jnp.array([4.0, 0.0, 2.0]), jnp.array([3.0, 0.0, 2.0]), g, n, 4.0)) == pytest.approx(1.0)
+    assert float(approach_reward(jnp.array([-4.0, 0.0, 2.0]),
+                                 jnp.array([-3.0, 0.0, 2.0]), g, n, 4.0)) == pytest.approx(1.0)
+    assert float(approach_reward(jnp.array([4.0, 0.0, 2.0]),
+                                 jnp.array([3.0, 0.0, 2.0]), g, n, 4.0)) == pytest.approx(1.0)
 
 
 def test_safety_reward_hand_computed():

@@ -103,7 +103,8 @@ def test_a_bank_of_one_padded_track_flies_exactly_as_the_fixed_track(name, climb
     fixed = evaluate(EnvConfig(), make_params(QUAD, track), policy, laps=1, rollout_fn=rollout(EnvConfig()))
     padded = pad_track(track, track.num_gates + 5)
     params = make_params(QUAD, padded, bank=jax.tree.map(lambda x: x[None], padded))
-    banked = evaluate(EnvConfig(track_bank=True), params, policy, laps=1, rollout_fn=rollout(EnvConfig(track_bank=True)))
+    banked = evaluate(EnvConfig(track_bank=True), params, policy, laps=1,
+                      rollout_fn=rollout(EnvConfig(track_bank=True)))
     assert len(banked.t) == len(fixed.t) > 20 and banked.crashed == fixed.crashed
     assert banked.gates_passed == fixed.gates_passed == (2 if name == "climb" else 0)
     np.testing.assert_array_equal(banked.states, fixed.states)
@@ -292,7 +293,8 @@ def test_the_full_level_clock_holds_the_schedules_until_the_curriculum_reaches_f
     assert np.isclose(float(m3["weights/lr"]), 1e-3) and float(m3["weights/crash_penalty"]) == 5.0
     assert np.isclose(float(m4["weights/lr"]), 1e-4) and float(m4["weights/crash_penalty"]) == 20.0
     size = float(m1["weights/gate_size_m"])  # the gates shrink on the same clock
-    assert float(m3["weights/gate_size_m"]) == pytest.approx(size) and float(m4["weights/gate_size_m"]) == pytest.approx(size / 2)
+    assert (float(m3["weights/gate_size_m"]) == pytest.approx(size)
+            and float(m4["weights/gate_size_m"]) == pytest.approx(size / 2))
 
 
 def test_the_schedule_clocks():

@@ -79,7 +79,8 @@ def test_random_tracks_train_validate_and_race_many(tmp_path, capsys, monkeypatc
     monkeypatch.setattr(timeopt, "plan_time_optimal", lambda track, quad: plan(track, quad, timeopt.TimeOptConfig(
         nodes_per_m=1.0)))
     for seed in (0, 1):  # the other rows' runs missing
-        shutil.copytree(run, tmp_path / "t3" / "safety_curriculum" / f"seed{seed}", ignore=shutil.ignore_patterns("eval_*"))
+        shutil.copytree(run, tmp_path / "t3" / "safety_curriculum" / f"seed{seed}",
+                        ignore=shutil.ignore_patterns("eval_*"))
     assert main(["reproduce", "table3", "--runs", str(tmp_path / "t3"), "--samples", "6", "--optimal", "1",
                  "--seeds", "2"]) == 0
     table = json.loads((tmp_path / "t3" / "table3.json").read_text())
@@ -143,7 +144,8 @@ def test_gate_randomization_trains_and_races_perturbed_tracks(tmp_path):
     assert main(["reproduce", "table2", "--runs", str(t2), "--samples", "3", "--seeds", "1", "--policy", "last"]) == 0
     last = json.loads((t2 / "eval_randomized_seed0_level_1_last" / "summary.json").read_text())
     assert last["policy_file"] == "last.msgpack" and (t2 / "eval_randomized_seed0_level_1" / "summary.json").is_file()
-    assert json.loads((t2 / "nominal" / "seed0" / "eval_last" / "summary.json").read_text())["policy_file"] == "last.msgpack"
+    assert (json.loads((t2 / "nominal" / "seed0" / "eval_last" / "summary.json").read_text())["policy_file"]
+            == "last.msgpack")
     assert json.loads((t2 / "table2.json").read_text())["config"]["policy"] == "last"
     assert "by the last policy" in (t2 / "table2.md").read_text()
 

@@ -32,7 +32,8 @@ def _fake_ppo_run(path, lap, crashed):
                                        "lap_times_s": [] if lap is None else [lap], "laps_requested": 4,
                                        "laps_completed": 0 if lap is None else 4, "crashed": crashed,
                                        "gates_passed": 3, "safety_margin_m": None, "seed": 0})
-    write_trajectory_csv(path / "trajectory.csv", np.arange(3) * 0.02, np.tile(np.r_[np.zeros(3), 1, np.zeros(9)], (3, 1)),
+    write_trajectory_csv(path / "trajectory.csv", np.arange(3) * 0.02,
+                         np.tile(np.r_[np.zeros(3), 1, np.zeros(9)], (3, 1)),
                          np.zeros((3, 4)))
 
 

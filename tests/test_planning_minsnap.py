@@ -62,7 +62,8 @@ def test_flatness_matches_finite_differences():
     w = q[1]  # omega_B = 2 * conj(q) * q_dot, vector part
     omega = 2 * np.stack([w[:, 0] * q_dot[:, 1] - w[:, 1] * q_dot[:, 0] - w[:, 2] * q_dot[:, 3] + w[:, 3] * q_dot[:, 2],
                           w[:, 0] * q_dot[:, 2] + w[:, 1] * q_dot[:, 3] - w[:, 2] * q_dot[:, 0] - w[:, 3] * q_dot[:, 1],
-                          w[:, 0] * q_dot[:, 3] - w[:, 1] * q_dot[:, 2] + w[:, 2] * q_dot[:, 1] - w[:, 3] * q_dot[:, 0]], -1)
+                          w[:, 0] * q_dot[:, 3] - w[:, 1] * q_dot[:, 2] + w[:, 2] * q_dot[:, 1]
+                          - w[:, 3] * q_dot[:, 0]], -1)
     ang_vel = fs.ang_vel.reshape(3, len(t), 3)
     np.testing.assert_allclose(ang_vel[1], omega, atol=1e-5)
     np.testing.assert_allclose(fs.ang_acc.reshape(3, len(t), 3)[1], (ang_vel[2] - ang_vel[0]) / (2 * h), atol=1e-4)

@@ -110,11 +110,14 @@ def test_track_settings_apply_under_the_options():
     assert randomized.crash_penalty == Schedule(10.0, 40.0, 7_000_000, 22_000_000)  # from the track's start, x4
     assert randomized.crash_speed == Schedule(0.0)  # the penalty alone, not the fast-leg rule's speed cost
     assert randomized.min_log_std == -3.0  # nor its noise floor
-    assert randomized.race_start_prob == 0.25 and randomized.total_steps == 350_000_000  # the step budget of its documented runs
-    assert _config(parse("--randomize-gates", "1")).crash_penalty == Schedule(5.0, 20.0, 7_000_000, 22_000_000)  # split_s: none
+    assert (randomized.race_start_prob == 0.25
+            and randomized.total_steps == 350_000_000)  # the step budget of its documented runs
+    assert (_config(parse("--randomize-gates", "1")).crash_penalty
+            == Schedule(5.0, 20.0, 7_000_000, 22_000_000))  # split_s: none
     assert _config(parse("--track", "alphapilot")).track_replay == 0  # none of it without --randomize-gates
     applied = _track_settings_applied(parse("--track", "alphapilot", "--randomize-gates", "1", "--lr", "0.002"))
-    assert "lr" not in applied and applied["crash_penalty"] == randomized.crash_penalty and applied["gamma"] == alphapilot["gamma"]
+    assert ("lr" not in applied and applied["crash_penalty"] == randomized.crash_penalty
+            and applied["gamma"] == alphapilot["gamma"])
     resumed = PPOConfig(track="alphapilot", gamma=0.95)
     assert _config(parse("--lr", "0.002"), base=resumed) == PPOConfig(track="alphapilot", gamma=0.95, lr=0.002)
 
@@ -198,7 +201,8 @@ def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
     assert airsim["gamma"] == Schedule(0.995) and airsim["approach_funnel"] == 4.0
     assert airsim["pool_success_threshold"] == 0.8 and airsim["pool_hysteresis"] == 0.2
     assert "pool_hysteresis" not in own
-    assert track_config("airsim").approach_funnel == 4.0 and track_config("airsim", approach_funnel=1.0).approach_funnel == 1.0
+    assert (track_config("airsim").approach_funnel == 4.0
+            and track_config("airsim", approach_funnel=1.0).approach_funnel == 1.0)
     for scale, expect in ((0.4, {}), (0.8, {"gamma"}), (1.0, set(own)), (1.7, set(own) | {"approach_funnel"})):
         small = data | {"gates": [g | {"position": [scale * c for c in g["position"]]} for g in data["gates"]],
                         "start": {"position": [scale * c for c in data["start"]["position"]]}}

@@ -49,7 +49,8 @@ def test_gae_lambda_one_is_discounted_return_minus_value():
 
 def _apply(value):
     """A fake network: mean 0, log std 0, a fixed value."""
-    return lambda params, obs: (jnp.zeros((obs.shape[0], 1)), jnp.zeros((obs.shape[0], 1)), jnp.full(obs.shape[0], value))
+    return lambda params, obs: (jnp.zeros((obs.shape[0], 1)), jnp.zeros((obs.shape[0], 1)),
+                                jnp.full(obs.shape[0], value))
 
 
 def test_ppo_loss_clips_ratio_and_values():

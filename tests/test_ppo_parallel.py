@@ -61,7 +61,8 @@ REPLAY = dataclasses.replace(TINY, num_steps=64, total_steps=16 * 64 * 4, track_
                              track_bank=8, track_replay=0.5)
 
 
-@pytest.mark.parametrize("cfg", [TINY, pytest.param(REPLAY, marks=pytest.mark.slow)], ids=["split_s", "random_tracks_replay"])
+@pytest.mark.parametrize("cfg", [TINY, pytest.param(REPLAY, marks=pytest.mark.slow)],
+                         ids=["split_s", "random_tracks_replay"])
 def test_replicated_state_stays_identical_on_every_device(cfg):
     trainer = make_train(cfg)
     ts = place(trainer, jax.jit(trainer.init)(jax.random.PRNGKey(0)))
@@ -69,7 +70,8 @@ def test_replicated_state_stays_identical_on_every_device(cfg):
 
     def copies(ts):  # each device's own copy of what should be replicated, stacked along a new axis
         new, _ = trainer.update(trainer.update(ts, AXIS)[0], AXIS)
-        return jax.tree.map(lambda x: x[None], (new.net_params, new.opt_state, new.stats, new.env_params, new.crash_ema))
+        return jax.tree.map(lambda x: x[None],
+                            (new.net_params, new.opt_state, new.stats, new.env_params, new.crash_ema))
 
     out = jax.jit(jax.shard_map(copies, mesh=_mesh(cfg), in_specs=(_state_specs(),), out_specs=P(AXIS),
                                 check_vma=False))(ts)

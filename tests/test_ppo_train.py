@@ -46,7 +46,8 @@ def test_train_is_vmappable_over_seeds(trained):
 def test_metrics_finite_and_steps_counted(trained):
     _, ts, metrics = trained
     assert int(ts.steps) == TINY.num_updates * TINY.batch_size
-    for k in ("loss/policy", "loss/value", "reward/progress", "reward/crash", "reward/body_rate", "episode/crash_ratio"):
+    for k in ("loss/policy", "loss/value", "reward/progress", "reward/crash", "reward/body_rate",
+              "episode/crash_ratio"):
         assert np.all(np.isfinite(metrics[k])), k
     assert float(ts.stats.count) == pytest.approx(TINY.num_updates * TINY.batch_size, rel=1e-3)
 
@@ -226,7 +227,8 @@ def test_learns_to_fly_through_two_gates():
     policy = make_policy(trainer.model, ts.net_params, ts.stats)
     summary = summarize(evaluate(trainer.env.cfg, trainer.env_params, policy, laps=1, max_time=10.0), 1)
     rate = np.asarray(metrics["episode/gates_per_s"])
-    assert rate[-20:].mean() > 0.3 > 5 * rate[:2].mean(), rate  # random flight passes ~0.03 gates/s; measured ~0.45 late
+    # random flight passes ~0.03 gates/s; measured ~0.45 late
+    assert rate[-20:].mean() > 0.3 > 5 * rate[:2].mean(), rate
     assert summary["gates_passed"] >= 1, summary
 
 

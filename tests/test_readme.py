@@ -132,5 +132,6 @@ def test_python_example_trains_and_evaluates(tmp_path, monkeypatch):
     exec(compile(code, "README.md", "exec"), scope)
     assert "best_lap_time_s" in scope["best"]
     assert scope["summary"]["track"] == "split_s" and scope["summary"]["laps_requested"] == 1
-    for name in ("summary.json", "trajectory.csv", "best.msgpack" if scope["best"]["best_lap_time_s"] else "last.msgpack"):
+    for name in ("summary.json", "trajectory.csv",
+                 "best.msgpack" if scope["best"]["best_lap_time_s"] else "last.msgpack"):
         assert (tmp_path / "runs/api_split_s" / name).is_file(), name

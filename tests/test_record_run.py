@@ -15,7 +15,8 @@ def _run(tmp_path: Path, rows: list[str]) -> Path:
     run = tmp_path / "run"
     run.mkdir()
     config = {"env": {"track": "split_s"}, "evaluation": {"eval_laps": 4}}
-    trained_on = [{"commit": "abc", "dirty": False, "from_steps": 0}, {"commit": "def", "dirty": True, "from_steps": 50}]
+    trained_on = [{"commit": "abc", "dirty": False, "from_steps": 0},
+                  {"commit": "def", "dirty": True, "from_steps": 50}]
     (run / "config.json").write_text(json.dumps({"config": config, "commands": ["droneracing train --track split_s"],
                                                  "trained_on": trained_on, "git": trained_on[1], "seed": 3}))
     (run / "evals.csv").write_text(HEADER + "".join(r + "\n" for r in rows))
@@ -57,5 +58,6 @@ def test_a_run_validated_on_many_tracks_records_its_validation_and_test_evaluati
     # the trainer's rule: the lowest crash ratio, then the faster mean lap (12.0 s at 400 against 12.5 s at 200)
     assert r["best_validation_crash_ratio"] == 0.3 and r["best_validation_at_steps"] == 400
     assert r["first_full_level_at_steps"] == 200 and r["train_steps"] == 400 and r["evaluations"] == 4
-    assert r["test_evaluations"] == {"eval_random_5_seed1": {"tracks": 5, "success_rate": 0.8, "crashes_per_1000": 200.0}}
+    assert r["test_evaluations"] == {"eval_random_5_seed1": {"tracks": 5, "success_rate": 0.8,
+                                                             "crashes_per_1000": 200.0}}
     assert data["evaluations"][0]["lap_time_s"] is None and data["git"]["commit"] == "abc"

@@ -66,7 +66,8 @@ def test_table1_names_a_wrong_track_option(capsys):
 def test_a_plan_that_did_not_converge_is_named_not_tabulated(tmp_path, capsys):
     where = tmp_path / "plans" / "split_s_min-snap"
     where.mkdir(parents=True)
-    (where / "summary.json").write_text(json.dumps({"lap_time_s": None, "solver_status": "Maximum_Iterations_Exceeded"}))
+    (where / "summary.json").write_text(json.dumps({"lap_time_s": None,
+                                                    "solver_status": "Maximum_Iterations_Exceeded"}))
     assert main(["reproduce", "table1", "--runs", str(tmp_path), "--tracks", "split_s"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "did not converge" in err[0] and "Maximum_Iterations_Exceeded" in err[0]

@@ -51,10 +51,12 @@ def test_flightmare_layout_with_traversal_axis(tmp_path):
 
 @pytest.mark.parametrize("gates, message", [
     ([{"name": "A", "yaw_deg": 0}, {"position": [5, 0, 2], "yaw_deg": 0}], "gate 1 (A): missing field 'position'"),
-    ([{"position": [0, 0], "yaw_deg": 0}, {"position": [5, 0, 2], "yaw_deg": 0}], "gate 1: field 'position' must be a list of 3"),
+    ([{"position": [0, 0], "yaw_deg": 0}, {"position": [5, 0, 2], "yaw_deg": 0}],
+     "gate 1: field 'position' must be a list of 3"),
     ([{"position": [0, 0, ".nan"], "yaw_deg": 0}, {"position": [5, 0, 2], "yaw_deg": 0}], "gate 1: field 'position'"),
     ([{"position": [0, 0, 2], "yaw_deg": 0}], "at least two gates"),
-    ([{"position": [0, 0, 2], "yaw_deg": 0}, {"position": [0.5, 0, 2], "yaw_deg": 0}], "gates 1 and 2 are 0.500 m apart"),
+    ([{"position": [0, 0, 2], "yaw_deg": 0}, {"position": [0.5, 0, 2], "yaw_deg": 0}],
+     "gates 1 and 2 are 0.500 m apart"),
     ([{"position": [0, 0, 2]}, {"position": [5, 0, 2], "yaw_deg": 0}], "gate 1: missing field 'yaw_deg'"),
 ])
 def test_bad_track_files_fail_with_a_clear_message(tmp_path, gates, message):

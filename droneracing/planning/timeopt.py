@@ -148,7 +148,8 @@ def build_nlp(params: QuadParams, track: Track, cfg: TimeOptConfig, nodes: np.nd
 def _state_bounds(cfg: TimeOptConfig, n: int) -> tuple[np.ndarray, np.ndarray]:
     """(n+1, 13) lower and upper state bounds: ground clearance, body rates."""
     rate = cfg.max_body_rate if cfg.max_body_rate is not None else np.inf
-    xl = np.tile(np.r_[-np.inf, -np.inf, cfg.z_min, -1.1 * np.ones(4), -np.inf * np.ones(3), -rate * np.ones(3)], (n + 1, 1))
+    xl = np.tile(np.r_[-np.inf, -np.inf, cfg.z_min, -1.1 * np.ones(4), -np.inf * np.ones(3), -rate * np.ones(3)],
+                 (n + 1, 1))
     xu = np.tile(np.r_[np.inf * np.ones(3), 1.1 * np.ones(4), np.inf * np.ones(3), rate * np.ones(3)], (n + 1, 1))
     return xl, xu
 

@@ -54,7 +54,8 @@ def load_meta(run_dir: str | Path) -> dict:
     try:
         return json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as err:
-        raise ValueError(f"{path}: unreadable ({err}); the checkpoint beside it has no bookkeeping of its own") from None
+        raise ValueError(f"{path}: unreadable ({err}); "
+                         "the checkpoint beside it has no bookkeeping of its own") from None
 
 
 def load_state(run_dir: str | Path, template):

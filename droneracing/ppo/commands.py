@@ -322,7 +322,8 @@ def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("evaluate", help="evaluate a trained PPO run")
     p.add_argument("run_dir", help="a directory written by `train`")
     p.add_argument("--laps", type=int, default=4, help="laps flown from the start at rest (on circuits) [4]")
-    p.add_argument("--policy", default="best", choices=("best", "last"), help="best (the run's best evaluation in training) or last [best]")
+    p.add_argument("--policy", default="best", choices=("best", "last"),
+                   help="best (the run's best evaluation in training) or last [best]")
     many = p.add_mutually_exclusive_group()
     many.add_argument("--tracks", default=None, metavar="DIR", help="race every track file of a directory")
     many.add_argument("--random-tracks", type=int, default=None, metavar="N",

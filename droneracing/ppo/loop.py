@@ -209,7 +209,8 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
             done = (wall - wall0) if budget_s else (n_steps - start_steps)
             bar.update(min(done, bar.total) - bar.n)  # tqdm drops its total once n passes it
             lap = row["episode/lap_time"]
-            bar.set_postfix_str(f"{row['steps_per_s']:.0f} steps/s, lap {lap:.2f} s, crash {row['episode/crash_ratio']:.2f}, "
+            bar.set_postfix_str(f"{row['steps_per_s']:.0f} steps/s, lap {lap:.2f} s, "
+                                f"crash {row['episode/crash_ratio']:.2f}, "
                                 f"{status}")
     except KeyboardInterrupt:  # the last checkpoint stands: a state saved now would lack its logs and evaluation
         print(f"\ninterrupted: {out} resumes from its checkpoint at {ckpt.load_meta(out).get('steps', 0)} steps"
@@ -274,7 +275,8 @@ def _validation(trainer, meta: dict):
               "success_rate": summary["success_rate"], "lap_time_s": summary["mean_lap_time_s"],
               "gates_passed": summary["mean_gates_passed"], "min_margin_m": margin["mean"] if margin else None,
               "best_crash_ratio": meta.get("best_crash_ratio")}
-        status = (f"validation crash {summary['crash_ratio']:.3f}, lap {summary['mean_lap_time_s'] or float('nan'):.2f} s, "
+        status = (f"validation crash {summary['crash_ratio']:.3f}, "
+                  f"lap {summary['mean_lap_time_s'] or float('nan'):.2f} s, "
                   f"best {meta.get('best_crash_ratio'):.3f}")
         return ev, improved, status
 

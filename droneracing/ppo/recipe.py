@@ -123,7 +123,8 @@ budget says otherwise."""
 RANDOMIZED_GATES_PENALTY_RISE = 4.0
 """With --randomize-gates the crash penalty rises from its start to this multiple of it."""
 
-RANDOMIZED_GATES_SETTINGS: dict[str, Any] = {"track_replay": 0.25, "schedule_clock": "full_level", "race_start_prob": 0.25,
+RANDOMIZED_GATES_SETTINGS: dict[str, Any] = {"track_replay": 0.25, "schedule_clock": "full_level",
+                                             "race_start_prob": 0.25,
                                              "lr": Schedule(1e-3, 1e-4, 20_000_000, 25_000_000),
                                              "policy_average": 0.995, "train_bounds_scale": 1.25,
                                              "total_steps": 350_000_000}

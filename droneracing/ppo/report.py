@@ -136,7 +136,8 @@ def plot_learning_curve(run_dir: str | Path, out: str | Path) -> None:
     metrics = read_csv(run_dir / "metrics.csv") if (run_dir / "metrics.csv").exists() else {}
     evals = read_csv(run_dir / "evals.csv") if (run_dir / "evals.csv").exists() else {}
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharey="row")
-    for col, (x, label, scale) in enumerate([("wall_s", "wall-clock time (min)", 1 / 60), ("steps", "env steps (M)", 1e-6)]):
+    for col, (x, label, scale) in enumerate([("wall_s", "wall-clock time (min)", 1 / 60),
+                                             ("steps", "env steps (M)", 1e-6)]):
         ax = axes[0, col]
         if evals and "crash_ratio" in evals:  # validation on many tracks: mean lap of the successful races
             ax.plot(evals[x] * scale, evals["lap_time_s"], "o-", ms=3, label="validation mean lap")
