@@ -1,10 +1,12 @@
 """Export a run's deterministic policy as ONNX or npz, with the observation normalisation folded in.
 
-The exported function is the one the evaluation flies: ``action = tanh(MLP(z))`` with
+The exported function is the one the evaluation flies: ``action = clip(tanh(MLP(z)), -1, 1)`` with
 ``z = clip((obs - obs_mean) / obs_std, -10, 10)`` and ``obs_std = sqrt(var + 1e-8)``, i.e.
 ``droneracing.ppo.networks.normalize`` followed by the actor's Gaussian mean (no noise). The
-actor's pre-tanh offset (hover thrust) is folded into the last layer's bias, so every layer is
-``x = tanh(x @ kernel + bias)``; a final clip to [-1, 1] keeps the action contract explicit.
+actor's offset (hover thrust) is folded into the last layer's bias, so every layer is
+``x = tanh(x @ kernel + bias)``, the last one without the tanh for a policy trained with a linear
+mean (``tanh_mean`` false, ``tanh_output`` in the file); the final clip to [-1, 1] is the action
+contract.
 """
 
 from __future__ import annotations
@@ -22,7 +24,8 @@ import numpy as np
 from droneracing.io import atomic_write_bytes
 
 FORMATS = ("onnx", "npz")
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""2: the npz holds tanh_output (files of version 1 have a tanh on every layer)."""
 NORM_EPS = 1e-8  # the epsilon under the square root in networks.normalize
 ONNX_OPSET = 17
 ONNX_IR_VERSION = 8  # the IR of opset 17, so that older ONNX Runtimes load the file too
@@ -30,13 +33,15 @@ ONNX_IR_VERSION = 8  # the IR of opset 17, so that older ONNX Runtimes load the 
 
 @dataclasses.dataclass(frozen=True)
 class ExportedPolicy:
-    """The numbers of a deterministic policy: normalisation and tanh layers, all float32."""
+    """The numbers of a deterministic policy: normalisation and tanh layers (the last one linear
+    unless tanh_output), all float32."""
 
     obs_mean: np.ndarray  # (obs,)
     obs_std: np.ndarray  # (obs,) sqrt(var + NORM_EPS)
     obs_clip: float  # z-scores are clipped to +-obs_clip
     kernels: tuple[np.ndarray, ...]  # (in, out) per layer
     biases: tuple[np.ndarray, ...]  # (out,) per layer; the last includes the actor's action offset
+    tanh_output: bool = True  # the last layer ends in tanh (a policy trained with tanh_mean)
 
 
 def fold_policy(model, net_params, stats) -> ExportedPolicy:
@@ -46,12 +51,16 @@ def fold_policy(model, net_params, stats) -> ExportedPolicy:
     names = sorted(actor, key=lambda n: int(n.split("_")[-1]))  # Dense_0, Dense_1, ...
     kernels = [np.asarray(actor[n]["kernel"], np.float32) for n in names]
     biases = [np.asarray(actor[n]["bias"], np.float32) for n in names]
-    offset = np.arctanh(np.clip(np.float32(model.action_bias), -0.99, 0.99)).astype(np.float32)
+    if model.tanh_mean:
+        offset = np.arctanh(np.clip(np.float32(model.action_bias), -0.99, 0.99)).astype(np.float32)
+    else:
+        offset = np.float32(model.action_bias)
     biases[-1] = biases[-1] + offset
     var = np.asarray(stats.var, np.float32)
     clip = float(inspect.signature(normalize).parameters["clip"].default)  # the clip make_policy uses
     return ExportedPolicy(obs_mean=np.asarray(stats.mean, np.float32), obs_std=np.sqrt(var + np.float32(NORM_EPS)),
-                          obs_clip=clip, kernels=tuple(kernels), biases=tuple(biases))
+                          obs_clip=clip, kernels=tuple(kernels), biases=tuple(biases),
+                          tanh_output=bool(model.tanh_mean))
 
 
 def obs_layout(env_cfg) -> list[dict]:
@@ -129,10 +138,12 @@ def onnx_model(policy: ExportedPolicy, metadata: dict):
     nodes = [helper.make_node("Sub", ["obs", "obs_mean"], ["centred"]),
              helper.make_node("Div", ["centred", "obs_std"], ["z"]),
              helper.make_node("Clip", ["z", "z_min", "z_max"], ["x_0"])]
+    last = len(policy.kernels) - 1
     for i, (kernel, bias) in enumerate(zip(policy.kernels, policy.biases)):
         inits += [f32(f"kernel_{i}", kernel), f32(f"bias_{i}", bias)]
+        act = "Tanh" if i < last or policy.tanh_output else "Identity"
         nodes += [helper.make_node("Gemm", [f"x_{i}", f"kernel_{i}", f"bias_{i}"], [f"pre_{i}"]),
-                  helper.make_node("Tanh", [f"pre_{i}"], [f"x_{i + 1}"])]
+                  helper.make_node(act, [f"pre_{i}"], [f"x_{i + 1}"])]
     nodes.append(helper.make_node("Clip", [f"x_{len(policy.kernels)}", "action_min", "action_max"], ["action"]))
     graph = helper.make_graph(
         nodes, "droneracing_policy",
@@ -148,9 +159,10 @@ def onnx_model(policy: ExportedPolicy, metadata: dict):
 
 
 def npz_bytes(policy: ExportedPolicy, metadata: dict) -> bytes:
-    """The npz file: obs_mean, obs_std, obs_clip, num_layers, kernel_i, bias_i and metadata (JSON)."""
+    """The npz file: obs_mean, obs_std, obs_clip, num_layers, kernel_i, bias_i, tanh_output and metadata (JSON)."""
     arrays = {"obs_mean": policy.obs_mean, "obs_std": policy.obs_std, "obs_clip": np.float32(policy.obs_clip),
-              "num_layers": np.int64(len(policy.kernels)), "metadata": np.array(json.dumps(metadata))}
+              "num_layers": np.int64(len(policy.kernels)), "tanh_output": np.bool_(policy.tanh_output),
+              "metadata": np.array(json.dumps(metadata))}
     for i, (kernel, bias) in enumerate(zip(policy.kernels, policy.biases)):
         arrays[f"kernel_{i}"], arrays[f"bias_{i}"] = kernel, bias
     buf = io.BytesIO()
@@ -182,11 +194,13 @@ def load_npz_policy(path: str | Path) -> Callable[[np.ndarray], np.ndarray]:
     with np.load(path, allow_pickle=False) as f:
         mean, std, clip = f["obs_mean"], f["obs_std"], f["obs_clip"]
         layers = [(f[f"kernel_{i}"], f[f"bias_{i}"]) for i in range(int(f["num_layers"]))]
+        tanh_output = bool(f["tanh_output"]) if "tanh_output" in f else True  # format version 1: always
 
     def policy(obs: np.ndarray) -> np.ndarray:
         x = np.clip((np.asarray(obs, np.float32) - mean) / std, -clip, clip)
-        for kernel, bias in layers:
-            x = np.tanh(x @ kernel + bias)
+        for i, (kernel, bias) in enumerate(layers):
+            x = x @ kernel + bias
+            x = np.tanh(x) if i < len(layers) - 1 or tanh_output else x
         return np.clip(x, np.float32(-1.0), np.float32(1.0))
 
     return policy

@@ -21,11 +21,10 @@ EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "fly_exported_po
 CFG = PPOConfig(num_envs=16, num_steps=16, eval_every=1, total_steps=512, eval_max_lap_s=2.0)
 
 
-@pytest.fixture(scope="module")
-def run(tmp_path_factory):
+def _run(tmp_path_factory, cfg):
     """A run directory with a best policy whose weights and observation statistics are far from init."""
     run_dir = tmp_path_factory.mktemp("export") / "run"
-    trainer = make_train(CFG)
+    trainer = make_train(cfg)
     size = trainer.env.cfg.obs_size
     net_params = trainer.model.init(jax.random.PRNGKey(0), jnp.zeros(size))
     rng = np.random.default_rng(0)
@@ -35,10 +34,21 @@ def run(tmp_path_factory):
     var = 10.0 ** rng.uniform(-7, 2, size)  # variances below the 1e-8 epsilon's reach and far above it
     stats = RunningStats(mean=jnp.asarray(rng.normal(0, 3, size), jnp.float32), var=jnp.asarray(var, jnp.float32),
                          count=jnp.float32(1e4))
-    ckpt.save_config(run_dir, CFG, {"seed": 0})
+    ckpt.save_config(run_dir, cfg, {"seed": 0})
     ckpt.save_policy(run_dir / ckpt.BEST, net_params, stats)
     return {"dir": run_dir, "trainer": trainer, "net_params": net_params, "stats": stats,
             "onnx": export.export_run(run_dir, "onnx"), "npz": export.export_run(run_dir, "npz")}
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    return _run(tmp_path_factory, CFG)
+
+
+@pytest.fixture(scope="module")
+def linear_run(tmp_path_factory):
+    """The same with a linear mean (tanh_mean false), whose perturbed actions reach past the bounds."""
+    return _run(tmp_path_factory, dataclasses.replace(CFG, tanh_mean=False))
 
 
 def _observations(stats, n=4096, seed=1):
@@ -73,6 +83,31 @@ def test_onnx_and_numpy_reproduce_the_jax_policy(run):
     z = (obs - np.asarray(run["stats"].mean)) / np.sqrt(np.asarray(run["stats"].var) + 1e-8)
     assert 0.0 < np.mean(np.abs(z) > 10.0) < 0.05
     assert np.abs(_jax_actions(run, obs, init_stats(obs.shape[1])) - ref).max() > 0.5
+
+
+def test_a_linear_mean_exports_without_the_last_tanh_and_reaches_the_bounds(linear_run, run):
+    obs = _observations(linear_run["stats"])
+    ref = _jax_actions(linear_run, obs)
+    session = ort.InferenceSession(str(linear_run["onnx"]), providers=["CPUExecutionProvider"])
+    np.testing.assert_allclose(session.run(["action"], {"obs": obs})[0], ref, atol=1e-5, rtol=0)
+    np.testing.assert_allclose(export.load_npz_policy(linear_run["npz"])(obs), ref, atol=1e-5, rtol=0)
+    # The deterministic action is the clipped linear mean: exactly at the bounds for many observations,
+    # which a tanh mean never is.
+    assert linear_run["trainer"].model.tanh_mean is False
+    assert np.mean(np.abs(ref) == 1.0) > 0.1 and np.all(np.abs(ref) <= 1.0)
+    assert np.mean(np.abs(_jax_actions(run, obs)) == 1.0) == 0.0
+    ops = [n.op_type for n in onnx.load(str(linear_run["onnx"])).graph.node]
+    assert ops.count("Tanh") == len(CFG.hidden) and ops.count("Identity") == 1
+    with np.load(linear_run["npz"]) as f:
+        assert not bool(f["tanh_output"])
+
+
+def test_an_npz_of_format_1_without_tanh_output_is_read_with_a_tanh_on_every_layer(run, tmp_path):
+    with np.load(run["npz"]) as f:
+        arrays = {k: f[k] for k in f.files if k != "tanh_output"}
+    np.savez(tmp_path / "v1.npz", **arrays)
+    obs = _observations(run["stats"], n=64)
+    np.testing.assert_allclose(export.load_npz_policy(tmp_path / "v1.npz")(obs), _jax_actions(run, obs), atol=1e-5)
 
 
 def test_metadata_describes_observation_action_track_and_config(run):

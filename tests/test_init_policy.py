@@ -66,3 +66,16 @@ def test_a_missing_foreign_or_misfitting_policy_is_one_clear_error(tmp_path):
     with pytest.raises(InputError, match=r"init_policy: .*best.msgpack: does not fit this run's config"):
         ckpt.start_from_policy(wider, str(tmp_path), tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+def test_a_policy_of_the_other_mean_is_refused_and_a_bare_file_is_checked_by_its_arrays(tmp_path):
+    ts = make_train(TINY).init(jax.random.PRNGKey(0))
+    ckpt.save_config(tmp_path, TINY, {"seed": 0})  # a run directory of a tanh-mean run
+    ckpt.save_policy(tmp_path / ckpt.LAST, ts.net_params, ts.stats)
+    ckpt.check_init_policy(str(tmp_path / ckpt.LAST), ts, tanh_mean=True)
+    with pytest.raises(InputError, match=r"--init-policy .*trained with tanh_mean true, this run has false"):
+        ckpt.check_init_policy(str(tmp_path / ckpt.LAST), ts, "option --init-policy", tanh_mean=False)
+    bare = tmp_path / "elsewhere"
+    bare.mkdir()
+    (bare / "policy.msgpack").write_bytes((tmp_path / ckpt.LAST).read_bytes())
+    ckpt.check_init_policy(str(bare / "policy.msgpack"), ts, tanh_mean=False)  # no config.json beside it

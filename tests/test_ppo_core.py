@@ -8,8 +8,10 @@ from droneracing.dynamics import mix, paper_quad
 from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.networks import (
     ROTOR_MODES,
+    ActorCritic,
     gaussian_log_prob,
     init_stats,
+    make_policy,
     noise_basis,
     normalize,
     sample_action,
@@ -111,3 +113,21 @@ def test_log_prob_in_a_rotated_basis():
     # samples have the per-mode stds in mode coordinates
     x = jax.vmap(lambda k: sample_action(k, mean, log_std, basis))(jax.random.split(jax.random.PRNGKey(0), 20000))
     np.testing.assert_allclose(np.std((x - mean) @ basis.T, axis=0), np.exp(log_std), rtol=0.03)
+
+
+def test_the_mean_starts_at_the_bias_and_only_a_linear_one_reaches_the_bounds():
+    obs = jnp.asarray(np.random.default_rng(0).normal(size=(256, 8)), jnp.float32)
+    for tanh_mean in (True, False):
+        model = ActorCritic(hidden=(16, 16), action_bias=-0.6, tanh_mean=tanh_mean)
+        params = model.init(jax.random.PRNGKey(0), obs[0])
+        np.testing.assert_allclose(model.apply(params, obs)[0], -0.6, atol=0.02)  # the actor's output starts small
+        big = jax.tree.map(lambda x: x, params)  # the actor's last layer scaled: outputs far beyond +-1
+        big["params"]["actor"]["Dense_2"]["kernel"] = 300.0 * params["params"]["actor"]["Dense_2"]["kernel"]
+        mean = np.asarray(model.apply(big, obs)[0])
+        act = np.asarray(make_policy(model, big, init_stats(8))(None, obs, None))
+        assert np.all(np.abs(act) <= 1.0)
+        if tanh_mean:
+            assert np.all(np.abs(mean) < 1.0) and np.all(act == mean)
+        else:
+            assert np.mean(np.abs(mean) > 1.0) > 0.3 and np.array_equal(act, np.clip(mean, -1.0, 1.0))
+    assert PPOConfig().tanh_mean  # the paper's tanh by default

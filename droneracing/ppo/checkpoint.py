@@ -163,10 +163,19 @@ def start_from_policy(state, value: str, run_dir: str | Path, where: str = "init
     return state.replace(net_params=net_params, avg_params=net_params, stats=stats)
 
 
-def check_init_policy(value: str, state, where: str = "init_policy") -> None:
+def check_init_policy(value: str, state, where: str = "init_policy", tanh_mean: bool = True) -> None:
     """An InputError naming ``where`` unless ``value`` names a policy (:func:`init_policy_file`) whose
-    arrays fit ``state``, a TrainState or its shapes (``jax.eval_shape`` of the trainer's init)."""
-    _fitting_policy(init_policy_file(value, where), state, where)
+    arrays fit ``state``, a TrainState or its shapes (``jax.eval_shape`` of the trainer's init), and
+    whose run (the config.json beside the file, where there is one) had the same ``tanh_mean``."""
+    path = init_policy_file(value, where)
+    _fitting_policy(path, state, where)
+    try:
+        trained = load_config(path.parent)[0].tanh_mean
+    except ValueError:  # a policy file outside a run directory: its arrays are all there is to check
+        return
+    if trained != tanh_mean:
+        raise InputError(f"{where} ({value}): trained with tanh_mean {str(trained).lower()}, this run has "
+                         f"{str(tanh_mean).lower()} (a tanh mean and a linear one read the same weights differently)")
 
 
 def _fitting_policy(path: Path, state, where: str) -> tuple:

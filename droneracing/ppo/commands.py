@@ -197,7 +197,7 @@ def check_train_args(args: argparse.Namespace) -> PPOConfig:
 
         from droneracing.ppo.train import make_train
         shapes = jax.eval_shape(make_train(cfg, track, quad).init, jax.random.PRNGKey(0))
-        ckpt.check_init_policy(cfg.init_policy, shapes, where("init_policy"))
+        ckpt.check_init_policy(cfg.init_policy, shapes, where("init_policy"), cfg.tanh_mean)
     return cfg
 
 

@@ -52,6 +52,11 @@ class PPOConfig:
     """Global gradient-norm clip."""
     hidden: tuple[int, ...] = (64, 64)
     """Hidden layer widths of both actor and critic MLPs."""
+    tanh_mean: bool = True
+    """The policy's mean action ends in tanh (the paper, III-C), or (false) is linear and clipped to
+    [-1, 1] where it acts, so that the deterministic policy can command a rotor's full or least
+    thrust (tanh approaches its bounds only as the gradient through it vanishes). A policy trained
+    one way does not fly the other: an init_policy must have been trained with the same value."""
     init_log_std: float = -2.0
     """Initial log standard deviation of the Gaussian policy (actions in [-1, 1]; -2: std 0.14,
     about 0.4 N at thrust-to-weight 3.3). Both stds are for thrust-to-weight 3.3 and scaled by
@@ -230,17 +235,14 @@ class PPOConfig:
 
 SECTIONS: dict[str, tuple[str, ...]] = {
     "ppo": ("num_envs", "num_devices", "num_steps", "num_epochs", "num_minibatches", "gamma", "gae_lambda", "clip_eps",
-            "vf_coef", "ent_coef", "lr", "anneal_lr", "max_grad_norm", "hidden", "init_log_std", "rotor_modes_noise",
-            "min_log_std", "reward_scale", "total_steps", "init_policy"),
+            "vf_coef", "ent_coef", "lr", "anneal_lr", "max_grad_norm", "hidden", "tanh_mean", "init_log_std",
+            "rotor_modes_noise", "min_log_std", "reward_scale", "total_steps", "init_policy"),
     "env": ("track", "twr", "gate_size", "max_episode_steps", "gate_frame_obs", "num_gates_observed", "init",
             "bounds_margin", "init_trajectory", "init_trajectory_prob", "race_start_prob", "pool_prob",
-            "pool_crash_threshold",
-            "pool_hysteresis", "pool_success_threshold", "pool_per_gate", "track_sampler", "track_level",
-            "perturb_bounds",
-            "train_bounds_scale", "random_gates", "track_bank"),
+            "pool_crash_threshold", "pool_hysteresis", "pool_success_threshold", "pool_per_gate", "track_sampler",
+            "track_level", "perturb_bounds", "train_bounds_scale", "random_gates", "track_bank"),
     "reward": ("progress", "approach", "approach_funnel", "body_rate", "safety", "d_max", "crash", "crash_penalty",
-               "crash_speed",
-               "gate_bonus", "gate_scale"),
+               "crash_speed", "gate_bonus", "gate_scale"),
     "curriculum": ("curriculum", "curriculum_start", "curriculum_step", "curriculum_raise_below",
                    "curriculum_lower_above", "track_replay", "schedule_clock"),
     "evaluation": ("validation_tracks", "eval_every", "eval_laps", "eval_max_lap_s", "policy_average"),
@@ -253,8 +255,9 @@ RULES: dict[str, Rule] = {
     "track": Rule(str), "num_envs": at_least(1), "num_devices": at_least(0), "num_steps": at_least(1),
     "num_epochs": at_least(1), "num_minibatches": at_least(1), "gamma": unit(lo_open=True, hi_open=True),
     "gae_lambda": unit(), "clip_eps": positive(), "vf_coef": _WEIGHT, "ent_coef": _WEIGHT, "lr": positive(),
-    "anneal_lr": Rule(bool), "max_grad_norm": positive(), "hidden": Rule(tuple), "init_log_std": Rule(float),
-    "rotor_modes_noise": Rule(bool), "min_log_std": Rule(float), "reward_scale": positive(),
+    "anneal_lr": Rule(bool), "max_grad_norm": positive(), "hidden": Rule(tuple), "tanh_mean": Rule(bool),
+    "init_log_std": Rule(float), "rotor_modes_noise": Rule(bool), "min_log_std": Rule(float),
+    "reward_scale": positive(),
     "total_steps": steps(1), "init_policy": Rule(str), "max_episode_steps": steps(1), "gate_frame_obs": Rule(bool),
     "num_gates_observed": at_least(1), "init": Rule(str, choices=("distributed", "start")),
     "bounds_margin": positive(), "progress": _WEIGHT, "approach": _WEIGHT, "approach_funnel": _WEIGHT,

@@ -27,7 +27,7 @@ class MLP(nn.Module):
 
 
 class ActorCritic(nn.Module):
-    """Separate actor and critic MLPs; returns (action mean in [-1, 1], log std, value)."""
+    """Separate actor and critic MLPs; returns (action mean, log std, value), the mean in [-1, 1] with tanh."""
 
     hidden: Sequence[int]
     action_dim: int = 4
@@ -35,12 +35,17 @@ class ActorCritic(nn.Module):
     min_log_std: float = -20.0
     """Floor of the log standard deviation, so exploration cannot collapse."""
     action_bias: float = 0.0
-    """Pre-tanh offset so the initial mean action is this tanh-space value (e.g. hover thrust)."""
+    """The initial mean action (e.g. hover thrust): an offset before the tanh, or added to a linear mean."""
+    tanh_mean: bool = True
+    """Mean = tanh(actor); false: the actor's output itself (unbounded; actions are clipped where they act)."""
 
     @nn.compact
     def __call__(self, obs: Array) -> tuple[Array, Array, Array]:
         pre = MLP(self.hidden, self.action_dim, out_scale=0.01, name="actor")(obs)
-        mean = jnp.tanh(pre + jnp.arctanh(jnp.clip(self.action_bias, -0.99, 0.99)))
+        if self.tanh_mean:
+            mean = jnp.tanh(pre + jnp.arctanh(jnp.clip(self.action_bias, -0.99, 0.99)))
+        else:
+            mean = pre + self.action_bias
         log_std = self.param("log_std", nn.initializers.constant(self.init_log_std), (self.action_dim,))
         log_std = jnp.maximum(log_std, self.min_log_std)
         value = MLP(self.hidden, 1, out_scale=1.0, name="critic")(obs)[..., 0]
@@ -119,7 +124,7 @@ def make_policy(model: ActorCritic, net_params, stats: RunningStats, determinist
     def policy(state, obs: Array, key: Array) -> Array:
         mean, log_std, _ = model.apply(net_params, normalize(stats, obs))
         if deterministic:
-            return mean
+            return jnp.clip(mean, -1.0, 1.0)
         return jnp.clip(sample_action(key, mean, log_std, basis), -1.0, 1.0)
 
     return policy

@@ -289,7 +289,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
     hover = thrust_to_action(quad, quad.mass * quad.gravity / 4.0)
     shift = noise_shift(quad)
     model = ActorCritic(hidden=tuple(cfg.hidden), init_log_std=cfg.init_log_std + shift,
-                         min_log_std=cfg.min_log_std + shift, action_bias=float(hover))
+                         min_log_std=cfg.min_log_std + shift, action_bias=float(hover), tanh_mean=cfg.tanh_mean)
     sampler = make_sampler(cfg, track)
     n_replay = replay_slots(cfg)
     env_params0 = build_env_params(cfg, track, quad, starts)
