@@ -187,7 +187,7 @@ def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
     assert facts["leg_top_speed_mps"] == pytest.approx((9.81 * (6.4 ** 2 - 1) ** 0.5 * facts["longest_leg_m"]) ** 0.5)
     own = settings_of_track("alphapilot")
     assert own["bounds_margin"] == 8.0 and own["gamma"] == Schedule(0.99) and own["total_steps"] == 300_000_000
-    assert own["crash_speed"] == Schedule(0.3, 0.0, 50_000_000, 70_000_000) and own["min_log_std"] == -2.5  # fast leg
+    assert own["crash_speed"] == Schedule(0.3, 0.0, 50_000_000, 70_000_000) and own["min_log_std"] == -2.0  # fast leg
     assert track_config("alphapilot").crash_speed == own["crash_speed"]
     assert track_config("split_s").crash_speed == Schedule(0.0)  # a 21 m/s leg: none
     assert track_config("split_s").min_log_std == -3.0

@@ -20,11 +20,12 @@ FAST_LEG_CRASH_SPEED = Schedule(0.3, 0.0, 50_000_000, 70_000_000)
 speed, so that a crash at 40 m/s costs 12 more than one at rest and diving past a fast gate is
 never cheaper than braking for it, falling to 0 over 50-70 M steps, once the gates are passed, so
 that speed is learned without it."""
-FAST_LEG_MIN_LOG_STD = -2.5
-"""The floor of the policy's log standard deviation under the fast-leg rule (``min_log_std``; -2.5:
-std >= 0.08 at thrust-to-weight 3.3, PPOConfig's -3 is 0.05): a cost that grows with the speed at a
-crash makes every exploratory deviation at speed expensive, which pushes the policy's noise down;
-the higher floor keeps it exploring faster lines."""
+FAST_LEG_MIN_LOG_STD = -2.0
+"""The floor of the policy's log standard deviation under the fast-leg rule (``min_log_std``; -2.0:
+std >= 0.14 at thrust-to-weight 3.3, the initial std, where PPOConfig's -3 is 0.05): a cost that
+grows with the speed at a crash makes every exploratory deviation at speed expensive, which pushes
+the policy's noise down; at this floor the noise never falls below where it starts, and the policy
+keeps exploring the full-thrust lines of fast legs."""
 LONG_ANNEAL_M = 200.0
 """Courses longer than this anneal the learning rate over 300 M steps instead of 200 M."""
 LONG_LEG_S = 2.0
