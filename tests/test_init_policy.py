@@ -79,3 +79,11 @@ def test_a_policy_of_the_other_mean_is_refused_and_a_bare_file_is_checked_by_its
     bare.mkdir()
     (bare / "policy.msgpack").write_bytes((tmp_path / ckpt.LAST).read_bytes())
     ckpt.check_init_policy(str(bare / "policy.msgpack"), ts, tanh_mean=False)  # no config.json beside it
+
+
+def test_the_python_api_refuses_a_policy_of_the_other_mean_before_it_writes_a_copy(tmp_path):
+    run_training(TINY, tmp_path / "tanh", steps=TINY.batch_size, quiet=True)
+    cfg = dataclasses.replace(TINY, init_policy=str(tmp_path / "tanh" / ckpt.LAST), tanh_mean=False)
+    with pytest.raises(InputError, match=r"init_policy .*trained with tanh_mean true, this run has false"):
+        run_training(cfg, tmp_path / "linear", steps=TINY.batch_size, quiet=True)
+    assert not (tmp_path / "linear" / ckpt.INIT_POLICY).exists()

@@ -152,13 +152,15 @@ def init_policy_file(value: str, where: str = "init_policy") -> Path:
     return path
 
 
-def start_from_policy(state, value: str, run_dir: str | Path, where: str = "init_policy"):
+def start_from_policy(state, value: str, run_dir: str | Path, where: str = "init_policy",
+                      tanh_mean: bool = True):
     """``state`` (a new run's TrainState) with the weights and observation statistics of the policy
     that ``value`` names (:func:`init_policy_file`), the moving average of the weights starting there
     too; the file is copied to run_dir/INIT_POLICY. An InputError if its arrays do not have the
-    config's shapes (other network sizes, or another observation)."""
+    config's shapes (other network sizes, or another observation) or its run had another ``tanh_mean``."""
     path = init_policy_file(value, where)
     net_params, stats = _fitting_policy(path, state, where)
+    _check_tanh_mean(path, value, where, tanh_mean)
     atomic_write_bytes(Path(run_dir) / INIT_POLICY, path.read_bytes())
     return state.replace(net_params=net_params, avg_params=net_params, stats=stats)
 
@@ -169,6 +171,12 @@ def check_init_policy(value: str, state, where: str = "init_policy", tanh_mean: 
     whose run (the config.json beside the file, where there is one) had the same ``tanh_mean``."""
     path = init_policy_file(value, where)
     _fitting_policy(path, state, where)
+    _check_tanh_mean(path, value, where, tanh_mean)
+
+
+def _check_tanh_mean(path: Path, value: str, where: str, tanh_mean: bool) -> None:
+    """An InputError naming ``where`` if the run of the policy file ``path`` (the config.json beside it)
+    had another ``tanh_mean``; nothing for a policy file outside a run directory."""
     try:
         trained = load_config(path.parent)[0].tanh_mean
     except ValueError:  # a policy file outside a run directory: its arrays are all there is to check

@@ -134,7 +134,7 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
         trainer = make_train(cfg, track, quad, extra_terms=extra_terms)
     ts: TrainState = jax.jit(trainer.init)(jax.random.PRNGKey(seed))
     if cfg.init_policy and not resuming:  # a resumed run's weights come from its checkpoint
-        ts = ckpt.start_from_policy(ts, cfg.init_policy, out)
+        ts = ckpt.start_from_policy(ts, cfg.init_policy, out, tanh_mean=cfg.tanh_mean)
         extra["init_policy_file"] = ckpt.INIT_POLICY
     # Planning the starting trajectory is part of the run's wall-clock time.
     meta = {"wall_s": prepare_s, "best_lap_time_s": None, "best_steps": None, "seed": seed}
