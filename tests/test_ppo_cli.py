@@ -92,7 +92,7 @@ def test_track_settings_apply_under_the_options():
     assert _config(parse("--lr", "0.001,0.0001,50e6,55e6")).lr == Schedule(1e-3, 1e-4, 50_000_000, 55_000_000)
     assert "gamma" not in _track_settings_applied(parse("--track", "alphapilot", "--gamma", "0.97"))
     assert _track_settings_applied(parse("--track", "alphapilot")) == alphapilot
-    assert _config(parse()) == PPOConfig()  # split_s: its data asks for nothing beyond the defaults
+    assert _config(parse()) == PPOConfig(min_log_std=-2.0)  # split_s: its data asks for the noise floor alone
     universal = _config(parse("--random-tracks"))  # the universal recipe under the options
     assert universal.hidden == (128, 128) and universal.gamma == Schedule(0.99) and universal.track_sampler == "random"
     assert universal.lr == Schedule(1e-3, 1e-4, 50_000_000, 55_000_000) and universal.gate_scale == Schedule(0.8)
@@ -187,12 +187,12 @@ def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
     assert facts["leg_top_speed_mps"] == pytest.approx((9.81 * (6.4 ** 2 - 1) ** 0.5 * facts["longest_leg_m"]) ** 0.5)
     own = settings_of_track("alphapilot")
     assert own["bounds_margin"] == 8.0 and own["gamma"] == Schedule(0.99) and own["total_steps"] == 300_000_000
-    assert own["crash_speed"] == Schedule(0.3, 0.0, 50_000_000, 70_000_000) and own["min_log_std"] == -2.0  # fast leg
+    assert own["crash_speed"] == Schedule(0.3, 0.0, 50_000_000, 70_000_000) and own["min_log_std"] == -2.0
     assert track_config("alphapilot").crash_speed == own["crash_speed"]
     assert track_config("split_s").crash_speed == Schedule(0.0)  # a 21 m/s leg: none
-    assert track_config("split_s").min_log_std == -3.0
+    assert track_config("split_s").min_log_std == -2.0  # every fixed track: the initial noise as its floor
     slow = settings_of_track("alphapilot", twr=1.5)  # 11 m/s^2: no fast leg, but 3.7 s on the longest
-    assert slow == {**{k: v for k, v in own.items() if k not in ("crash_penalty", "crash_speed", "min_log_std")},
+    assert slow == {**{k: v for k, v in own.items() if k not in ("crash_penalty", "crash_speed")},
                     "gamma": Schedule(0.995),
                     "approach_funnel": 4.0, "pool_success_threshold": 0.8, "pool_hysteresis": 0.2}
     assert facts["leg_time_s"] == pytest.approx(2 * facts["longest_leg_m"] / facts["leg_top_speed_mps"])
@@ -209,5 +209,5 @@ def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
         (tmp_path / "s.yaml").write_text(yaml.safe_dump(small))
         assert set(settings_of_track(str(tmp_path / "s.yaml"))) >= set(expect)
         if not expect:
-            assert settings_of_track(str(tmp_path / "s.yaml")) == {}
+            assert settings_of_track(str(tmp_path / "s.yaml")) == {"min_log_std": -2.0}  # the floor alone
     assert track_config("alphapilot", track_sampler="random").gamma == track_config("split_s").gamma

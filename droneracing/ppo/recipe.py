@@ -13,19 +13,18 @@ LONG_COURSE_M = 100.0
 """Courses (a lap, or start to finish) longer than this train with a 2 s horizon (discount 0.99)."""
 FAST_LEG_MPS = 40.0
 """Tracks whose longest leg can be flown faster than this start with a doubled crash penalty and a
-crash cost that grows with the speed at impact (FAST_LEG_CRASH_SPEED), and explore with at least
-the noise of FAST_LEG_MIN_LOG_STD."""
+crash cost that grows with the speed at impact (FAST_LEG_CRASH_SPEED)."""
 FAST_LEG_CRASH_SPEED = Schedule(0.3, 0.0, 50_000_000, 70_000_000)
 """The speed-scaled crash cost of the fast-leg rule (``crash_speed``, s): 0.3 s of flight times the
 speed, so that a crash at 40 m/s costs 12 more than one at rest and diving past a fast gate is
 never cheaper than braking for it, falling to 0 over 50-70 M steps, once the gates are passed, so
 that speed is learned without it."""
-FAST_LEG_MIN_LOG_STD = -2.0
-"""The floor of the policy's log standard deviation under the fast-leg rule (``min_log_std``; -2.0:
-std >= 0.14 at thrust-to-weight 3.3, the initial std, where PPOConfig's -3 is 0.05): a cost that
-grows with the speed at a crash makes every exploratory deviation at speed expensive, which pushes
-the policy's noise down; at this floor the noise never falls below where it starts, and the policy
-keeps exploring the full-thrust lines of fast legs."""
+TRACK_MIN_LOG_STD = -2.0
+"""The floor of the policy's log standard deviation on every fixed track (``min_log_std``; -2.0, the
+initial ``init_log_std``: std >= 0.14 at thrust-to-weight 3.3, where PPOConfig's -3 is 0.05): the
+policy's noise never falls below where it starts, so that it keeps exploring the full-thrust lines
+of a lap near the limit (and a cost that grows with the speed at a crash, which makes every
+exploratory deviation at speed expensive, cannot push it down)."""
 LONG_ANNEAL_M = 200.0
 """Courses longer than this anneal the learning rate over 300 M steps instead of 200 M."""
 LONG_LEG_S = 2.0
@@ -69,15 +68,16 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
     - a top speed of the longest leg above FAST_LEG_MPS: crash penalty 10, falling to 5 between
       60 M and 100 M steps (so that passing fast gates is learned before speed is), the
       speed-scaled crash cost FAST_LEG_CRASH_SPEED (a dive past a gate costs more the faster it
-      is flown), falling to 0 over 50-70 M steps, and the noise floor FAST_LEG_MIN_LOG_STD;
-    - a course longer than LONG_ANNEAL_M: the learning rate annealed over 300 M steps.
+      is flown), falling to 0 over 50-70 M steps;
+    - a course longer than LONG_ANNEAL_M: the learning rate annealed over 300 M steps;
+    - every track: the noise floor TRACK_MIN_LOG_STD.
 
-    On the paper's tracks: Split-S (68 m, 14 m leg, 21 m/s, 1.3 s) takes the defaults; AlphaPilot
-    (235 m, 38.5 m leg, 49 m/s, 1.6 s) the discount 0.99, crash box 8 m, penalty schedule,
-    speed-scaled crash cost, noise floor and 300 M anneal; AirSim (426 m, 97 m leg, 77 m/s, 2.5 s)
+    On the paper's tracks: Split-S (68 m, 14 m leg, 21 m/s, 1.3 s) takes the defaults and the noise
+    floor; AlphaPilot (235 m, 38.5 m leg, 49 m/s, 1.6 s) the discount 0.99, crash box 8 m, penalty
+    schedule, speed-scaled crash cost, noise floor and 300 M anneal; AirSim (426 m, 97 m leg, 77 m/s, 2.5 s)
     the long-leg discount, funnel and pool with the fast-leg and other settings (crash box 20 m)."""
     facts = track_facts(track, thrust_to_weight)
-    out: dict[str, Any] = {}
+    out: dict[str, Any] = {"min_log_std": TRACK_MIN_LOG_STD}
     if facts["leg_time_s"] > LONG_LEG_S:
         out["gamma"] = Schedule(0.995)
         out["approach_funnel"] = LONG_LEG_FUNNEL
@@ -90,7 +90,6 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
     if facts["leg_top_speed_mps"] > FAST_LEG_MPS:
         out["crash_penalty"] = Schedule(10.0, 5.0, 60_000_000, 100_000_000)
         out["crash_speed"] = FAST_LEG_CRASH_SPEED
-        out["min_log_std"] = FAST_LEG_MIN_LOG_STD
     if facts["length_m"] > LONG_ANNEAL_M:
         out["total_steps"] = 300_000_000
     return out
