@@ -19,9 +19,9 @@ FAST_LEG_CRASH_SPEED = Schedule(0.3, 0.0, 50_000_000, 70_000_000)
 speed, so that a crash at 40 m/s costs 12 more than one at rest and diving past a fast gate is
 never cheaper than braking for it, falling to 0 over 50-70 M steps, once the gates are passed, so
 that speed is learned without it."""
-TRACK_MIN_LOG_STD = -2.0
-"""The floor of the policy's log standard deviation on every fixed track (``min_log_std``; -2.0, the
-initial ``init_log_std``: std >= 0.14 at thrust-to-weight 3.3, where PPOConfig's -3 is 0.05): the
+TRACK_MIN_LOG_STD = PPOConfig.init_log_std
+"""The floor of the policy's log standard deviation on every fixed track (``min_log_std``; PPOConfig's
+initial ``init_log_std``, -2.0: std >= 0.14 at thrust-to-weight 3.3, where PPOConfig's -3 is 0.05): the
 policy's noise never falls below where it starts, so that it keeps exploring the full-thrust lines
 of a lap near the limit (and a cost that grows with the speed at a crash, which makes every
 exploratory deviation at speed expensive, cannot push it down)."""
