@@ -122,6 +122,29 @@ def test_track_settings_apply_under_the_options():
     assert _config(parse("--lr", "0.002"), base=resumed) == PPOConfig(track="alphapilot", gamma=0.95, lr=0.002)
 
 
+def test_the_tracks_noise_floor_follows_a_lower_initial_noise(tmp_path):
+    import argparse
+
+    from droneracing.ppo.commands import _config, _track_settings_applied, add_train_parser, check_train_args
+    from droneracing.ppo.recipe import TRACK_MIN_LOG_STD, track_config
+
+    sub = argparse.ArgumentParser().add_subparsers()
+    parser = add_train_parser(sub)
+    def parse(*a):
+        return parser.parse_args(["--out", str(tmp_path / "run"), "--quiet", *a])
+    low = TRACK_MIN_LOG_STD - 0.5
+    cfg = check_train_args(parse("--init-log-std", str(low)))  # was: "--min-log-std must be <= --init-log-std"
+    assert cfg.init_log_std == cfg.min_log_std == low
+    assert _track_settings_applied(parse("--init-log-std", str(low)))["min_log_std"] == low
+    high = _config(parse("--track", "alphapilot", "--init-log-std", str(TRACK_MIN_LOG_STD + 0.5)))
+    assert high.min_log_std == TRACK_MIN_LOG_STD  # a higher start keeps the rule's floor
+    both = _config(parse("--init-log-std", str(low), "--min-log-std", str(low - 1)))
+    assert both.min_log_std == low - 1  # a floor given is the floor taken
+    assert track_config("split_s", init_log_std=low).min_log_std == low  # the library's entry point too
+    randomized = _config(parse("--randomize-gates", "0.5", "--init-log-std", "-3.5"))
+    assert randomized.min_log_std == -3.5
+
+
 def test_a_config_file_in_sections_with_schedules(tmp_path):
     import argparse
 

@@ -10,7 +10,8 @@ from pathlib import Path
 from typing import Callable
 
 from droneracing.ppo.config import SECTIONS, PPOConfig, Schedule, check_config
-from droneracing.ppo.recipe import RANDOM_TRACKS_SETTINGS, randomized_gates_settings, settings_of_track, track_config
+from droneracing.ppo.recipe import (RANDOM_TRACKS_SETTINGS, floor_at_init, randomized_gates_settings, settings_of_track,
+                                    track_config)
 from droneracing.validation import SEED, InputError, at_least, check, one_line, option, positive, steps, unit
 
 _SKIP = {"track"}
@@ -156,11 +157,13 @@ def _track_settings_applied(args: argparse.Namespace) -> dict:
 def _preset(args: argparse.Namespace) -> dict:
     """RANDOM_TRACKS_SETTINGS with --random-tracks, else the settings of the track (its own data), with
     those of :func:`randomized_gates_settings` on top of them with --randomize-gates."""
+    given = {**_file_config(args), **_overrides(args)}
     if getattr(args, "random_tracks", False):
-        return RANDOM_TRACKS_SETTINGS
+        return floor_at_init(RANDOM_TRACKS_SETTINGS, given)
     track = args.track or _file_config(args).get("track", PPOConfig.track)
     own = settings_of_track(track, _overrides(args).get("twr") or _file_config(args).get("twr", 0.0))
-    return {**own, **randomized_gates_settings(own)} if getattr(args, "randomize_gates", None) is not None else own
+    preset = {**own, **randomized_gates_settings(own)} if getattr(args, "randomize_gates", None) is not None else own
+    return floor_at_init(preset, given)
 
 
 def _where(args: argparse.Namespace, base_file: Path | None) -> Callable[[str], str]:

@@ -70,7 +70,8 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
       speed-scaled crash cost FAST_LEG_CRASH_SPEED (a dive past a gate costs more the faster it
       is flown), falling to 0 over 50-70 M steps;
     - a course longer than LONG_ANNEAL_M: the learning rate annealed over 300 M steps;
-    - every track: the noise floor TRACK_MIN_LOG_STD.
+    - every track: the noise floor TRACK_MIN_LOG_STD (lowered to a run's own initial noise where that
+      is lower: :func:`floor_at_init`).
 
     On the paper's tracks: Split-S (68 m, 14 m leg, 21 m/s, 1.3 s) takes the defaults and the noise
     floor; AlphaPilot (235 m, 38.5 m leg, 49 m/s, 1.6 s) the discount 0.99, crash box 8 m, penalty
@@ -93,6 +94,17 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
     if facts["length_m"] > LONG_ANNEAL_M:
         out["total_steps"] = 300_000_000
     return out
+
+
+def floor_at_init(settings: dict[str, Any], given: dict[str, Any]) -> dict[str, Any]:
+    """``settings`` (a track's or a preset's) with their noise floor ``min_log_std`` lowered to the
+    initial noise ``init_log_std`` that ``given`` (the options or the file of a run) sets, where that is
+    lower and ``given`` sets no floor of its own: a run that starts with less noise than the rule's
+    floor keeps the rule's intent (the noise never falls below where it starts) instead of failing the
+    check that the floor is at most the initial noise."""
+    if "min_log_std" in given or "init_log_std" not in given or "min_log_std" not in settings:
+        return settings
+    return {**settings, "min_log_std": min(settings["min_log_std"], float(given["init_log_std"]))}
 
 
 def settings_of_track(name: str, twr: float = 0.0) -> dict[str, Any]:
@@ -161,5 +173,6 @@ def track_config(track: str, **overrides) -> PPOConfig:
     """PPOConfig for a track: the defaults, then the track's own settings (:func:`track_settings`,
     none on random tracks), then ``overrides`` (a number given for a schedule field means a constant)."""
     own = {} if overrides.get("track_sampler") == "random" else settings_of_track(track, overrides.get("twr", 0.0))
+    own = floor_at_init(own, overrides)
     fields = {"track": track, **own, **overrides}
     return PPOConfig(**{k: as_schedule(v) if k in SCHEDULE_FIELDS else v for k, v in fields.items()})
