@@ -10,8 +10,13 @@ from pathlib import Path
 from typing import Callable
 
 from droneracing.ppo.config import SECTIONS, PPOConfig, Schedule, check_config
-from droneracing.ppo.recipe import (RANDOM_TRACKS_SETTINGS, floor_at_init, randomized_gates_settings, settings_of_track,
-                                    track_config)
+from droneracing.ppo.recipe import (
+    RANDOM_TRACKS_SETTINGS,
+    floor_at_init,
+    randomized_gates_settings,
+    settings_of_track,
+    track_config,
+)
 from droneracing.validation import SEED, InputError, at_least, check, one_line, option, positive, steps, unit
 
 _SKIP = {"track"}
