@@ -92,7 +92,7 @@ def test_track_settings_apply_under_the_options():
     assert _config(parse("--lr", "0.001,0.0001,50e6,55e6")).lr == Schedule(1e-3, 1e-4, 50_000_000, 55_000_000)
     assert "gamma" not in _track_settings_applied(parse("--track", "alphapilot", "--gamma", "0.97"))
     assert _track_settings_applied(parse("--track", "alphapilot")) == alphapilot
-    assert _config(parse()) == PPOConfig(min_log_std=-2.0)  # split_s: its data asks for the noise floor alone
+    assert _config(parse()) == PPOConfig(init_log_std=-1.5, min_log_std=-1.5)  # split_s: the noise alone
     universal = _config(parse("--random-tracks"))  # the universal recipe under the options
     assert universal.hidden == (128, 128) and universal.gamma == Schedule(0.99) and universal.track_sampler == "random"
     assert universal.lr == Schedule(1e-3, 1e-4, 50_000_000, 55_000_000) and universal.gate_scale == Schedule(0.8)
@@ -109,7 +109,7 @@ def test_track_settings_apply_under_the_options():
     assert alphapilot["crash_penalty"] == Schedule(10.0, 5.0, 60_000_000, 100_000_000)
     assert randomized.crash_penalty == Schedule(10.0, 40.0, 7_000_000, 22_000_000)  # from the track's start, x4
     assert randomized.crash_speed == Schedule(0.0)  # the penalty alone, not the fast-leg rule's speed cost
-    assert randomized.min_log_std == -3.0  # nor its noise floor
+    assert randomized.min_log_std == -3.0 and randomized.init_log_std == -2.0  # nor its noise
     assert (randomized.race_start_prob == 0.25
             and randomized.total_steps == 350_000_000)  # the step budget of its documented runs
     assert (_config(parse("--randomize-gates", "1")).crash_penalty
@@ -126,18 +126,18 @@ def test_the_tracks_noise_floor_follows_a_lower_initial_noise(tmp_path):
     import argparse
 
     from droneracing.ppo.commands import _config, _track_settings_applied, add_train_parser, check_train_args
-    from droneracing.ppo.recipe import TRACK_MIN_LOG_STD, track_config
+    from droneracing.ppo.recipe import TRACK_LOG_STD, track_config
 
     sub = argparse.ArgumentParser().add_subparsers()
     parser = add_train_parser(sub)
     def parse(*a):
         return parser.parse_args(["--out", str(tmp_path / "run"), "--quiet", *a])
-    low = TRACK_MIN_LOG_STD - 0.5
+    low = TRACK_LOG_STD - 0.5
     cfg = check_train_args(parse("--init-log-std", str(low)))  # was: "--min-log-std must be <= --init-log-std"
     assert cfg.init_log_std == cfg.min_log_std == low
     assert _track_settings_applied(parse("--init-log-std", str(low)))["min_log_std"] == low
-    high = _config(parse("--track", "alphapilot", "--init-log-std", str(TRACK_MIN_LOG_STD + 0.5)))
-    assert high.min_log_std == TRACK_MIN_LOG_STD  # a higher start keeps the rule's floor
+    high = _config(parse("--track", "alphapilot", "--init-log-std", str(TRACK_LOG_STD + 0.5)))
+    assert high.min_log_std == TRACK_LOG_STD  # a higher start keeps the rule's floor
     both = _config(parse("--init-log-std", str(low), "--min-log-std", str(low - 1)))
     assert both.min_log_std == low - 1  # a floor given is the floor taken
     assert track_config("split_s", init_log_std=low).min_log_std == low  # the library's entry point too
@@ -210,10 +210,11 @@ def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
     assert facts["leg_top_speed_mps"] == pytest.approx((9.81 * (6.4 ** 2 - 1) ** 0.5 * facts["longest_leg_m"]) ** 0.5)
     own = settings_of_track("alphapilot")
     assert own["bounds_margin"] == 8.0 and own["gamma"] == Schedule(0.99) and own["total_steps"] == 300_000_000
-    assert own["crash_speed"] == Schedule(0.3, 0.0, 50_000_000, 70_000_000) and own["min_log_std"] == -2.0
+    assert own["crash_speed"] == Schedule(0.3, 0.0, 50_000_000, 70_000_000) and own["min_log_std"] == -1.5
     assert track_config("alphapilot").crash_speed == own["crash_speed"]
     assert track_config("split_s").crash_speed == Schedule(0.0)  # a 21 m/s leg: none
-    assert track_config("split_s").min_log_std == -2.0  # every fixed track: the initial noise as its floor
+    split_s = track_config("split_s")  # every fixed track: the initial noise as its floor
+    assert split_s.init_log_std == split_s.min_log_std == -1.5
     slow = settings_of_track("alphapilot", twr=1.5)  # 11 m/s^2: no fast leg, but 3.7 s on the longest
     assert slow == {**{k: v for k, v in own.items() if k not in ("crash_penalty", "crash_speed")},
                     "gamma": Schedule(0.995),
@@ -232,5 +233,6 @@ def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
         (tmp_path / "s.yaml").write_text(yaml.safe_dump(small))
         assert set(settings_of_track(str(tmp_path / "s.yaml"))) >= set(expect)
         if not expect:
-            assert settings_of_track(str(tmp_path / "s.yaml")) == {"min_log_std": -2.0}  # the floor alone
+            noise = {"init_log_std": -1.5, "min_log_std": -1.5}
+            assert settings_of_track(str(tmp_path / "s.yaml")) == noise  # the noise alone
     assert track_config("alphapilot", track_sampler="random").gamma == track_config("split_s").gamma

@@ -19,12 +19,12 @@ FAST_LEG_CRASH_SPEED = Schedule(0.3, 0.0, 50_000_000, 70_000_000)
 speed, so that a crash at 40 m/s costs 12 more than one at rest and diving past a fast gate is
 never cheaper than braking for it, falling to 0 over 50-70 M steps, once the gates are passed, so
 that speed is learned without it."""
-TRACK_MIN_LOG_STD = PPOConfig.init_log_std
-"""The floor of the policy's log standard deviation on every fixed track (``min_log_std``; PPOConfig's
-initial ``init_log_std``, -2.0: std >= 0.14 at thrust-to-weight 3.3, where PPOConfig's -3 is 0.05): the
-policy's noise never falls below where it starts, so that it keeps exploring the full-thrust lines
-of a lap near the limit (and a cost that grows with the speed at a crash, which makes every
-exploratory deviation at speed expensive, cannot push it down)."""
+TRACK_LOG_STD = -1.5
+"""The policy's initial log standard deviation and its floor on every fixed track (``init_log_std`` and
+``min_log_std``; PPOConfig's are -2.0 and -3): std 0.22 at thrust-to-weight 3.3 (PPOConfig's 0.14 and
+0.05), the same newtons on other quadrotors. The policy's noise never falls below where it starts, so
+that it keeps exploring the full-thrust lines of a lap near the limit (and a cost that grows with the
+speed at a crash, which makes every exploratory deviation at speed expensive, cannot push it down)."""
 LONG_ANNEAL_M = 200.0
 """Courses longer than this anneal the learning rate over 300 M steps instead of 200 M."""
 LONG_LEG_S = 2.0
@@ -70,15 +70,15 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
       speed-scaled crash cost FAST_LEG_CRASH_SPEED (a dive past a gate costs more the faster it
       is flown), falling to 0 over 50-70 M steps;
     - a course longer than LONG_ANNEAL_M: the learning rate annealed over 300 M steps;
-    - every track: the noise floor TRACK_MIN_LOG_STD (lowered to a run's own initial noise where that
-      is lower: :func:`floor_at_init`).
+    - every track: the initial noise and its floor TRACK_LOG_STD (the floor lowered to a run's own
+      initial noise where that is lower: :func:`floor_at_init`).
 
-    On the paper's tracks: Split-S (68 m, 14 m leg, 21 m/s, 1.3 s) takes the defaults and the noise
-    floor; AlphaPilot (235 m, 38.5 m leg, 49 m/s, 1.6 s) the discount 0.99, crash box 8 m, penalty
-    schedule, speed-scaled crash cost, noise floor and 300 M anneal; AirSim (426 m, 97 m leg, 77 m/s, 2.5 s)
+    On the paper's tracks: Split-S (68 m, 14 m leg, 21 m/s, 1.3 s) takes the defaults and the noise;
+    AlphaPilot (235 m, 38.5 m leg, 49 m/s, 1.6 s) the discount 0.99, crash box 8 m, penalty
+    schedule, speed-scaled crash cost, noise and 300 M anneal; AirSim (426 m, 97 m leg, 77 m/s, 2.5 s)
     the long-leg discount, funnel and pool with the fast-leg and other settings (crash box 20 m)."""
     facts = track_facts(track, thrust_to_weight)
-    out: dict[str, Any] = {"min_log_std": TRACK_MIN_LOG_STD}
+    out: dict[str, Any] = {"init_log_std": TRACK_LOG_STD, "min_log_std": TRACK_LOG_STD}
     if facts["leg_time_s"] > LONG_LEG_S:
         out["gamma"] = Schedule(0.995)
         out["approach_funnel"] = LONG_LEG_FUNNEL
@@ -160,13 +160,14 @@ def randomized_gates_settings(own: dict[str, Any]) -> dict[str, Any]:
     RANDOMIZED_GATES_PENALTY_RISE times that 7-22 M steps after the level first reaches LEVEL, so
     that the policy settles on safety while its learning rate falls. (A track's schedule that lowers
     the penalty once passing fast gates is learned would, on that clock, lower it while the policy
-    learns the perturbed gates.) The crash cost is that penalty alone, with PPOConfig's noise floor:
+    learns the perturbed gates.) The crash cost is that penalty alone, with PPOConfig's initial noise
+    and floor:
     no speed-scaled part, whatever the track's rule sets for nominal training (on that clock it
     would hold until 50 M steps past the full level)."""
     penalty = own.get("crash_penalty", PPOConfig.crash_penalty).start
     rise = Schedule(penalty, RANDOMIZED_GATES_PENALTY_RISE * penalty, 7_000_000, 22_000_000)
     return {**RANDOMIZED_GATES_SETTINGS, "crash_penalty": rise, "crash_speed": Schedule(0.0),
-            "min_log_std": PPOConfig.min_log_std}
+            "init_log_std": PPOConfig.init_log_std, "min_log_std": PPOConfig.min_log_std}
 
 
 def track_config(track: str, **overrides) -> PPOConfig:
