@@ -149,7 +149,7 @@ CASES = [
     Case("option", "`--gamma 1`", [*TRAIN, "--gamma", "1"], "option --gamma must be a number in (0, 1), got 1.0",
          creates_nothing="{d}/new"),
     Case("option", "`--min-log-std` above `--init-log-std`", [*TRAIN, "--min-log-std", "0"],
-         "option --min-log-std (0.0) must be <= the default of option --init-log-std (-2.0)",
+         "option --min-log-std (0.0) must be <= the track's setting 'init_log_std' (-1.5)",
          creates_nothing="{d}/new"),
     Case("option", "`--seed -1`", [*TRAIN, "--seed", "-1"],
          "option --seed must be an integer in [0, 4294967295], got -1",
