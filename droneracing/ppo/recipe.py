@@ -160,10 +160,9 @@ def randomized_gates_settings(own: dict[str, Any]) -> dict[str, Any]:
     RANDOMIZED_GATES_PENALTY_RISE times that 7-22 M steps after the level first reaches LEVEL, so
     that the policy settles on safety while its learning rate falls. (A track's schedule that lowers
     the penalty once passing fast gates is learned would, on that clock, lower it while the policy
-    learns the perturbed gates.) The crash cost is that penalty alone, with PPOConfig's initial noise
-    and floor:
-    no speed-scaled part, whatever the track's rule sets for nominal training (on that clock it
-    would hold until 50 M steps past the full level)."""
+    learns the perturbed gates.) The crash cost is that penalty alone, with no speed-scaled part,
+    whatever the track's rule sets for nominal training (on that clock it would hold until 50 M steps
+    past the full level), and the noise is PPOConfig's initial noise and floor."""
     penalty = own.get("crash_penalty", PPOConfig.crash_penalty).start
     rise = Schedule(penalty, RANDOMIZED_GATES_PENALTY_RISE * penalty, 7_000_000, 22_000_000)
     return {**RANDOMIZED_GATES_SETTINGS, "crash_penalty": rise, "crash_speed": Schedule(0.0),
