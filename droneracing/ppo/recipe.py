@@ -20,21 +20,31 @@ speed, so that a crash at 40 m/s costs 12 more than one at rest and diving past 
 never cheaper than braking for it, falling to 0 over 50-70 M steps, once the gates are passed, so
 that speed is learned without it."""
 TRACK_LOG_STD = -1.5
-"""The policy's initial log standard deviation and its floor on every fixed track (``init_log_std`` and
-``min_log_std``; PPOConfig's are -2.0 and -3): std 0.22 at thrust-to-weight 3.3 (PPOConfig's 0.14 and
-0.05), the same newtons on other quadrotors. The policy's noise never falls below where it starts, so
-that it keeps exploring the full-thrust lines of a lap near the limit (and a cost that grows with the
-speed at a crash, which makes every exploratory deviation at speed expensive, cannot push it down)."""
+"""The policy's initial log standard deviation and its floor on every fixed track without a long leg
+(those take LONG_LEG_LOG_STD) (``init_log_std`` and ``min_log_std``; PPOConfig's are -2.0 and -3):
+std 0.22 at thrust-to-weight 3.3 (PPOConfig's 0.14 and 0.05), the same newtons on other quadrotors.
+The policy's noise never falls below where it starts, so that it keeps exploring the full-thrust
+lines of a lap near the limit (and a cost that grows with the speed at a crash, which makes every
+exploratory deviation at speed expensive, cannot push it down)."""
 LONG_ANNEAL_M = 200.0
 """Courses longer than this anneal the learning rate over 300 M steps instead of 200 M."""
 LONG_LEG_S = 2.0
-"""Tracks whose longest leg takes longer than this at full thrust train with a 4 s horizon
-(discount 0.995, where the long-course rule's 0.99 is 2 s) and the approach funnel k = 4."""
+"""Tracks whose longest leg takes longer than this at full thrust train with the horizon of
+LONG_LEG_GAMMA, the approach funnel k = 4, the state pool of LONG_LEG_POOL and the noise of
+LONG_LEG_LOG_STD."""
+LONG_LEG_GAMMA = Schedule(0.995, 0.99, 310_640_640, 310_640_640)
+"""The discount of the long-leg rule: 0.995 (a 4 s horizon, where the long-course rule's 0.99 is 2 s),
+so that the reward at a long leg's end is in sight from its start, until 310.6 M steps, then 0.99:
+once the laps are flown, the shorter horizon pays more for every second saved."""
 LONG_LEG_FUNNEL = 4.0
 """The approach funnel of the long-leg rule (``approach_funnel``; 1 is the Euclidean distance)."""
 LONG_LEG_POOL = {"pool_success_threshold": 0.8, "pool_hysteresis": 0.2}
 """The state pool of the long-leg rule: on once 80% of the gate encounters of hover starts are
 passes (or their crash ratio is below 0.5), and kept on until that crash ratio exceeds 0.7."""
+LONG_LEG_LOG_STD = -1.0
+"""The initial noise and its floor of the long-leg rule, in place of TRACK_LOG_STD: std 0.37 at
+thrust-to-weight 3.3 (TRACK_LOG_STD's 0.22), a wider exploration of the legs flown at full thrust for
+seconds."""
 
 
 def track_facts(track, thrust_to_weight: float) -> dict[str, float]:
@@ -59,10 +69,12 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
     defaults, from the track's own data by one rule, the same for built-in tracks and track files:
 
     - a course longer than LONG_COURSE_M: discount 0.99 (a 2 s horizon, default 0.98);
-    - a longest leg whose flight time exceeds LONG_LEG_S: discount 0.995 instead (a 4 s horizon,
-      so that the reward at the leg's end is in sight from its start), the approach funnel
-      LONG_LEG_FUNNEL (line up with the gate's axis on the way in) and the state pool of
-      LONG_LEG_POOL (on sooner, and kept on while the crash ratio hovers at its threshold);
+    - a longest leg whose flight time exceeds LONG_LEG_S: the discount LONG_LEG_GAMMA instead (0.995,
+      a 4 s horizon, so that the reward at the leg's end is in sight from its start, then 0.99 from
+      310.6 M steps on, so that the laps flown get faster), the approach funnel
+      LONG_LEG_FUNNEL (line up with the gate's axis on the way in), the state pool of
+      LONG_LEG_POOL (on sooner, and kept on while the crash ratio hovers at its threshold) and the
+      noise LONG_LEG_LOG_STD;
     - a crash box of a fifth of the longest leg beyond the gates' box, rounded up to a metre,
       where that exceeds the default 5 m (room to swing wide out of fast legs);
     - a top speed of the longest leg above FAST_LEG_MPS: crash penalty 10, falling to 5 between
@@ -70,19 +82,20 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
       speed-scaled crash cost FAST_LEG_CRASH_SPEED (a dive past a gate costs more the faster it
       is flown), falling to 0 over 50-70 M steps;
     - a course longer than LONG_ANNEAL_M: the learning rate annealed over 300 M steps;
-    - every track: the initial noise and its floor TRACK_LOG_STD (the floor lowered to a run's own
-      initial noise where that is lower: :func:`floor_at_init`).
+    - every other track: the initial noise and its floor TRACK_LOG_STD (on every track the floor is
+      lowered to a run's own initial noise where that is lower: :func:`floor_at_init`).
 
     On the paper's tracks: Split-S (68 m, 14 m leg, 21 m/s, 1.3 s) takes the defaults and the noise;
     AlphaPilot (235 m, 38.5 m leg, 49 m/s, 1.6 s) the discount 0.99, crash box 8 m, penalty
     schedule, speed-scaled crash cost, noise and 300 M anneal; AirSim (426 m, 97 m leg, 77 m/s, 2.5 s)
-    the long-leg discount, funnel and pool with the fast-leg and other settings (crash box 20 m)."""
+    the long-leg discount, funnel, pool and noise with the fast-leg and other settings (crash box 20 m)."""
     facts = track_facts(track, thrust_to_weight)
     out: dict[str, Any] = {"init_log_std": TRACK_LOG_STD, "min_log_std": TRACK_LOG_STD}
     if facts["leg_time_s"] > LONG_LEG_S:
-        out["gamma"] = Schedule(0.995)
+        out["gamma"] = LONG_LEG_GAMMA
         out["approach_funnel"] = LONG_LEG_FUNNEL
         out.update(LONG_LEG_POOL)
+        out["init_log_std"] = out["min_log_std"] = LONG_LEG_LOG_STD
     elif facts["length_m"] > LONG_COURSE_M:
         out["gamma"] = Schedule(0.99)
     margin = float(math.ceil(facts["longest_leg_m"] / 5.0))
