@@ -219,13 +219,18 @@ def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
     assert slow == {**{k: v for k, v in own.items() if k not in ("crash_penalty", "crash_speed")},
                     "gamma": Schedule(0.995, 0.99, 310_640_640, 310_640_640),
                     "approach_funnel": 4.0, "pool_success_threshold": 0.8, "pool_hysteresis": 0.2,
-                    "init_log_std": -1.0, "min_log_std": -1.0}
+                    "init_log_std": -1.0, "min_log_std": -1.0, "lr": Schedule(1e-3, 1e-4, 0, 310_640_640),
+                    "total_steps": 370_640_640}  # the long leg's phases, not the long course's 300 M anneal
     assert facts["leg_time_s"] == pytest.approx(2 * facts["longest_leg_m"] / facts["leg_top_speed_mps"])
     assert "approach_funnel" not in own  # a 1.6 s leg: the 2 s horizon (gamma 0.99, above)
     airsim = settings_of_track("airsim")  # a 97 m leg, 2.5 s at full thrust: the 4 s horizon and the funnel
     assert airsim["gamma"] == Schedule(0.995, 0.99, 310_640_640, 310_640_640) and airsim["approach_funnel"] == 4.0
     horizon = airsim["gamma"]  # 4 s, then 2 s once the laps are flown
     assert float(horizon.at(310_000_000)) == pytest.approx(0.995) and float(horizon.at(320e6)) == pytest.approx(0.99)
+    rate = track_config("airsim")  # the annealed constant's rate over the main phase, its least in the late one
+    assert rate.total_steps == 370_640_640 and float(rate.lr.at(0)) == pytest.approx(1e-3)
+    assert float(rate.lr.at(155_320_320)) == pytest.approx(5.5e-4) and float(rate.lr.at(340e6)) == pytest.approx(1e-4)
+    assert float(rate.gamma.at(rate.total_steps - 1)) == pytest.approx(0.99)  # a default run reaches the late phase
     assert airsim["pool_success_threshold"] == 0.8 and airsim["pool_hysteresis"] == 0.2
     assert airsim["init_log_std"] == airsim["min_log_std"] == -1.0  # the long leg's wider noise
     assert "pool_hysteresis" not in own

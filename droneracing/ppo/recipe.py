@@ -32,10 +32,19 @@ LONG_LEG_S = 2.0
 """Tracks whose longest leg takes longer than this at full thrust train with the horizon of
 LONG_LEG_GAMMA, the approach funnel k = 4, the state pool of LONG_LEG_POOL and the noise of
 LONG_LEG_LOG_STD."""
-LONG_LEG_GAMMA = Schedule(0.995, 0.99, 310_640_640, 310_640_640)
+LONG_LEG_STEPS = 310_640_640
+"""The long-leg rule's main phase (steps): the learning rate of LONG_LEG_LR falls over it, the
+discount of LONG_LEG_GAMMA switches at its end."""
+LONG_LEG_LATE_STEPS = 60_000_000
+"""The long-leg rule's late phase (steps) after LONG_LEG_STEPS, at the shorter horizon and the least
+learning rate; the rule's ``total_steps`` is the sum of the two."""
+LONG_LEG_GAMMA = Schedule(0.995, 0.99, LONG_LEG_STEPS, LONG_LEG_STEPS)
 """The discount of the long-leg rule: 0.995 (a 4 s horizon, where the long-course rule's 0.99 is 2 s),
-so that the reward at a long leg's end is in sight from its start, until 310.6 M steps, then 0.99:
+so that the reward at a long leg's end is in sight from its start, until LONG_LEG_STEPS, then 0.99:
 once the laps are flown, the shorter horizon pays more for every second saved."""
+LONG_LEG_LR = Schedule(PPOConfig.lr.start, 0.1 * PPOConfig.lr.start, 0, LONG_LEG_STEPS)
+"""The learning rate of the long-leg rule: PPOConfig's, falling linearly to 10% of it over LONG_LEG_STEPS
+(the anneal a constant rate gets over total_steps, here ended before the late phase) and held there."""
 LONG_LEG_FUNNEL = 4.0
 """The approach funnel of the long-leg rule (``approach_funnel``; 1 is the Euclidean distance)."""
 LONG_LEG_POOL = {"pool_success_threshold": 0.8, "pool_hysteresis": 0.2}
@@ -71,24 +80,26 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
     - a course longer than LONG_COURSE_M: discount 0.99 (a 2 s horizon, default 0.98);
     - a longest leg whose flight time exceeds LONG_LEG_S: the discount LONG_LEG_GAMMA instead (0.995,
       a 4 s horizon, so that the reward at the leg's end is in sight from its start, then 0.99 from
-      310.6 M steps on, so that the laps flown get faster), the approach funnel
+      LONG_LEG_STEPS on, so that the laps flown get faster), the approach funnel
       LONG_LEG_FUNNEL (line up with the gate's axis on the way in), the state pool of
-      LONG_LEG_POOL (on sooner, and kept on while the crash ratio hovers at its threshold) and the
-      noise LONG_LEG_LOG_STD;
+      LONG_LEG_POOL (on sooner, and kept on while the crash ratio hovers at its threshold), the
+      noise LONG_LEG_LOG_STD, and the learning rate LONG_LEG_LR over LONG_LEG_STEPS followed by
+      LONG_LEG_LATE_STEPS at its least (``total_steps`` 370.6 M);
     - a crash box of a fifth of the longest leg beyond the gates' box, rounded up to a metre,
       where that exceeds the default 5 m (room to swing wide out of fast legs);
     - a top speed of the longest leg above FAST_LEG_MPS: crash penalty 10, falling to 5 between
       60 M and 100 M steps (so that passing fast gates is learned before speed is), the
       speed-scaled crash cost FAST_LEG_CRASH_SPEED (a dive past a gate costs more the faster it
       is flown), falling to 0 over 50-70 M steps;
-    - a course longer than LONG_ANNEAL_M: the learning rate annealed over 300 M steps;
+    - a course longer than LONG_ANNEAL_M without a long leg: the learning rate annealed over 300 M steps;
     - every other track: the initial noise and its floor TRACK_LOG_STD (on every track the floor is
       lowered to a run's own initial noise where that is lower: :func:`floor_at_init`).
 
     On the paper's tracks: Split-S (68 m, 14 m leg, 21 m/s, 1.3 s) takes the defaults and the noise;
     AlphaPilot (235 m, 38.5 m leg, 49 m/s, 1.6 s) the discount 0.99, crash box 8 m, penalty
     schedule, speed-scaled crash cost, noise and 300 M anneal; AirSim (426 m, 97 m leg, 77 m/s, 2.5 s)
-    the long-leg discount, funnel, pool and noise with the fast-leg and other settings (crash box 20 m)."""
+    the long-leg discount, funnel, pool, noise and learning rate with the fast-leg and crash-box settings
+    (crash box 20 m)."""
     facts = track_facts(track, thrust_to_weight)
     out: dict[str, Any] = {"init_log_std": TRACK_LOG_STD, "min_log_std": TRACK_LOG_STD}
     if facts["leg_time_s"] > LONG_LEG_S:
@@ -96,6 +107,8 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
         out["approach_funnel"] = LONG_LEG_FUNNEL
         out.update(LONG_LEG_POOL)
         out["init_log_std"] = out["min_log_std"] = LONG_LEG_LOG_STD
+        out["lr"] = LONG_LEG_LR
+        out["total_steps"] = LONG_LEG_STEPS + LONG_LEG_LATE_STEPS
     elif facts["length_m"] > LONG_COURSE_M:
         out["gamma"] = Schedule(0.99)
     margin = float(math.ceil(facts["longest_leg_m"] / 5.0))
@@ -105,7 +118,7 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
         out["crash_penalty"] = Schedule(10.0, 5.0, 60_000_000, 100_000_000)
         out["crash_speed"] = FAST_LEG_CRASH_SPEED
     if facts["length_m"] > LONG_ANNEAL_M:
-        out["total_steps"] = 300_000_000
+        out.setdefault("total_steps", 300_000_000)
     return out
 
 
