@@ -30,8 +30,8 @@ LONG_ANNEAL_M = 200.0
 """Courses longer than this anneal the learning rate over 300 M steps instead of 200 M."""
 LONG_LEG_S = 2.0
 """Tracks whose longest leg takes longer than this at full thrust train with the horizon of
-LONG_LEG_GAMMA, the approach funnel k = 4, the state pool of LONG_LEG_POOL and the noise of
-LONG_LEG_LOG_STD."""
+LONG_LEG_GAMMA, the approach funnel k = 4, the state pool of LONG_LEG_POOL, the noise of
+LONG_LEG_LOG_STD and the learning rate of LONG_LEG_LR over LONG_LEG_STEPS + LONG_LEG_LATE_STEPS."""
 LONG_LEG_STEPS = 310_640_640
 """The long-leg rule's main phase (steps): the learning rate of LONG_LEG_LR falls over it, the
 discount of LONG_LEG_GAMMA switches at its end."""
