@@ -27,7 +27,8 @@ The policy's noise never falls below where it starts, so that it keeps exploring
 lines of a lap near the limit (and a cost that grows with the speed at a crash, which makes every
 exploratory deviation at speed expensive, cannot push it down)."""
 LONG_ANNEAL_M = 200.0
-"""Courses longer than this anneal the learning rate over 300 M steps instead of 200 M."""
+"""Courses longer than this without a long leg (LONG_LEG_S, whose rule sets its own phases) anneal the
+learning rate over 300 M steps instead of 200 M."""
 LONG_LEG_S = 2.0
 """Tracks whose longest leg takes longer than this at full thrust train with the horizon of
 LONG_LEG_GAMMA, the approach funnel k = 4, the state pool of LONG_LEG_POOL, the noise of
