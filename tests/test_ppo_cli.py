@@ -145,6 +145,26 @@ def test_the_tracks_noise_floor_follows_a_lower_initial_noise(tmp_path):
     assert randomized.min_log_std == -3.5
 
 
+def test_anneal_lr_false_means_a_constant_rate_on_every_track(tmp_path):
+    import argparse
+
+    from droneracing.ppo.commands import _config, add_train_parser
+    from droneracing.ppo.config import Schedule
+    from droneracing.ppo.recipe import track_config
+    from droneracing.ppo.train import learning_rate
+
+    parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
+    def parse(*a):
+        return parser.parse_args(["--out", str(tmp_path / "run"), "--quiet", *a])
+    assert not track_config("airsim").lr.constant  # the long-leg rule's schedule
+    for cfg in (_config(parse("--track", "airsim", "--anneal-lr", "false")), track_config("airsim", anneal_lr=False),
+                _config(parse("--random-tracks", "--anneal-lr", "false"))):
+        assert cfg.lr == Schedule(1e-3) and learning_rate(cfg) == pytest.approx(1e-3)
+    given = _config(parse("--track", "airsim", "--anneal-lr", "false", "--lr", "1e-3,2e-4,0,1000"))
+    assert given.lr == Schedule(1e-3, 2e-4, 0, 1000)  # a schedule given is followed
+    assert _config(parse("--track", "airsim", "--anneal-lr", "true")).lr == track_config("airsim").lr
+
+
 def test_a_config_file_in_sections_with_schedules(tmp_path):
     import argparse
 

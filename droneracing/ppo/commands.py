@@ -12,7 +12,7 @@ from typing import Callable
 from droneracing.ppo.config import SECTIONS, PPOConfig, Schedule, check_config
 from droneracing.ppo.recipe import (
     RANDOM_TRACKS_SETTINGS,
-    floor_at_init,
+    fit_to_given,
     randomized_gates_settings,
     settings_of_track,
     track_config,
@@ -164,11 +164,11 @@ def _preset(args: argparse.Namespace) -> dict:
     those of :func:`randomized_gates_settings` on top of them with --randomize-gates."""
     given = {**_file_config(args), **_overrides(args)}
     if getattr(args, "random_tracks", False):
-        return floor_at_init(RANDOM_TRACKS_SETTINGS, given)
+        return fit_to_given(RANDOM_TRACKS_SETTINGS, given)
     track = args.track or _file_config(args).get("track", PPOConfig.track)
     own = settings_of_track(track, _overrides(args).get("twr") or _file_config(args).get("twr", 0.0))
     preset = {**own, **randomized_gates_settings(own)} if getattr(args, "randomize_gates", None) is not None else own
-    return floor_at_init(preset, given)
+    return fit_to_given(preset, given)
 
 
 def _where(args: argparse.Namespace, base_file: Path | None) -> Callable[[str], str]:

@@ -47,7 +47,8 @@ class PPOConfig:
     """Adam learning rate: a constant is linearly annealed to 10% of itself over total_steps when
     anneal_lr; a schedule (``START,END,START_STEPS,END_STEPS``) is followed as it is."""
     anneal_lr: bool = True
-    """Linearly anneal a constant learning rate over total_steps."""
+    """Linearly anneal a constant learning rate over total_steps; false given without a learning rate
+    also turns a track's or preset's learning-rate schedule into its start value."""
     max_grad_norm: float = 0.5
     """Global gradient-norm clip."""
     hidden: tuple[int, ...] = (64, 64)

@@ -110,16 +110,17 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
         out["init_log_std"] = out["min_log_std"] = LONG_LEG_LOG_STD
         out["lr"] = LONG_LEG_LR
         out["total_steps"] = LONG_LEG_STEPS + LONG_LEG_LATE_STEPS
-    elif facts["length_m"] > LONG_COURSE_M:
-        out["gamma"] = Schedule(0.99)
+    else:
+        if facts["length_m"] > LONG_COURSE_M:
+            out["gamma"] = Schedule(0.99)
+        if facts["length_m"] > LONG_ANNEAL_M:
+            out["total_steps"] = 300_000_000
     margin = float(math.ceil(facts["longest_leg_m"] / 5.0))
     if margin > PPOConfig.bounds_margin:
         out["bounds_margin"] = margin
     if facts["leg_top_speed_mps"] > FAST_LEG_MPS:
         out["crash_penalty"] = Schedule(10.0, 5.0, 60_000_000, 100_000_000)
         out["crash_speed"] = FAST_LEG_CRASH_SPEED
-    if facts["length_m"] > LONG_ANNEAL_M:
-        out.setdefault("total_steps", 300_000_000)
     return out
 
 
@@ -132,6 +133,18 @@ def floor_at_init(settings: dict[str, Any], given: dict[str, Any]) -> dict[str, 
     if "min_log_std" in given or "init_log_std" not in given or "min_log_std" not in settings:
         return settings
     return {**settings, "min_log_std": min(settings["min_log_std"], float(given["init_log_std"]))}
+
+
+def fit_to_given(settings: dict[str, Any], given: dict[str, Any]) -> dict[str, Any]:
+    """``settings`` (a track's or a preset's) as a run that ``given`` (its options or file) configures
+    takes them: the noise floor of :func:`floor_at_init`, and, where ``given`` turns ``anneal_lr``
+    off without a learning rate of its own, the settings' learning-rate schedule replaced by its
+    start as a constant (so that ``--anneal-lr false`` means a constant rate on every track)."""
+    out = floor_at_init(settings, given)
+    lr = out.get("lr")
+    if given.get("anneal_lr") is False and "lr" not in given and isinstance(lr, Schedule) and not lr.constant:
+        out = {**out, "lr": Schedule(lr.start)}
+    return out
 
 
 def settings_of_track(name: str, twr: float = 0.0) -> dict[str, Any]:
@@ -200,6 +213,6 @@ def track_config(track: str, **overrides) -> PPOConfig:
     """PPOConfig for a track: the defaults, then the track's own settings (:func:`track_settings`,
     none on random tracks), then ``overrides`` (a number given for a schedule field means a constant)."""
     own = {} if overrides.get("track_sampler") == "random" else settings_of_track(track, overrides.get("twr", 0.0))
-    own = floor_at_init(own, overrides)
+    own = fit_to_given(own, overrides)
     fields = {"track": track, **own, **overrides}
     return PPOConfig(**{k: as_schedule(v) if k in SCHEDULE_FIELDS else v for k, v in fields.items()})
