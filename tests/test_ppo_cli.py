@@ -165,6 +165,54 @@ def test_anneal_lr_false_means_a_constant_rate_on_every_track(tmp_path):
     assert _config(parse("--track", "airsim", "--anneal-lr", "true")).lr == track_config("airsim").lr
 
 
+def test_the_library_and_the_command_line_resolve_a_run_alike(tmp_path, capsys, monkeypatch):
+    import argparse
+
+    import yaml
+
+    from droneracing.ppo import checkpoint as ckpt
+    from droneracing.ppo.commands import _config, _track_settings_applied, _where, add_train_parser, check_train_args
+    from droneracing.ppo.config import Schedule
+    from droneracing.ppo.recipe import track_config
+    from droneracing.validation import InputError
+
+    parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
+    def parse(*a, out=tmp_path / "run"):
+        return parser.parse_args(["--out", str(out), "--quiet", *a])
+    assert _config(parse("--random-tracks")) == _config(parse("--track-sampler", "random"))  # the shortcut is that
+    assert _config(parse("--random-tracks")) == track_config("split_s", track_sampler="random")
+    assert (_config(parse("--track", "alphapilot", "--randomize-gates", "0.5"))
+            == track_config("alphapilot", track_sampler="perturbed", track_level=0.5))
+    assert _config(parse("--track", "airsim", "--track-sampler", "random")).approach_funnel == 1.0  # no long-leg rule
+    with pytest.raises(InputError, match="^option --random-tracks sets track_sampler random, but option "
+                                         "--track-sampler gives fixed"):
+        _config(parse("--random-tracks", "--track-sampler", "fixed"))
+    with pytest.raises(InputError, match="--randomize-gates sets track_level 0.5"):
+        _config(parse("--randomize-gates", "0.5", "--track-level", "0.3"))
+    file = tmp_path / "f.yaml"
+    file.write_text(yaml.safe_dump({"env": {"twr": 1.5}, "ppo": {"total_steps": 5_000_000}}))
+    own = _config(parse("--track", "alphapilot", "--config", str(file), "--twr", "0"))  # 0: the track's 6.4
+    assert own.gamma == track_config("alphapilot").gamma == Schedule(0.99)
+    assert _config(parse("--track", "alphapilot", "--config", str(file))).approach_funnel == 4.0  # 1.5: a long leg
+    assert _config(parse("--config", str(file), "--steps", "1000000")).total_steps == 5_000_000  # the file's
+    steps = parse("--track", "airsim", "--steps", "100000000")
+    assert check_train_args(steps).total_steps == 100_000_000 and "total_steps" not in _track_settings_applied(steps)
+    assert _where(parse("--track", "airsim", "--steps", "64"), None)("total_steps") == "option --steps"
+    assert _where(parse("--random-tracks"), None)("track_replay") == "the setting 'track_replay' of --random-tracks"
+    assert _where(parse("--track", "airsim"), None)("gamma") == "the track's setting 'gamma'"
+    low = check_train_args(parse("--random-tracks", "--init-log-std", "-3.5"))  # PPOConfig's floor -3 follows it
+    assert low.init_log_std == low.min_log_std == -3.5
+    run = tmp_path / "resumed"
+    ckpt.save_config(run, check_train_args(parse("--track", "airsim", out=run)), {"seed": 0})
+    assert check_train_args(parse("--resume", "--anneal-lr", "false", out=run)).lr == Schedule(1e-3)
+    assert check_train_args(parse("--resume", out=run)).lr == track_config("airsim").lr
+    import droneracing.ppo.loop
+    from droneracing.ppo.commands import cmd_train
+    monkeypatch.setattr(droneracing.ppo.loop, "run_training", lambda *a, **k: {})  # the resolution, not the run
+    cmd_train(parse("--track", "airsim", "--steps", "64", "--no-evaluate"))
+    assert "the schedules gamma=0.995,0.99,310640640,310640640, lr=0.001,0.0001,0,310640640" in capsys.readouterr().err
+
+
 def test_a_config_file_in_sections_with_schedules(tmp_path):
     import argparse
 
@@ -216,6 +264,8 @@ def test_the_settings_tables_in_the_docs_are_those_of_the_code():
 
 
 def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
+    import dataclasses
+
     import yaml
 
     from droneracing.ppo.config import Schedule
@@ -264,4 +314,6 @@ def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
         if not expect:
             noise = {"init_log_std": -1.5, "min_log_std": -1.5}
             assert settings_of_track(str(tmp_path / "s.yaml")) == noise  # the noise alone
-    assert track_config("alphapilot", track_sampler="random").gamma == track_config("split_s").gamma
+    random = track_config("alphapilot", track_sampler="random")  # random courses: --random-tracks' settings
+    assert random == dataclasses.replace(track_config("airsim", track_sampler="random"), track="alphapilot")
+    assert random.hidden == (128, 128) and random.total_steps == 100_000_000

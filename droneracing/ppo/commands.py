@@ -9,12 +9,12 @@ import sys
 from pathlib import Path
 from typing import Callable
 
-from droneracing.ppo.config import SECTIONS, PPOConfig, Schedule, check_config
+from droneracing.ppo.config import SCHEDULE_FIELDS, SECTIONS, PPOConfig, Schedule, check_config
 from droneracing.ppo.recipe import (
     RANDOM_TRACKS_SETTINGS,
-    fit_to_given,
+    constant_lr_unless_annealed,
+    preset,
     randomized_gates_settings,
-    settings_of_track,
     track_config,
 )
 from droneracing.validation import SEED, InputError, at_least, check, one_line, option, positive, steps, unit
@@ -107,13 +107,19 @@ def settings_markdown() -> str:
 
 
 def _overrides(args: argparse.Namespace) -> dict:
-    """The config fields given as options (the shortcuts --random-tracks and --randomize-gates included)."""
+    """The config fields given as options (the shortcuts --random-tracks and --randomize-gates included;
+    InputError where a shortcut contradicts the option it stands for)."""
     out = {f.name: getattr(args, f.name) for f in dataclasses.fields(PPOConfig)
            if f.name not in _SKIP and getattr(args, f.name, None) is not None}
-    if getattr(args, "random_tracks", False):
-        out["track_sampler"] = "random"
-    if getattr(args, "randomize_gates", None) is not None:
-        out.update(track_sampler="perturbed", track_level=args.randomize_gates)
+    shortcuts = {"random_tracks": {"track_sampler": "random"} if getattr(args, "random_tracks", False) else {},
+                 "randomize_gates": {} if getattr(args, "randomize_gates", None) is None else
+                 {"track_sampler": "perturbed", "track_level": args.randomize_gates}}
+    for name, fields in shortcuts.items():
+        for field, value in fields.items():
+            if field in out and out[field] != value:
+                raise InputError(f"{option(name)} sets {field} {value}, but {option(field)} gives "
+                                 f"{out[field]}: give one of them")
+        out.update(fields)
     return out
 
 
@@ -141,44 +147,67 @@ def _file_config(args: argparse.Namespace) -> dict:
     return args._config_fields
 
 
+def _given(args: argparse.Namespace, new: bool = True) -> dict:
+    """The config fields the --config file and the options set (the options over the file); for a new
+    run, ``total_steps`` from --steps where neither sets it."""
+    given = {**_file_config(args), **_overrides(args)}
+    if new and getattr(args, "steps", None) and "total_steps" not in given:
+        given["total_steps"] = args.steps
+    return given
+
+
 def _config(args: argparse.Namespace, base: PPOConfig | None = None) -> PPOConfig:
     """The options given on top of the --config file, on top of ``base`` (a resumed run's config) or,
     for a new run, of :func:`_preset` (the track's settings, those of --random-tracks, or the track's with
     --randomize-gates')."""
-    overrides = {**_file_config(args), **_overrides(args)}
+    overrides = _given(args, new=base is None)
     track = args.track or overrides.pop("track", None)
     if base is not None:
+        overrides = {**constant_lr_unless_annealed({"lr": base.lr}, overrides), **overrides}
         return dataclasses.replace(base, **({"track": track} if track else {}), **overrides)
-    return track_config(track or PPOConfig.track, **{**_preset(args), **overrides})
+    return track_config(track or PPOConfig.track, **overrides)
 
 
 def _track_settings_applied(args: argparse.Namespace) -> dict:
     """The settings of the track (or of --random-tracks) a new run takes because neither the --config
     file nor an option gives them."""
-    given = {**_file_config(args), **_overrides(args)}
+    given = _given(args)
     return {k: v for k, v in _preset(args).items() if k not in given}
 
 
 def _preset(args: argparse.Namespace) -> dict:
-    """RANDOM_TRACKS_SETTINGS with --random-tracks, else the settings of the track (its own data), with
-    those of :func:`randomized_gates_settings` on top of them with --randomize-gates."""
-    given = {**_file_config(args), **_overrides(args)}
-    if getattr(args, "random_tracks", False):
-        return fit_to_given(RANDOM_TRACKS_SETTINGS, given)
-    track = args.track or _file_config(args).get("track", PPOConfig.track)
-    own = settings_of_track(track, _overrides(args).get("twr") or _file_config(args).get("twr", 0.0))
-    preset = {**own, **randomized_gates_settings(own)} if getattr(args, "randomize_gates", None) is not None else own
-    return fit_to_given(preset, given)
+    """:func:`~droneracing.ppo.recipe.preset` of a new run: RANDOM_TRACKS_SETTINGS on random tracks, else
+    the settings of the track (its own data), with those of :func:`randomized_gates_settings` on top of
+    them on perturbed tracks."""
+    given = _given(args)
+    return preset(args.track or given.get("track", PPOConfig.track), given)
 
 
 def _where(args: argparse.Namespace, base_file: Path | None) -> Callable[[str], str]:
-    """Names a config field in messages: as the option given, else as a field of the --config file, else
-    of the resumed run's config.json, else as a field of the track's settings."""
-    given, track = _overrides(args), _preset(args)
-    in_file = set(_file_config(args))
-    return lambda name: (option(name) if name in given else f"{args.config}: field '{name}'" if name in in_file
-                         else f"{base_file}: field '{name}'" if base_file
-                         else f"the track's setting '{name}'" if name in track else f"the default of {option(name)}")
+    """Names a config field in messages: as the option given (--steps for the total_steps it sets), else
+    as a field of the --config file, else of the resumed run's config.json, else as a setting of
+    --random-tracks, --randomize-gates or the track."""
+    given, in_file = _overrides(args), set(_file_config(args))
+    from_steps = base_file is None and getattr(args, "steps", None) and "total_steps" not in {*given, *in_file}
+    sampler = _given(args).get("track_sampler", PPOConfig.track_sampler)
+    settings = {} if base_file else _preset(args)
+    randomized = set(RANDOM_TRACKS_SETTINGS) if sampler == "random" else set(
+        randomized_gates_settings({})) if sampler == "perturbed" else set()
+    shortcut = "--random-tracks" if sampler == "random" else "--randomize-gates"
+
+    def where(name: str) -> str:
+        if name == "total_steps" and from_steps:
+            return "option --steps"
+        if name in given:
+            return option(name)
+        if name in in_file:
+            return f"{args.config}: field '{name}'"
+        if base_file:
+            return f"{base_file}: field '{name}'"
+        if name in settings:
+            return f"the setting '{name}' of {shortcut}" if name in randomized else f"the track's setting '{name}'"
+        return f"the default of {option(name)}"
+    return where
 
 
 def check_train_args(args: argparse.Namespace) -> PPOConfig:
@@ -195,8 +224,6 @@ def check_train_args(args: argparse.Namespace) -> PPOConfig:
     base_file = out / ckpt.CONFIG if args.resume and (out / ckpt.CONFIG).exists() else None
     base = ckpt.load_config(out)[0] if base_file else None
     cfg = _config(args, base)
-    if args.steps and args.total_steps is None and base is None:
-        cfg = dataclasses.replace(cfg, total_steps=args.steps)
     where = _where(args, base_file)
     check_config(cfg, where)
     track, quad = track_and_quad(cfg)  # the track: TrackError naming the file and field
@@ -217,11 +244,16 @@ def cmd_train(args: argparse.Namespace) -> int:
     resumed = args.resume and (Path(args.out) / ckpt.CONFIG).exists()
     applied = {} if resumed else _track_settings_applied(args)
     if applied and not args.quiet:
-        whose = ("--random-tracks" if getattr(args, "random_tracks", False) else
+        whose = ("--random-tracks" if cfg.track_sampler == "random" else
                  f"{cfg.track}: from the track's data and --randomize-gates,"
-                 if getattr(args, "randomize_gates", None) is not None else f"{cfg.track}: from the track's data,")
+                 if cfg.track_sampler == "perturbed" else f"{cfg.track}: from the track's data,")
         print(f"{whose} training settings {', '.join(f'{k}={_shown(v)}' for k, v in applied.items())} "
               "(options override them)")
+    late = [f"{k}={_shown(v)}" for k, v in applied.items()
+            if k in SCHEDULE_FIELDS and not v.constant and v.end_steps > cfg.total_steps]
+    if late and cfg.schedule_clock == "steps":
+        print(f"note: the schedules {', '.join(late)} change beyond this run's total_steps {cfg.total_steps} "
+              "(their step counts are absolute, not shares of the run)", file=sys.stderr)
     argv = getattr(args, "argv", None)
     meta = run_training(cfg, args.out, seed=args.seed, minutes=args.minutes, steps=args.steps,
                         resume=args.resume, quiet=args.quiet,
@@ -306,7 +338,9 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--minutes", type=float, default=None,
                    help="wall-clock training budget (default: none; with no budget, train for --total-steps)")
     p.add_argument("--steps", type=int, default=None,
-                   help="environment-step budget (default: none); a new run also plans its schedule for it")
+                   help="environment-step budget (default: none); a new run also takes it as its total_steps "
+                        "(the constant learning rate's anneal) unless --total-steps or the file gives one; "
+                        "the step counts of schedules stay as they are")
     p.add_argument("--seed", type=int, default=0, help="seed of the run [0]")
     p.add_argument("--resume", action="store_true", help="continue from the run directory's checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -125,26 +125,31 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
 
 
 def floor_at_init(settings: dict[str, Any], given: dict[str, Any]) -> dict[str, Any]:
-    """``settings`` (a track's or a preset's) with their noise floor ``min_log_std`` lowered to the
-    initial noise ``init_log_std`` that ``given`` (the options or the file of a run) sets, where that is
-    lower and ``given`` sets no floor of its own: a run that starts with less noise than the rule's
-    floor keeps the rule's intent (the noise never falls below where it starts) instead of failing the
-    check that the floor is at most the initial noise."""
-    if "min_log_std" in given or "init_log_std" not in given or "min_log_std" not in settings:
+    """``settings`` (a track's or a preset's) with the noise floor ``min_log_std`` they set, or PPOConfig's
+    where they set none, lowered to the initial noise ``init_log_std`` that ``given`` (the options or
+    the file of a run) sets, where that is lower and ``given`` sets no floor of its own: a run that
+    starts with less noise than the floor keeps the rule's intent (the noise never falls below where
+    it starts) instead of failing the check that the floor is at most the initial noise."""
+    if "min_log_std" in given or "init_log_std" not in given:
         return settings
-    return {**settings, "min_log_std": min(settings["min_log_std"], float(given["init_log_std"]))}
+    init = float(given["init_log_std"])
+    return settings if settings.get("min_log_std", PPOConfig.min_log_std) <= init else {**settings, "min_log_std": init}
+
+
+def constant_lr_unless_annealed(settings: dict[str, Any], given: dict[str, Any]) -> dict[str, Any]:
+    """``settings`` with their learning-rate schedule replaced by its start as a constant where ``given``
+    turns ``anneal_lr`` off without a learning rate of its own, so that ``--anneal-lr false`` means a
+    constant rate on every track and preset (and on a resumed run)."""
+    lr = settings.get("lr")
+    if given.get("anneal_lr") is False and "lr" not in given and isinstance(lr, Schedule) and not lr.constant:
+        return {**settings, "lr": Schedule(lr.start)}
+    return settings
 
 
 def fit_to_given(settings: dict[str, Any], given: dict[str, Any]) -> dict[str, Any]:
     """``settings`` (a track's or a preset's) as a run that ``given`` (its options or file) configures
-    takes them: the noise floor of :func:`floor_at_init`, and, where ``given`` turns ``anneal_lr``
-    off without a learning rate of its own, the settings' learning-rate schedule replaced by its
-    start as a constant (so that ``--anneal-lr false`` means a constant rate on every track)."""
-    out = floor_at_init(settings, given)
-    lr = out.get("lr")
-    if given.get("anneal_lr") is False and "lr" not in given and isinstance(lr, Schedule) and not lr.constant:
-        out = {**out, "lr": Schedule(lr.start)}
-    return out
+    takes them: :func:`floor_at_init`, then :func:`constant_lr_unless_annealed`."""
+    return constant_lr_unless_annealed(floor_at_init(settings, given), given)
 
 
 def settings_of_track(name: str, twr: float = 0.0) -> dict[str, Any]:
@@ -209,10 +214,25 @@ def randomized_gates_settings(own: dict[str, Any]) -> dict[str, Any]:
             "init_log_std": PPOConfig.init_log_std, "min_log_std": PPOConfig.min_log_std}
 
 
+def preset(track: str, given: dict[str, Any]) -> dict[str, Any]:
+    """The settings a new run takes beyond PPOConfig's defaults where ``given`` (the fields its options
+    and file set) does not set them, chosen by the run's ``track_sampler``: RANDOM_TRACKS_SETTINGS on
+    random tracks; else the track's own (:func:`settings_of_track` at the given ``twr``), with
+    :func:`randomized_gates_settings` on top of them on perturbed tracks; fitted to ``given`` by
+    :func:`fit_to_given`."""
+    sampler = given.get("track_sampler", PPOConfig.track_sampler)
+    if sampler == "random":
+        settings = RANDOM_TRACKS_SETTINGS
+    else:
+        own = settings_of_track(track, given.get("twr", 0.0))
+        settings = {**own, **randomized_gates_settings(own)} if sampler == "perturbed" else own
+    return fit_to_given(settings, given)
+
+
 def track_config(track: str, **overrides) -> PPOConfig:
-    """PPOConfig for a track: the defaults, then the track's own settings (:func:`track_settings`,
-    none on random tracks), then ``overrides`` (a number given for a schedule field means a constant)."""
-    own = {} if overrides.get("track_sampler") == "random" else settings_of_track(track, overrides.get("twr", 0.0))
-    own = fit_to_given(own, overrides)
-    fields = {"track": track, **own, **overrides}
+    """PPOConfig for a new run on a track, as ``droneracing train`` resolves it: the defaults, then
+    :func:`preset` (the track's own settings; those of --random-tracks with ``track_sampler="random"``;
+    the track's and --randomize-gates' with ``"perturbed"``), then ``overrides`` (a number given for a
+    schedule field means a constant)."""
+    fields = {"track": track, **preset(track, overrides), **overrides}
     return PPOConfig(**{k: as_schedule(v) if k in SCHEDULE_FIELDS else v for k, v in fields.items()})
