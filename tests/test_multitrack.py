@@ -2,6 +2,7 @@
 curriculum, pooled states that keep their track, crash replay and the schedule clocks (races on many
 tracks at once: test_multitrack_races.py)."""
 
+import dataclasses
 import math
 
 import jax
@@ -295,6 +296,32 @@ def test_the_full_level_clock_holds_the_schedules_until_the_curriculum_reaches_f
     size = float(m1["weights/gate_size_m"])  # the gates shrink on the same clock
     assert (float(m3["weights/gate_size_m"]) == pytest.approx(size)
             and float(m4["weights/gate_size_m"]) == pytest.approx(size / 2))
+
+
+def test_a_resumed_run_with_another_ceiling_restarts_the_full_level_clock():
+    from droneracing.ppo.train import full_steps_for
+    cfg = PPOConfig(track_sampler="perturbed", track_level=1.0, curriculum=True)
+    trainer = make_train(dataclasses.replace(cfg, num_envs=4, num_steps=8, hidden=(8, 8)))
+    ts = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+    at_half = ts.replace(level=jnp.float32(0.5), full_steps=jnp.int32(1000))  # reached a ceiling of 0.5
+    assert int(full_steps_for(cfg, at_half)) == -1  # raised to 1: counted again once the level gets there
+    assert int(full_steps_for(dataclasses.replace(cfg, track_level=0.25), at_half)) == 1000  # lowered: passed
+    assert int(full_steps_for(dataclasses.replace(cfg, track_level=0.25), at_half.replace(full_steps=-1))) == -1
+
+
+@pytest.mark.slow
+def test_resuming_with_a_higher_ceiling_resets_the_clock(tmp_path):
+    from droneracing.ppo import checkpoint as ckpt
+    from droneracing.ppo.loop import run_training
+    cfg = PPOConfig(track="split_s", track_sampler="perturbed", track_level=0.5, num_envs=8, num_steps=16,
+                    num_minibatches=2, num_epochs=1, hidden=(8, 8), eval_every=1, validation_tracks=2,
+                    schedule_clock="full_level", total_steps=128)
+    run_training(cfg, tmp_path, steps=128, quiet=True)
+    assert int(ckpt.load_state(tmp_path, jax.jit(make_train(cfg).init)(jax.random.PRNGKey(0))).full_steps) == 0
+    higher = dataclasses.replace(cfg, track_level=1.0, curriculum=True, curriculum_raise_below=0.0)  # level stays
+    run_training(higher, tmp_path, steps=128, resume=True, quiet=True)
+    ts = ckpt.load_state(tmp_path, jax.jit(make_train(higher).init)(jax.random.PRNGKey(0)))
+    assert int(ts.steps) == 256 and int(ts.full_steps) == -1  # not the 0 of the 0.5 ceiling
 
 
 def test_the_schedule_clocks():

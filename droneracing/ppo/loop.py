@@ -17,7 +17,7 @@ from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig, check_config
 from droneracing.ppo.parallel import make_chunk, place, resolve_devices
 from droneracing.ppo.report import better_validation, is_nominal, make_evaluator, make_validator
-from droneracing.ppo.train import TrainState, make_train, policy_weights, track_and_quad
+from droneracing.ppo.train import TrainState, full_steps_for, make_train, policy_weights, track_and_quad
 from droneracing.track import track_to_yaml
 from droneracing.validation import MAX_STEPS, SEED, InputError, check, positive
 from droneracing.validation import steps as steps_rule
@@ -141,6 +141,8 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     best = None  # (net_params, stats) of the best evaluation, saved with every checkpoint
     if resuming:
         ts, meta = ckpt.load_state(out, ts), ckpt.load_meta(out)
+        if ckpt.load_config(out)[0].track_level != cfg.track_level:  # the full-level clock is the ceiling's
+            ts = ts.replace(full_steps=full_steps_for(cfg, ts))
         best = ckpt.load_best(out, ts.net_params, ts.stats)
         if best is not None:  # best.msgpack is derived from the checkpoint: rewrite it from there
             ckpt.save_policy(out / ckpt.BEST, *best)

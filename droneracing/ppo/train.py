@@ -196,6 +196,14 @@ def discount(cfg: PPOConfig, steps: Array) -> Array:
     return cfg.gamma.at(steps)
 
 
+def full_steps_for(cfg: PPOConfig, ts: TrainState) -> Array:
+    """``ts.full_steps`` for a resumed run whose ceiling cfg.track_level differs from the one the count
+    was for: kept where the level is already at the new ceiling and the count was started, else -1, so
+    that the schedules on the 'full_level' clock start again when the level first reaches the new
+    ceiling (as in a new run at that level)."""
+    return jnp.where(at_full_level(cfg, ts.level) & (ts.full_steps >= 0), ts.full_steps, -1).astype(jnp.int32)
+
+
 def schedule_steps(cfg: PPOConfig, steps: Array, full_steps: Array) -> Array:
     """The step count the lr, crash_penalty, crash_speed and gate_scale schedules follow
     (cfg.schedule_clock): ``steps``, or the steps since the curriculum's level first reached
