@@ -47,8 +47,10 @@ class PPOConfig:
     """Adam learning rate: a constant is linearly annealed to 10% of itself over total_steps when
     anneal_lr; a schedule (``START,END,START_STEPS,END_STEPS``) is followed as it is."""
     anneal_lr: bool = True
-    """Linearly anneal a constant learning rate over total_steps; false given without a learning rate
-    also turns a track's or preset's learning-rate schedule into its start value."""
+    """Linearly anneal a constant learning rate over total_steps, on the optimizer's count of minibatch
+    steps (a run resumed with another num_envs, num_steps, num_minibatches, num_epochs or total_steps
+    moves the rate at once; a schedule follows the environment steps instead); false given without a
+    learning rate also turns a track's or preset's learning-rate schedule into its start value."""
     max_grad_norm: float = 0.5
     """Global gradient-norm clip."""
     hidden: tuple[int, ...] = (64, 64)
