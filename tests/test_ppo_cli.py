@@ -213,6 +213,32 @@ def test_the_library_and_the_command_line_resolve_a_run_alike(tmp_path, capsys, 
     assert "the schedules gamma=0.995,0.99,310640640,310640640, lr=0.001,0.0001,0,310640640" in capsys.readouterr().err
 
 
+RECIPE_RUNS = ("train_split_s_logstd15_seed0", "train_split_s_logstd15_seed1", "train_split_s_logstd15_seed2",
+               "alphapilot_logstd15_seed1", "alphapilot_logstd15_seed2", "train_airsim_longleg_seed0",
+               "universal_table3_cp40_seed0", "universal_table3_cp40_seed1", "universal_table3_cp40_seed2",
+               "universal_table3_no_safety_seed1", "universal_table3_plain_seed0")
+"""Result files of the runs behind the README's tables, each trained by one ``droneracing train`` command."""
+
+
+@pytest.mark.parametrize("name", RECIPE_RUNS)
+def test_a_measured_runs_command_still_resolves_to_the_config_it_trained_with(tmp_path, name):
+    import argparse
+    import shlex
+    from pathlib import Path
+
+    from droneracing.ppo.commands import add_train_parser, check_train_args
+    from droneracing.ppo.config import config_to_dict
+    record = json.loads((Path(__file__).resolve().parents[1] / "benchmarks" / "results" / f"{name}.json").read_text())
+    [command] = record["commands"]
+    argv = shlex.split(command)[2:]
+    argv[argv.index("--out") + 1] = str(tmp_path / "run")
+    parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
+    resolved = config_to_dict(check_train_args(parser.parse_args([*argv, "--quiet"])))
+    changed = {(section, k): (v, resolved[section].get(k)) for section, fields in record["config"].items()
+               for k, v in fields.items() if k != "num_devices" and resolved[section].get(k) != v}
+    assert not changed, f"{command}: the recipe moved (recorded, now)"
+
+
 def test_a_config_file_in_sections_with_schedules(tmp_path):
     import argparse
 
