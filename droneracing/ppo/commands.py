@@ -158,8 +158,7 @@ def _given(args: argparse.Namespace, new: bool = True) -> dict:
 
 def _config(args: argparse.Namespace, base: PPOConfig | None = None) -> PPOConfig:
     """The options given on top of the --config file, on top of ``base`` (a resumed run's config) or,
-    for a new run, of :func:`_preset` (the track's settings, those of --random-tracks, or the track's with
-    --randomize-gates')."""
+    for a new run, of :func:`~droneracing.ppo.recipe.track_config` (the defaults and the run's preset)."""
     overrides = _given(args, new=base is None)
     track = args.track or overrides.pop("track", None)
     if base is not None:
@@ -188,8 +187,9 @@ def _where(args: argparse.Namespace, base_file: Path | None) -> Callable[[str], 
     as a field of the --config file, else of the resumed run's config.json, else as a setting of
     --random-tracks, --randomize-gates or the track."""
     given, in_file = _overrides(args), set(_file_config(args))
-    from_steps = base_file is None and getattr(args, "steps", None) and "total_steps" not in {*given, *in_file}
-    sampler = _given(args).get("track_sampler", PPOConfig.track_sampler)
+    resolved = _given(args, new=base_file is None)
+    from_steps = "total_steps" in resolved and "total_steps" not in {*given, *in_file}  # set by --steps
+    sampler = resolved.get("track_sampler", PPOConfig.track_sampler)
     settings = {} if base_file else _preset(args)
     randomized = set(RANDOM_TRACKS_SETTINGS) if sampler == "random" else set(
         randomized_gates_settings({})) if sampler == "perturbed" else set()
