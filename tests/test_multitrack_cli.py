@@ -194,16 +194,17 @@ def test_the_ablation_runs_train_with_their_rows_setting():
     import argparse
 
     from droneracing.ablations import TABLE4_RUNS, TABLE5_RUNS
-    from droneracing.ppo.commands import _config, add_train_parser
+    from droneracing.ppo.commands import add_train_parser
+    from droneracing.ppo.settings import resolve
     from droneracing.table_runs import resolved
     parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
     for gates, (_, options) in TABLE4_RUNS.items():
-        cfg = _config(parser.parse_args(["--out", "x", *resolved(options, Path("runs"), 0)]))
+        cfg = resolve(parser.parse_args(["--out", "x", *resolved(options, Path("runs"), 0)]))
         assert cfg.num_gates_observed == gates and cfg.track_sampler == "perturbed" and cfg.curriculum
         assert cfg.track_replay == 0.25 and cfg.schedule_clock == "full_level"  # --randomize-gates' settings
         assert cfg.policy_average == 0.995 and cfg.train_bounds_scale == 1.25
         assert cfg.init_policy == f"runs/{'nominal' if gates == 2 else f'nominal_gates{gates}'}/seed0/last.msgpack"
     for d_max, (_, options) in TABLE5_RUNS.items():
-        cfg = _config(parser.parse_args(["--out", "x", *resolved(options, Path("runs"), 0)]))
+        cfg = resolve(parser.parse_args(["--out", "x", *resolved(options, Path("runs"), 0)]))
         assert cfg.init_policy == "runs/nominal/seed0/last.msgpack"
         assert (cfg.safety > 0) == (d_max > 0) and (not d_max or cfg.d_max == d_max) and cfg.track_level == 1.0

@@ -75,9 +75,10 @@ def test_bad_input_gives_one_line_error(tmp_path, args, needle):
 def test_track_settings_apply_under_the_options():
     import argparse
 
-    from droneracing.ppo.commands import _config, _track_settings_applied, add_train_parser
+    from droneracing.ppo.commands import add_train_parser
     from droneracing.ppo.config import PPOConfig, Schedule
     from droneracing.ppo.recipe import settings_of_track
+    from droneracing.ppo.settings import preset_applied, resolve
 
     sub = argparse.ArgumentParser().add_subparsers()
     parser = add_train_parser(sub)
@@ -85,23 +86,23 @@ def test_track_settings_apply_under_the_options():
         return parser.parse_args(["--out", "x", "--quiet", *a])
     alphapilot = settings_of_track("alphapilot")
     assert alphapilot["gamma"] != PPOConfig.gamma
-    assert _config(parse("--track", "alphapilot")).gamma == alphapilot["gamma"]
-    assert _config(parse("--track", "alphapilot", "--gamma", "0.97")).gamma == Schedule(0.97)
-    moving = _config(parse("--crash-penalty", "10,5,60000000,100000000")).crash_penalty  # a schedule option
+    assert resolve(parse("--track", "alphapilot")).gamma == alphapilot["gamma"]
+    assert resolve(parse("--track", "alphapilot", "--gamma", "0.97")).gamma == Schedule(0.97)
+    moving = resolve(parse("--crash-penalty", "10,5,60000000,100000000")).crash_penalty  # a schedule option
     assert moving == Schedule(10.0, 5.0, 60_000_000, 100_000_000) and float(moving.at(80_000_000)) == 7.5
-    assert _config(parse("--lr", "0.001,0.0001,50e6,55e6")).lr == Schedule(1e-3, 1e-4, 50_000_000, 55_000_000)
-    assert "gamma" not in _track_settings_applied(parse("--track", "alphapilot", "--gamma", "0.97"))
-    assert _track_settings_applied(parse("--track", "alphapilot")) == alphapilot
-    assert _config(parse()) == PPOConfig(init_log_std=-1.5, min_log_std=-1.5)  # split_s: the noise alone
-    universal = _config(parse("--random-tracks"))  # the universal recipe under the options
+    assert resolve(parse("--lr", "0.001,0.0001,50e6,55e6")).lr == Schedule(1e-3, 1e-4, 50_000_000, 55_000_000)
+    assert "gamma" not in preset_applied(parse("--track", "alphapilot", "--gamma", "0.97"))
+    assert preset_applied(parse("--track", "alphapilot")) == alphapilot
+    assert resolve(parse()) == PPOConfig(init_log_std=-1.5, min_log_std=-1.5)  # split_s: the noise alone
+    universal = resolve(parse("--random-tracks"))  # the universal recipe under the options
     assert universal.hidden == (128, 128) and universal.gamma == Schedule(0.99) and universal.track_sampler == "random"
     assert universal.lr == Schedule(1e-3, 1e-4, 50_000_000, 55_000_000) and universal.gate_scale == Schedule(0.8)
     assert universal.crash_penalty == Schedule(5.0, 40.0, 40_000_000, 55_000_000)
-    assert universal.track_replay == 0.25 and _config(parse("--random-tracks", "--track-replay", "0")).track_replay == 0
-    assert _config(parse("--random-tracks", "--lr", "0.0005")).lr == Schedule(5e-4)  # an option over the recipe
-    assert _config(parse("--random-tracks", "--hidden", "64,64")).hidden == (64, 64)
-    assert "hidden" not in _track_settings_applied(parse("--random-tracks", "--hidden", "64,64"))
-    randomized = _config(parse("--track", "alphapilot", "--randomize-gates", "0.5"))  # the track's rule, then the
+    assert universal.track_replay == 0.25 and resolve(parse("--random-tracks", "--track-replay", "0")).track_replay == 0
+    assert resolve(parse("--random-tracks", "--lr", "0.0005")).lr == Schedule(5e-4)  # an option over the recipe
+    assert resolve(parse("--random-tracks", "--hidden", "64,64")).hidden == (64, 64)
+    assert "hidden" not in preset_applied(parse("--random-tracks", "--hidden", "64,64"))
+    randomized = resolve(parse("--track", "alphapilot", "--randomize-gates", "0.5"))  # the track's rule, then the
     assert randomized.track_sampler == "perturbed" and randomized.track_level == 0.5  # randomization's on top
     assert randomized.gamma == alphapilot["gamma"] and randomized.bounds_margin == alphapilot["bounds_margin"]
     assert randomized.track_replay == 0.25 and randomized.schedule_clock == "full_level"
@@ -112,21 +113,22 @@ def test_track_settings_apply_under_the_options():
     assert randomized.min_log_std == -3.0 and randomized.init_log_std == -2.0  # nor its noise
     assert (randomized.race_start_prob == 0.25
             and randomized.total_steps == 350_000_000)  # the step budget of its documented runs
-    assert (_config(parse("--randomize-gates", "1")).crash_penalty
+    assert (resolve(parse("--randomize-gates", "1")).crash_penalty
             == Schedule(5.0, 20.0, 7_000_000, 22_000_000))  # split_s: none
-    assert _config(parse("--track", "alphapilot")).track_replay == 0  # none of it without --randomize-gates
-    applied = _track_settings_applied(parse("--track", "alphapilot", "--randomize-gates", "1", "--lr", "0.002"))
+    assert resolve(parse("--track", "alphapilot")).track_replay == 0  # none of it without --randomize-gates
+    applied = preset_applied(parse("--track", "alphapilot", "--randomize-gates", "1", "--lr", "0.002"))
     assert ("lr" not in applied and applied["crash_penalty"] == randomized.crash_penalty
             and applied["gamma"] == alphapilot["gamma"])
     resumed = PPOConfig(track="alphapilot", gamma=0.95)
-    assert _config(parse("--lr", "0.002"), base=resumed) == PPOConfig(track="alphapilot", gamma=0.95, lr=0.002)
+    assert resolve(parse("--lr", "0.002"), base=resumed) == PPOConfig(track="alphapilot", gamma=0.95, lr=0.002)
 
 
 def test_the_tracks_noise_floor_follows_a_lower_initial_noise(tmp_path):
     import argparse
 
-    from droneracing.ppo.commands import _config, _track_settings_applied, add_train_parser, check_train_args
+    from droneracing.ppo.commands import add_train_parser
     from droneracing.ppo.recipe import TRACK_LOG_STD, track_config
+    from droneracing.ppo.settings import check_train_args, preset_applied, resolve
 
     sub = argparse.ArgumentParser().add_subparsers()
     parser = add_train_parser(sub)
@@ -135,34 +137,35 @@ def test_the_tracks_noise_floor_follows_a_lower_initial_noise(tmp_path):
     low = TRACK_LOG_STD - 0.5
     cfg = check_train_args(parse("--init-log-std", str(low)))  # was: "--min-log-std must be <= --init-log-std"
     assert cfg.init_log_std == cfg.min_log_std == low
-    assert _track_settings_applied(parse("--init-log-std", str(low)))["min_log_std"] == low
-    high = _config(parse("--track", "alphapilot", "--init-log-std", str(TRACK_LOG_STD + 0.5)))
+    assert preset_applied(parse("--init-log-std", str(low)))["min_log_std"] == low
+    high = resolve(parse("--track", "alphapilot", "--init-log-std", str(TRACK_LOG_STD + 0.5)))
     assert high.min_log_std == TRACK_LOG_STD  # a higher start keeps the rule's floor
-    both = _config(parse("--init-log-std", str(low), "--min-log-std", str(low - 1)))
+    both = resolve(parse("--init-log-std", str(low), "--min-log-std", str(low - 1)))
     assert both.min_log_std == low - 1  # a floor given is the floor taken
     assert track_config("split_s", init_log_std=low).min_log_std == low  # the library's entry point too
-    randomized = _config(parse("--randomize-gates", "0.5", "--init-log-std", "-3.5"))
+    randomized = resolve(parse("--randomize-gates", "0.5", "--init-log-std", "-3.5"))
     assert randomized.min_log_std == -3.5
 
 
 def test_anneal_lr_false_means_a_constant_rate_on_every_track(tmp_path):
     import argparse
 
-    from droneracing.ppo.commands import _config, add_train_parser
+    from droneracing.ppo.commands import add_train_parser
     from droneracing.ppo.config import Schedule
     from droneracing.ppo.recipe import track_config
+    from droneracing.ppo.settings import resolve
     from droneracing.ppo.train import learning_rate
 
     parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
     def parse(*a):
         return parser.parse_args(["--out", str(tmp_path / "run"), "--quiet", *a])
     assert not track_config("airsim").lr.constant  # the long-leg rule's schedule
-    for cfg in (_config(parse("--track", "airsim", "--anneal-lr", "false")), track_config("airsim", anneal_lr=False),
-                _config(parse("--random-tracks", "--anneal-lr", "false"))):
+    for cfg in (resolve(parse("--track", "airsim", "--anneal-lr", "false")), track_config("airsim", anneal_lr=False),
+                resolve(parse("--random-tracks", "--anneal-lr", "false"))):
         assert cfg.lr == Schedule(1e-3) and learning_rate(cfg) == pytest.approx(1e-3)
-    given = _config(parse("--track", "airsim", "--anneal-lr", "false", "--lr", "1e-3,2e-4,0,1000"))
+    given = resolve(parse("--track", "airsim", "--anneal-lr", "false", "--lr", "1e-3,2e-4,0,1000"))
     assert given.lr == Schedule(1e-3, 2e-4, 0, 1000)  # a schedule given is followed
-    assert _config(parse("--track", "airsim", "--anneal-lr", "true")).lr == track_config("airsim").lr
+    assert resolve(parse("--track", "airsim", "--anneal-lr", "true")).lr == track_config("airsim").lr
 
 
 def test_the_library_and_the_command_line_resolve_a_run_alike(tmp_path, capsys, monkeypatch):
@@ -171,35 +174,39 @@ def test_the_library_and_the_command_line_resolve_a_run_alike(tmp_path, capsys, 
     import yaml
 
     from droneracing.ppo import checkpoint as ckpt
-    from droneracing.ppo.commands import _config, _track_settings_applied, _where, add_train_parser, check_train_args
+    from droneracing.ppo.commands import add_train_parser
     from droneracing.ppo.config import Schedule
     from droneracing.ppo.recipe import track_config
+    from droneracing.ppo.settings import check_train_args, field_namer, preset_applied, resolve
     from droneracing.validation import InputError
 
     parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
     def parse(*a, out=tmp_path / "run"):
         return parser.parse_args(["--out", str(out), "--quiet", *a])
-    assert _config(parse("--random-tracks")) == _config(parse("--track-sampler", "random"))  # the shortcut is that
-    assert _config(parse("--random-tracks")) == track_config("split_s", track_sampler="random")
-    assert (_config(parse("--track", "alphapilot", "--randomize-gates", "0.5"))
+    assert resolve(parse("--random-tracks")) == resolve(parse("--track-sampler", "random"))  # the shortcut is that
+    assert resolve(parse("--random-tracks")) == track_config("split_s", track_sampler="random")
+    assert (resolve(parse("--track", "alphapilot", "--randomize-gates", "0.5"))
             == track_config("alphapilot", track_sampler="perturbed", track_level=0.5))
-    assert _config(parse("--track", "airsim", "--track-sampler", "random")).approach_funnel == 1.0  # no long-leg rule
+    assert resolve(parse("--track", "airsim", "--track-sampler", "random")).approach_funnel == 1.0  # no long-leg rule
     with pytest.raises(InputError, match="^option --random-tracks sets track_sampler random, but option "
                                          "--track-sampler gives fixed"):
-        _config(parse("--random-tracks", "--track-sampler", "fixed"))
+        resolve(parse("--random-tracks", "--track-sampler", "fixed"))
     with pytest.raises(InputError, match="--randomize-gates sets track_level 0.5"):
-        _config(parse("--randomize-gates", "0.5", "--track-level", "0.3"))
+        resolve(parse("--randomize-gates", "0.5", "--track-level", "0.3"))
     file = tmp_path / "f.yaml"
     file.write_text(yaml.safe_dump({"env": {"twr": 1.5}, "ppo": {"total_steps": 5_000_000}}))
-    own = _config(parse("--track", "alphapilot", "--config", str(file), "--twr", "0"))  # 0: the track's 6.4
+    own = resolve(parse("--track", "alphapilot", "--config", str(file), "--twr", "0"))  # 0: the track's 6.4
     assert own.gamma == track_config("alphapilot").gamma == Schedule(0.99)
-    assert _config(parse("--track", "alphapilot", "--config", str(file))).approach_funnel == 4.0  # 1.5: a long leg
-    assert _config(parse("--config", str(file), "--steps", "1000000")).total_steps == 5_000_000  # the file's
+    assert resolve(parse("--track", "alphapilot", "--config", str(file))).approach_funnel == 4.0  # 1.5: a long leg
+    assert resolve(parse("--config", str(file), "--steps", "1000000")).total_steps == 5_000_000  # the file's
     steps = parse("--track", "airsim", "--steps", "100000000")
-    assert check_train_args(steps).total_steps == 100_000_000 and "total_steps" not in _track_settings_applied(steps)
-    assert _where(parse("--track", "airsim", "--steps", "64"), None)("total_steps") == "option --steps"
-    assert _where(parse("--random-tracks"), None)("track_replay") == "the setting 'track_replay' of --random-tracks"
-    assert _where(parse("--track", "airsim"), None)("gamma") == "the track's setting 'gamma'"
+    assert check_train_args(steps).total_steps == 100_000_000 and "total_steps" not in preset_applied(steps)
+    assert field_namer(parse("--track", "airsim", "--steps", "64"), None)("total_steps") == "option --steps"
+    named = field_namer(parse("--random-tracks"), None)
+    assert named("track_replay") == "the setting 'track_replay' of --random-tracks"
+    perturbed = field_namer(parse("--track-sampler", "perturbed"), None)  # the option, not a shortcut not given
+    assert perturbed("track_replay") == "the setting 'track_replay' of track_sampler 'perturbed'"
+    assert field_namer(parse("--track", "airsim"), None)("gamma") == "the track's setting 'gamma'"
     low = check_train_args(parse("--random-tracks", "--init-log-std", "-3.5"))  # PPOConfig's floor -3 follows it
     assert low.init_log_std == low.min_log_std == -3.5
     run = tmp_path / "resumed"
@@ -226,8 +233,9 @@ def test_a_measured_runs_command_still_resolves_to_the_config_it_trained_with(tm
     import shlex
     from pathlib import Path
 
-    from droneracing.ppo.commands import add_train_parser, check_train_args
+    from droneracing.ppo.commands import add_train_parser
     from droneracing.ppo.config import config_to_dict
+    from droneracing.ppo.settings import check_train_args
     record = json.loads((Path(__file__).resolve().parents[1] / "benchmarks" / "results" / f"{name}.json").read_text())
     [command] = record["commands"]
     argv = shlex.split(command)[2:]
@@ -244,15 +252,16 @@ def test_a_config_file_in_sections_with_schedules(tmp_path):
 
     import yaml
 
-    from droneracing.ppo.commands import _config, add_train_parser
+    from droneracing.ppo.commands import add_train_parser
     from droneracing.ppo.config import PPOConfig, Schedule, config_from_dict, config_to_dict
+    from droneracing.ppo.settings import resolve
     from droneracing.validation import InputError
     exp = tmp_path / "exp.yaml"
     exp.write_text(yaml.safe_dump({"ppo": {"gamma": {"start": 0.98, "end": 0.99, "start_steps": 1000,
                                                      "end_steps": 3000}, "num_envs": 256},
                                    "reward": {"crash_penalty": [10, 5, 0, 2000]}, "evaluation": {"eval_laps": 2}}))
     parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
-    cfg = _config(parser.parse_args(["--out", "x", "--config", str(exp), "--num-envs", "128"]))
+    cfg = resolve(parser.parse_args(["--out", "x", "--config", str(exp), "--num-envs", "128"]))
     assert cfg.num_envs == 128 and cfg.eval_laps == 2  # the option over the file
     assert cfg.gamma == Schedule(0.98, 0.99, 1000, 3000) and float(cfg.gamma.at(2000)) == pytest.approx(0.985)
     assert float(cfg.crash_penalty.at(500)) == pytest.approx(8.75)
@@ -284,7 +293,7 @@ def test_every_config_field_is_in_exactly_one_section():
 def test_the_settings_tables_in_the_docs_are_those_of_the_code():
     from pathlib import Path
 
-    from droneracing.ppo.commands import settings_markdown
+    from droneracing.ppo.settings import settings_markdown
     doc = (Path(__file__).resolve().parents[1] / "docs" / "training.md").read_text()
     assert settings_markdown() in doc, "run python scripts/settings_doc.py"
 

@@ -142,7 +142,8 @@ def test_a_randomized_run_fine_tunes_the_last_policy_of_its_seeds_nominal_run_tr
 
     import droneracing.table_runs as table_runs
     from droneracing.ablations import TABLE4_RUNS, TABLE5_RUNS
-    from droneracing.ppo.commands import _config, add_train_parser
+    from droneracing.ppo.commands import add_train_parser
+    from droneracing.ppo.settings import resolve
     from droneracing.reproduce import FINE_TUNE_STEPS, TABLE2_RUNS
     trained = []
 
@@ -155,7 +156,7 @@ def test_a_randomized_run_fine_tunes_the_last_policy_of_its_seeds_nominal_run_tr
     spec.run("gates1", 2, TABLE4_RUNS[1][1])
     assert [r for r, _ in trained] == [tmp_path / "nominal_gates1" / "seed2", tmp_path / "gates1" / "seed2"]
     parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
-    nominal, tuned = (_config(parser.parse_args(["--out", "x", *o])) for _, o in trained)
+    nominal, tuned = (resolve(parser.parse_args(["--out", "x", *o])) for _, o in trained)
     assert nominal.num_gates_observed == tuned.num_gates_observed == 1 and nominal.track_sampler == "fixed"
     assert tuned.init_policy == str(tmp_path / "nominal_gates1" / "seed2" / "last.msgpack")
     assert tuned.track_sampler == "perturbed" and tuned.total_steps == FINE_TUNE_STEPS
