@@ -110,7 +110,7 @@ def test_track_settings_apply_under_the_options():
     assert alphapilot["crash_penalty"] == Schedule(10.0, 5.0, 60_000_000, 100_000_000)
     assert randomized.crash_penalty == Schedule(10.0, 40.0, 7_000_000, 22_000_000)  # from the track's start, x4
     assert randomized.crash_speed == Schedule(0.0)  # the penalty alone, not the fast-leg rule's speed cost
-    assert randomized.min_log_std == -3.0 and randomized.init_log_std == -2.0  # nor its noise
+    assert randomized.min_log_std == Schedule(-3.0) and randomized.init_log_std == -2.0  # nor its noise
     assert (randomized.race_start_prob == 0.25
             and randomized.total_steps == 350_000_000)  # the step budget of its documented runs
     assert (resolve(parse("--randomize-gates", "1")).crash_penalty
@@ -127,8 +127,10 @@ def test_the_tracks_noise_floor_follows_a_lower_initial_noise(tmp_path):
     import argparse
 
     from droneracing.ppo.commands import add_train_parser
-    from droneracing.ppo.recipe import TRACK_LOG_STD, track_config
+    from droneracing.ppo.config import Schedule
+    from droneracing.ppo.recipe import TRACK_LOG_STD, floor_at_init, track_config
     from droneracing.ppo.settings import check_train_args, preset_applied, resolve
+    from droneracing.validation import InputError
 
     sub = argparse.ArgumentParser().add_subparsers()
     parser = add_train_parser(sub)
@@ -136,15 +138,22 @@ def test_the_tracks_noise_floor_follows_a_lower_initial_noise(tmp_path):
         return parser.parse_args(["--out", str(tmp_path / "run"), "--quiet", *a])
     low = TRACK_LOG_STD - 0.5
     cfg = check_train_args(parse("--init-log-std", str(low)))  # was: "--min-log-std must be <= --init-log-std"
-    assert cfg.init_log_std == cfg.min_log_std == low
+    assert cfg.init_log_std == cfg.min_log_std.start == low and cfg.min_log_std.constant
     assert preset_applied(parse("--init-log-std", str(low)))["min_log_std"] == low
     high = resolve(parse("--track", "alphapilot", "--init-log-std", str(TRACK_LOG_STD + 0.5)))
-    assert high.min_log_std == TRACK_LOG_STD  # a higher start keeps the rule's floor
+    assert high.min_log_std == Schedule(TRACK_LOG_STD)  # a higher start keeps the rule's floor
     both = resolve(parse("--init-log-std", str(low), "--min-log-std", str(low - 1)))
-    assert both.min_log_std == low - 1  # a floor given is the floor taken
-    assert track_config("split_s", init_log_std=low).min_log_std == low  # the library's entry point too
+    assert both.min_log_std == Schedule(low - 1)  # a floor given is the floor taken
+    assert track_config("split_s", init_log_std=low).min_log_std == Schedule(low)  # the library's entry point too
     randomized = resolve(parse("--randomize-gates", "0.5", "--init-log-std", "-3.5"))
-    assert randomized.min_log_std == -3.5
+    assert randomized.min_log_std == Schedule(-3.5)
+    falling = resolve(parse("--min-log-std=-1.5,-2.5,3e8,3e8"))  # a floor that moves during training
+    assert falling.min_log_std == Schedule(-1.5, -2.5, 300_000_000, 300_000_000)
+    assert floor_at_init({"min_log_std": Schedule(-1.0, -2.0, 5, 5)}, {"init_log_std": -1.5}) == {
+        "min_log_std": Schedule(-1.5, -2.0, 5, 5)}  # lowered where above the initial noise, start and end alike
+    with pytest.raises(InputError, match=r"--min-log-std \(-1.5,-1.0,5,5\) must be <= .*init_log_std' \(-1.5\) "
+                                         "from start to end"):
+        check_train_args(parse("--min-log-std=-1.5,-1.0,5,5"))
 
 
 def test_anneal_lr_false_means_a_constant_rate_on_every_track(tmp_path):
@@ -208,7 +217,7 @@ def test_the_library_and_the_command_line_resolve_a_run_alike(tmp_path, capsys, 
     assert perturbed("track_replay") == "the setting 'track_replay' of track_sampler 'perturbed'"
     assert field_namer(parse("--track", "airsim"), None)("gamma") == "the track's setting 'gamma'"
     low = check_train_args(parse("--random-tracks", "--init-log-std", "-3.5"))  # PPOConfig's floor -3 follows it
-    assert low.init_log_std == low.min_log_std == -3.5
+    assert low.init_log_std == low.min_log_std.start == -3.5
     run = tmp_path / "resumed"
     ckpt.save_config(run, check_train_args(parse("--track", "airsim", out=run)), {"seed": 0})
     assert check_train_args(parse("--resume", "--anneal-lr", "false", out=run)).lr == Schedule(1e-3)
@@ -320,7 +329,7 @@ def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
     assert track_config("alphapilot").crash_speed == own["crash_speed"]
     assert track_config("split_s").crash_speed == Schedule(0.0)  # a 21 m/s leg: none
     split_s = track_config("split_s")  # every fixed track: the initial noise as its floor
-    assert split_s.init_log_std == split_s.min_log_std == -1.5
+    assert split_s.init_log_std == split_s.min_log_std.start == -1.5
     slow = settings_of_track("alphapilot", twr=1.5)  # 11 m/s^2: no fast leg, but 3.7 s on the longest
     assert slow == {**{k: v for k, v in own.items() if k not in ("crash_penalty", "crash_speed")},
                     "gamma": Schedule(0.995, 0.99, 310_640_640, 310_640_640),

@@ -52,6 +52,21 @@ def test_metrics_finite_and_steps_counted(trained):
     assert float(ts.stats.count) == pytest.approx(TINY.num_updates * TINY.batch_size, rel=1e-3)
 
 
+def test_a_moving_noise_floor_trains_as_the_constant_floor_in_force():
+    """A floor of -1 that falls to -3 only after the run trains exactly like a constant -1, though the
+    model's own floor is then -3 (the floor acts in the rollout and in the loss), and not like a
+    constant -3; its value is logged."""
+    base = dataclasses.replace(TINY, init_log_std=-1.0, total_steps=TINY.batch_size * 3, ent_coef=0.0)
+    def run(floor):
+        ts, metrics = jax.jit(make_train(dataclasses.replace(base, min_log_std=floor)).train)(jax.random.PRNGKey(0))
+        return jax.tree.leaves(ts.net_params), metrics
+    late, metrics = run(Schedule(-1.0, -3.0, 10 * TINY.batch_size, 10 * TINY.batch_size))
+    for a, b in zip(late, run(Schedule(-1.0))[0]):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+    assert not all(np.allclose(a, b) for a, b in zip(late, run(Schedule(-3.0))[0]))  # the floor binds here
+    np.testing.assert_allclose(metrics["weights/min_log_std"], [-1.0, -1.0, -1.0])
+
+
 def test_body_rate_penalty_only_in_initial_stage():
     stage = Schedule(0.5, 0.0, TINY.batch_size, TINY.batch_size)
     cfg = dataclasses.replace(TINY, body_rate=stage, total_steps=TINY.batch_size * 3)

@@ -8,7 +8,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from droneracing.ppo.config import SCHEDULE_FIELDS, PPOConfig
+from droneracing.ppo.config import PPOConfig, Schedule
 from droneracing.ppo.settings import add_config_options, check_train_args, preset_applied, shown
 from droneracing.validation import SEED, at_least, check
 
@@ -27,7 +27,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         print(f"{whose} training settings {', '.join(f'{k}={shown(v)}' for k, v in applied.items())} "
               "(options override them)")
     late = [f"{k}={shown(v)}" for k, v in applied.items()
-            if k in SCHEDULE_FIELDS and not v.constant and v.end_steps > cfg.total_steps]
+            if isinstance(v, Schedule) and not v.constant and v.end_steps > cfg.total_steps]
     if late and cfg.schedule_clock == "steps":
         print(f"note: the schedules {', '.join(late)} change beyond this run's total_steps {cfg.total_steps} "
               "(their step counts are absolute, not shares of the run)", file=sys.stderr)

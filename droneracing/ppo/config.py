@@ -8,7 +8,7 @@ from typing import Any, Callable
 from droneracing.ppo.schedule import Schedule, schedule_from_data
 from droneracing.validation import MAX_STEPS, InputError, Rule, at_least, check_fields, positive, short, steps, unit
 
-SCHEDULE_FIELDS = ("gamma", "lr", "body_rate", "gate_scale", "crash_penalty", "crash_speed")
+SCHEDULE_FIELDS = ("gamma", "lr", "body_rate", "gate_scale", "crash_penalty", "crash_speed", "min_log_std")
 """The PPOConfig fields that are schedules (a number, or a value that moves during training)."""
 
 
@@ -67,9 +67,11 @@ class PPOConfig:
     rotor_modes_noise: bool = True
     """Draw exploration noise independently in the collective, roll, pitch and yaw modes of the
     rotor thrusts (one std each) instead of per rotor; the actions are rotor thrusts either way."""
-    min_log_std: float = -3.0
+    min_log_std: Schedule = Schedule(-3.0)
     """Floor of the policy's log standard deviation (-3: std >= 0.05; -20: none), so that exploration
-    never collapses."""
+    never collapses; a schedule on the steps clock (like gamma) lowers or raises it during training
+    (``--min-log-std=-1,-2,300000000,300000000``, with ``=`` as it starts with a minus: -1 until 300 M
+    steps, -2 after); a run's saved policy samples with the schedule's lowest value as its floor."""
     reward_scale: float = 0.1
     """Multiplier on the reward before GAE."""
     total_steps: int = 200_000_000
@@ -315,8 +317,9 @@ def check_config(cfg: PPOConfig, where: Callable[[str], str] = lambda name: f"co
         raise InputError(f"{named('track_replay')} needs a track bank of at least 2 courses ({named('track_bank')})")
     if cfg.curriculum_lower_above < cfg.curriculum_raise_below:
         raise InputError(f"{named('curriculum_lower_above')} must be >= {named('curriculum_raise_below')}")
-    if cfg.min_log_std > cfg.init_log_std:
-        raise InputError(f"{named('min_log_std')} must be <= {named('init_log_std')}")
+    if cfg.min_log_std.highest > cfg.init_log_std:
+        raise InputError(f"{where('min_log_std')} ({cfg.min_log_std.text()}) must be <= "
+                         f"{named('init_log_std')}{'' if cfg.min_log_std.constant else ' from start to end'}")
     if cfg.num_minibatches > cfg.batch_size:
         raise InputError(f"{named('num_minibatches')} must be at most the batch, num_envs x num_steps = "
                          f"{cfg.batch_size}")

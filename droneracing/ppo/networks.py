@@ -52,6 +52,17 @@ class ActorCritic(nn.Module):
         return mean, jnp.broadcast_to(log_std, mean.shape), value
 
 
+def floored(apply_fn, floor: Array):
+    """``apply_fn`` (an ActorCritic's apply) with its log standard deviation raised to at least
+    ``floor``: a floor that moves during training above the model's own."""
+
+    def apply(params, obs: Array) -> tuple[Array, Array, Array]:
+        mean, log_std, value = apply_fn(params, obs)
+        return mean, jnp.maximum(log_std, floor), value
+
+    return apply
+
+
 # Rows: the collective, roll, pitch and yaw modes of the four rotor thrusts (orthonormal; the
 # signs follow droneracing.dynamics.mix). Exploration noise drawn in this basis can be large in
 # collective thrust, which is benign, and small in the torques, which tumble the drone.

@@ -3,6 +3,7 @@ the same for the built-in tracks and a user's file, and the settings of the univ
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -129,11 +130,18 @@ def floor_at_init(settings: dict[str, Any], given: dict[str, Any]) -> dict[str, 
     where they set none, lowered to the initial noise ``init_log_std`` that ``given`` (the options or
     the file of a run) sets, where that is lower and ``given`` sets no floor of its own: a run that
     starts with less noise than the floor keeps the rule's intent (the noise never falls below where
-    it starts) instead of failing the check that the floor is at most the initial noise."""
+    it starts) instead of failing the check that the floor is at most the initial noise (a floor that
+    changes during training is lowered where it is above that noise, start and end alike)."""
     if "min_log_std" in given or "init_log_std" not in given:
         return settings
     init = float(given["init_log_std"])
-    return settings if settings.get("min_log_std", PPOConfig.min_log_std) <= init else {**settings, "min_log_std": init}
+    floor = settings.get("min_log_std", PPOConfig.min_log_std)
+    floor = floor if isinstance(floor, Schedule) else Schedule(float(floor))
+    if floor.highest <= init:
+        return settings
+    lowered = init if floor.constant else dataclasses.replace(floor, start=min(floor.start, init),
+                                                              end=min(floor.end, init))
+    return {**settings, "min_log_std": lowered}
 
 
 def constant_lr_unless_annealed(settings: dict[str, Any], given: dict[str, Any]) -> dict[str, Any]:

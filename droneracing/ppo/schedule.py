@@ -26,6 +26,21 @@ class Schedule:
     def constant(self) -> bool:
         return self.end is None
 
+    @property
+    def lowest(self) -> float:
+        """The least value it takes."""
+        return self.start if self.end is None else min(self.start, self.end)
+
+    @property
+    def highest(self) -> float:
+        """The greatest value it takes."""
+        return self.start if self.end is None else max(self.start, self.end)
+
+    def text(self) -> str:
+        """As an option writes it: ``0.98`` or ``0.98,0.99,20000000,60000000``."""
+        return str(self.start) if self.end is None else ",".join(
+            str(v) for v in (self.start, self.end, self.start_steps, self.end_steps))
+
     def at(self, steps):
         """The value after ``steps`` environment steps (a float32 JAX scalar; ``steps`` may be traced)."""
         import jax.numpy as jnp

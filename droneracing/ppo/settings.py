@@ -52,8 +52,7 @@ def _schedule(text: str) -> Schedule:
 
 def shown(default) -> str:
     if isinstance(default, Schedule):
-        return str(default.start) if default.constant else ",".join(
-            str(v) for v in (default.start, default.end, default.start_steps, default.end_steps))
+        return default.text()
     return ",".join(map(str, default)) if isinstance(default, tuple) else str(default)
 
 

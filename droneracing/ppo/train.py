@@ -43,6 +43,7 @@ from droneracing.ppo.config import PPOConfig
 from droneracing.ppo.networks import (
     ActorCritic,
     RunningStats,
+    floored,
     gaussian_log_prob,
     init_stats,
     noise_basis,
@@ -123,8 +124,9 @@ def build_env_params(cfg: PPOConfig, track: Track, quad: QuadParams, starts: tup
     return make_params(quad, track, reward, pool_size=cfg.num_envs, demo=demo, bank=bank)
 
 
-def rollout(key: Array, env: Env, model: ActorCritic, ts: TrainState, cfg: PPOConfig):
-    """Step all envs num_steps times; returns (env_state, obs, Transition, per-step info, pooled states,
+def rollout(key: Array, env: Env, apply_fn: Callable, ts: TrainState, cfg: PPOConfig):
+    """Step all envs num_steps times with the policy ``apply_fn`` (the model's apply, with this update's
+    noise floor); returns (env_state, obs, Transition, per-step info, pooled states,
     crash memory): the memory (:func:`droneracing.ppo.tracks.remember_crashes`) holds each env's last
     course it crashed on in this rollout when replay_slots(cfg) > 0, else it is None."""
     step = jax.vmap(env.step, in_axes=(0, None, 0, 0))
@@ -135,11 +137,11 @@ def rollout(key: Array, env: Env, model: ActorCritic, ts: TrainState, cfg: PPOCo
         env_state, obs, memory = carry
         k_act, k_env = jax.random.split(k)
         norm_obs = normalize(ts.stats, obs)
-        mean, log_std, value = model.apply(ts.net_params, norm_obs)
+        mean, log_std, value = apply_fn(ts.net_params, norm_obs)
         action = sample_action(k_act, mean, log_std, basis)
         keys = jax.random.split(k_env, obs.shape[0])
         nxt, obs2, reward, term, trunc, info = step(keys, ts.env_params, env_state, jnp.clip(action, -1.0, 1.0))
-        final_value = model.apply(ts.net_params, normalize(ts.stats, info.final_obs))[2]
+        final_value = apply_fn(ts.net_params, normalize(ts.stats, info.final_obs))[2]
         tr = Transition(obs=norm_obs, action=action, log_prob=gaussian_log_prob(mean, log_std, action, basis),
                         value=value, reward=reward * cfg.reward_scale, terminated=term, truncated=trunc,
                         final_value=final_value)
@@ -194,6 +196,12 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
 def discount(cfg: PPOConfig, steps: Array) -> Array:
     """The discount after ``steps`` environment steps."""
     return cfg.gamma.at(steps)
+
+
+def noise_floor(cfg: PPOConfig, steps: Array) -> Array:
+    """The floor of the policy's log standard deviation after ``steps`` environment steps (for
+    thrust-to-weight 3.3; :func:`noise_shift` moves it to the quadrotor's)."""
+    return cfg.min_log_std.at(steps)
 
 
 def full_steps_for(cfg: PPOConfig, ts: TrainState) -> Array:
@@ -297,7 +305,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
     hover = thrust_to_action(quad, quad.mass * quad.gravity / 4.0)
     shift = noise_shift(quad)
     model = ActorCritic(hidden=tuple(cfg.hidden), init_log_std=cfg.init_log_std + shift,
-                         min_log_std=cfg.min_log_std + shift, action_bias=float(hover), tanh_mean=cfg.tanh_mean)
+                         min_log_std=cfg.min_log_std.lowest + shift, action_bias=float(hover), tanh_mean=cfg.tanh_mean)
     sampler = make_sampler(cfg, track)
     n_replay = replay_slots(cfg)
     env_params0 = build_env_params(cfg, track, quad, starts)
@@ -342,7 +350,9 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
             reward=env_params0.reward.replace(body_rate=body_rate, crash_penalty=crash_penalty(cfg, clock),
                                               crash_speed=cfg.crash_speed.at(clock)),
             track=env_params0.track.replace(size=env_params0.track.size * scale), bank=bank))
-        env_state, obs, tr, raw_obs, logged, pooled, memory = rollout(k_roll, env, model, ts, cfg)
+        floor = noise_floor(cfg, ts.steps)
+        policy = model.apply if cfg.min_log_std.constant else floored(model.apply, floor + shift)
+        env_state, obs, tr, raw_obs, logged, pooled, memory = rollout(k_roll, env, policy, ts, cfg)
         raw_obs, logged, pooled = gather((raw_obs, logged, pooled))  # (num_steps, num_envs, ...)
         final = None
         if sampler is not None:
@@ -354,11 +364,11 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         batch = Batch(obs=tr.obs, action=tr.action, log_prob=tr.log_prob, value=tr.value, advantage=advantage,
                       target=target)
         lr = learning_rate(cfg, clock)
-        net_params, opt_state, loss_stats = update_epochs(k_sgd, ts.net_params, ts.opt_state, batch, model.apply,
+        net_params, opt_state, loss_stats = update_epochs(k_sgd, ts.net_params, ts.opt_state, batch, policy,
                                                           _optimizer(cfg, lr), cfg, axis_name)
         lr_now = lr(ts.update * cfg.num_epochs * cfg.num_minibatches) if callable(lr) else lr
         metrics = {**rollout_metrics(ts.env_params, logged, cfg), **loss_stats, "weights/gamma": gamma,
-                   "weights/lr": jnp.float32(lr_now)}
+                   "weights/lr": jnp.float32(lr_now), "weights/min_log_std": floor}
         crash_ema = jnp.where(metrics["episode/count_hover"] > 0,
                               0.9 * ts.crash_ema + 0.1 * metrics["episode/crash_ratio_hover"], ts.crash_ema)
         env_params = refresh_pool(k_pool, ts.env_params, pooled, crash_ema, metrics["episode/gate_success_hover"], cfg,
