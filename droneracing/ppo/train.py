@@ -368,7 +368,9 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
                                                           _optimizer(cfg, lr), cfg, axis_name)
         lr_now = lr(ts.update * cfg.num_epochs * cfg.num_minibatches) if callable(lr) else lr
         metrics = {**rollout_metrics(ts.env_params, logged, cfg), **loss_stats, "weights/gamma": gamma,
-                   "weights/lr": jnp.float32(lr_now), "weights/min_log_std": floor}
+                   "weights/lr": jnp.float32(lr_now)}
+        if not cfg.min_log_std.constant:
+            metrics["weights/min_log_std"] = floor
         crash_ema = jnp.where(metrics["episode/count_hover"] > 0,
                               0.9 * ts.crash_ema + 0.1 * metrics["episode/crash_ratio_hover"], ts.crash_ema)
         env_params = refresh_pool(k_pool, ts.env_params, pooled, crash_ema, metrics["episode/gate_success_hover"], cfg,
