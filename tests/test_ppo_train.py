@@ -12,7 +12,7 @@ from droneracing.ppo.config import PPOConfig, Schedule
 from droneracing.ppo.networks import make_policy
 from droneracing.ppo.parallel import make_chunk
 from droneracing.ppo.pool import per_gate_pool
-from droneracing.ppo.train import crash_penalty, discount, learning_rate, make_train
+from droneracing.ppo.train import learning_rate, make_train
 from droneracing.track import make_track
 
 TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=1, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 2)
@@ -81,7 +81,7 @@ def test_discount_schedule_moves_gamma_between_its_steps():
     np.testing.assert_allclose(metrics["weights/gamma"], [0.98, 0.98, 0.985, 0.99, 0.99], rtol=1e-6)
     constant = dataclasses.replace(TINY, gamma=0.97)  # a number: a constant schedule
     assert constant.gamma == Schedule(0.97)
-    assert float(discount(constant, jnp.int32(10 ** 9))) == pytest.approx(0.97)
+    assert float(constant.gamma.at(jnp.int32(10 ** 9))) == pytest.approx(0.97)
 
 
 def test_crash_cost_schedules_move_the_penalty_and_the_speed_cost_between_their_steps():
@@ -92,7 +92,7 @@ def test_crash_cost_schedules_move_the_penalty_and_the_speed_cost_between_their_
     np.testing.assert_allclose(metrics["weights/crash_penalty"], [10.0, 10.0, 7.5, 5.0, 5.0], rtol=1e-6)
     np.testing.assert_allclose(metrics["weights/crash_speed"], [0.4, 0.4, 0.2, 0.0, 0.0], rtol=1e-6, atol=1e-7)
     assert dataclasses.replace(TINY, crash_speed=0.3).crash_speed == Schedule(0.3)  # a number: a constant
-    assert float(crash_penalty(dataclasses.replace(TINY, crash_penalty=3.0), jnp.int32(10 ** 9))) == 3.0
+    assert float(dataclasses.replace(TINY, crash_penalty=3.0).crash_penalty.at(jnp.int32(10 ** 9))) == 3.0
 
 
 def test_the_learning_rate_follows_its_schedule_or_anneals_a_constant():

@@ -193,17 +193,6 @@ def rollout_metrics(env_params: EnvParams, logged, cfg: PPOConfig) -> dict:
     return m
 
 
-def discount(cfg: PPOConfig, steps: Array) -> Array:
-    """The discount after ``steps`` environment steps."""
-    return cfg.gamma.at(steps)
-
-
-def noise_floor(cfg: PPOConfig, steps: Array) -> Array:
-    """The floor of the policy's log standard deviation after ``steps`` environment steps (for
-    thrust-to-weight 3.3; :func:`noise_shift` moves it to the quadrotor's)."""
-    return cfg.min_log_std.at(steps)
-
-
 def full_steps_for(cfg: PPOConfig, ts: TrainState) -> Array:
     """``ts.full_steps`` for a resumed run whose ceiling cfg.track_level differs from the one the count
     was for: kept where the level is already at the new ceiling and the count was started, else -1, so
@@ -219,16 +208,6 @@ def schedule_steps(cfg: PPOConfig, steps: Array, full_steps: Array) -> Array:
     if cfg.schedule_clock == "steps":
         return steps
     return jnp.where(full_steps >= 0, steps - full_steps, 0)
-
-
-def crash_penalty(cfg: PPOConfig, steps: Array) -> Array:
-    """The crash penalty after ``steps`` environment steps."""
-    return cfg.crash_penalty.at(steps)
-
-
-def gate_scale(cfg: PPOConfig, steps: Array) -> Array:
-    """Factor on the gates' side length after ``steps`` steps of the schedule clock (the gate-size curriculum)."""
-    return cfg.gate_scale.at(steps)
 
 
 REFERENCE_TWR = 3.3
@@ -338,7 +317,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
         # a resumed run trains with the weights its (possibly changed) config says; only the pools carry.
         body_rate = cfg.body_rate.at(ts.steps)
         clock = schedule_steps(cfg, ts.steps, ts.full_steps)
-        scale = gate_scale(cfg, clock)
+        scale = cfg.gate_scale.at(clock)
         bank = ts.env_params.bank
         if sampler is not None:  # a fresh bank of tracks at the current level, the same on every device
             bank = draw_bank(sampler, jax.random.fold_in(k_pool, 1), ts.level, cfg.track_bank)
@@ -347,10 +326,10 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
                 bank = with_replayed(bank, ts.env_params.bank, n_replay)
         ts = ts.replace(env_params=ts.env_params.replace(
             quad=env_params0.quad,
-            reward=env_params0.reward.replace(body_rate=body_rate, crash_penalty=crash_penalty(cfg, clock),
+            reward=env_params0.reward.replace(body_rate=body_rate, crash_penalty=cfg.crash_penalty.at(clock),
                                               crash_speed=cfg.crash_speed.at(clock)),
             track=env_params0.track.replace(size=env_params0.track.size * scale), bank=bank))
-        floor = noise_floor(cfg, ts.steps)
+        floor = cfg.min_log_std.at(ts.steps)  # the noise floor for TWR 3.3; + shift: the quadrotor's
         policy = model.apply if cfg.min_log_std.constant else floored(model.apply, floor + shift)
         env_state, obs, tr, raw_obs, logged, pooled, memory = rollout(k_roll, env, policy, ts, cfg)
         raw_obs, logged, pooled = gather((raw_obs, logged, pooled))  # (num_steps, num_envs, ...)
@@ -359,7 +338,7 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
             final, memory = (env_state, memory) if axis_name is None else jax.tree.map(
                 lambda a: jax.lax.all_gather(a, axis_name, axis=0, tiled=True), (env_state, memory))
         last_value = model.apply(ts.net_params, normalize(ts.stats, obs))[2]
-        gamma = discount(cfg, ts.steps)
+        gamma = cfg.gamma.at(ts.steps)
         advantage, target = gae(tr, last_value, gamma, cfg.gae_lambda)
         batch = Batch(obs=tr.obs, action=tr.action, log_prob=tr.log_prob, value=tr.value, advantage=advantage,
                       target=target)
