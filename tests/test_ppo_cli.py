@@ -233,7 +233,8 @@ RECIPE_RUNS = ("train_split_s_logstd15_seed0", "train_split_s_logstd15_seed1", "
                "alphapilot_logstd15_seed1", "alphapilot_logstd15_seed2", "train_airsim_longleg_seed0",
                "universal_table3_cp40_seed0", "universal_table3_cp40_seed1", "universal_table3_cp40_seed2",
                "universal_table3_no_safety_seed1", "universal_table3_no_safety_seed2",
-               "universal_table3_plain_seed0", "universal_table3_plain_seed1")
+               "universal_table3_plain_seed0", "universal_table3_plain_seed1",
+               "universal_table3_plain_seed2")
 """Result files of the runs behind the README's tables, each trained by one ``droneracing train`` command."""
 
 
