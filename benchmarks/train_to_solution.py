@@ -18,7 +18,7 @@ from droneracing.devices import split_cpu
 from droneracing.io import provenance, write_json
 from droneracing.planning.commands import PAPER_TABLE
 from droneracing.ppo.checkpoint import load_meta, run_config_fields
-from droneracing.ppo.config import config_to_dict
+from droneracing.ppo.config_file import config_to_dict
 from droneracing.ppo.evaluation import evaluate_run
 from droneracing.ppo.loop import run_training
 from droneracing.ppo.parallel import resolve_devices

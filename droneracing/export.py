@@ -83,7 +83,7 @@ def obs_layout(env_cfg) -> list[dict]:
 def policy_metadata(trainer, data: dict, source: str) -> dict:
     """What a user of the exported file needs: observation layout, action mapping, track, config."""
     from droneracing import __version__
-    from droneracing.ppo.config import config_to_dict
+    from droneracing.ppo.config_file import config_to_dict
     from droneracing.track import get_track, track_to_yaml
 
     cfg, env_cfg, quad = trainer.cfg, trainer.env.cfg, trainer.env_params.quad

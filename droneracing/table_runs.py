@@ -257,7 +257,7 @@ def raced_many(run: Path, out: Path, policy: str = "best", **options) -> dict:
     the same tracks (so tables sharing a run and an output directory race it once), else evaluated again."""
     from droneracing.io import read_summary
     from droneracing.ppo import checkpoint as ckpt
-    from droneracing.ppo.config import config_to_dict
+    from droneracing.ppo.config_file import config_to_dict
     from droneracing.ppo.evaluation import evaluate_many, many_tracks_options
     if (out / "summary.json").exists() and has_policy(run):
         s = read_summary(out / "summary.json")

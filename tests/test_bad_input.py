@@ -8,7 +8,8 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from droneracing.ppo.config import PPOConfig, config_from_dict, config_to_dict
+from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.config_file import config_from_dict, config_to_dict
 from droneracing.track import TRACK_DIR, TrackError, parse_track
 from droneracing.validation import InputError
 

@@ -245,7 +245,7 @@ def test_a_measured_runs_command_still_resolves_to_the_config_it_trained_with(tm
     from pathlib import Path
 
     from droneracing.ppo.commands import add_train_parser
-    from droneracing.ppo.config import config_to_dict
+    from droneracing.ppo.config_file import config_to_dict
     from droneracing.ppo.settings import check_train_args
     record = json.loads((Path(__file__).resolve().parents[1] / "benchmarks" / "results" / f"{name}.json").read_text())
     [command] = record["commands"]
@@ -264,7 +264,8 @@ def test_a_config_file_in_sections_with_schedules(tmp_path):
     import yaml
 
     from droneracing.ppo.commands import add_train_parser
-    from droneracing.ppo.config import PPOConfig, Schedule, config_from_dict, config_to_dict
+    from droneracing.ppo.config import PPOConfig, Schedule
+    from droneracing.ppo.config_file import config_from_dict, config_to_dict
     from droneracing.ppo.settings import resolve
     from droneracing.validation import InputError
     exp = tmp_path / "exp.yaml"

@@ -12,7 +12,8 @@ from flax import serialization
 
 from droneracing.env import HOVER, TRAJECTORY
 from droneracing.io import atomic_write_bytes, provenance, write_json
-from droneracing.ppo.config import PPOConfig, config_from_dict, config_to_dict
+from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.config_file import config_from_dict, config_to_dict
 from droneracing.ppo.networks import RunningStats
 from droneracing.validation import InputError
 

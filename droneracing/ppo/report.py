@@ -14,7 +14,7 @@ from jax import Array
 
 from droneracing.evaluate import Rollout, evaluate, make_rollout, summarize
 from droneracing.io import provenance, write_json, write_trajectory_csv
-from droneracing.ppo.config import config_to_dict
+from droneracing.ppo.config_file import config_to_dict
 from droneracing.ppo.networks import ActorCritic, make_policy
 from droneracing.ppo.train import Trainer
 from droneracing.track import Track

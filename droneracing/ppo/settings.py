@@ -131,7 +131,7 @@ def _file_config(args: argparse.Namespace) -> dict:
     import yaml
 
     from droneracing.ppo.checkpoint import run_config_fields
-    from droneracing.ppo.config import config_from_dict, flat_fields
+    from droneracing.ppo.config_file import config_from_dict, flat_fields
     path = Path(args.config)
     try:
         data = yaml.safe_load(path.read_text())
