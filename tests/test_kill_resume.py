@@ -114,3 +114,14 @@ def test_an_interrupted_run_waits_for_its_tensorboard_writer_only_so_long():
     release.set()
     _close_writer(Writer(), timeout_s=None)
     assert closed == [True]
+
+
+def test_a_resumed_runs_progress_bar_counts_from_where_it_stands(tmp_path, capsys):
+    from droneracing.ppo.loop import run_training
+    cfg = PPOConfig(**OPTIONS, total_steps=4 * 16 * 8)
+    run_training(cfg, tmp_path, steps=2 * cfg.batch_size, quiet=True)
+    capsys.readouterr()
+    run_training(cfg, tmp_path, resume=True)  # on to the config's total
+    bar = capsys.readouterr().err
+    assert f"{2 * cfg.batch_size}/{cfg.total_steps} steps" in bar  # it starts at the checkpoint's steps
+    assert f"{cfg.total_steps}/{cfg.total_steps} steps" in bar and f"0/{cfg.total_steps}" not in bar

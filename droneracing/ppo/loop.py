@@ -93,9 +93,9 @@ def _chunk_means(metrics: dict) -> dict[str, float]:
     return out
 
 
-def _progress(total: float, unit: str, quiet: bool):
+def _progress(total: float, initial: float, unit: str, quiet: bool):
     from tqdm import tqdm
-    return tqdm(total=total, unit=unit, disable=quiet, dynamic_ncols=True,
+    return tqdm(total=total, initial=initial, unit=unit, disable=quiet, dynamic_ncols=True,
                 bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} {unit} [{elapsed}<{remaining}{postfix}]")
 
 
@@ -173,7 +173,9 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     if (budget_steps or 0) + cfg.batch_size * cfg.eval_every > MAX_STEPS:
         raise InputError(f"steps: {start_steps} done + {steps} more pass {MAX_STEPS}, the trainer's int32 count")
     budget_s = wall0 - prepare_s + minutes * 60 if minutes else None
-    bar = _progress(budget_s - wall0 if budget_s else (steps or cfg.total_steps), "s" if budget_s else "steps", quiet)
+    # The bar counts the run's steps (or seconds) from 0, so a resumed run's shows where it stands.
+    bar = _progress(budget_s or budget_steps or cfg.total_steps, wall0 if budget_s else start_steps,
+                    "s" if budget_s else "steps", quiet)
     t0 = time.time()
     interrupted = False
     try:
@@ -208,7 +210,7 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
             if improved:  # after the checkpoint that records it; a resume rewrites it from there
                 ckpt.save_policy(out / ckpt.BEST, *best)
             ckpt.save_policy(out / ckpt.LAST, *policy)
-            done = (wall - wall0) if budget_s else (n_steps - start_steps)
+            done = wall if budget_s else n_steps
             bar.update(min(done, bar.total) - bar.n)  # tqdm drops its total once n passes it
             lap = row["episode/lap_time"]
             bar.set_postfix_str(f"{row['steps_per_s']:.0f} steps/s, lap {lap:.2f} s, "
