@@ -125,3 +125,57 @@ def test_a_resumed_runs_progress_bar_counts_from_where_it_stands(tmp_path, capsy
     bar = capsys.readouterr().err
     assert f"{2 * cfg.batch_size}/{cfg.total_steps} steps" in bar  # it starts at the checkpoint's steps
     assert f"{cfg.total_steps}/{cfg.total_steps} steps" in bar and f"0/{cfg.total_steps}" not in bar
+
+
+SNAPSHOT_CFG = PPOConfig(**OPTIONS, total_steps=4 * 16 * 8)
+HALF = 2 * SNAPSHOT_CFG.batch_size
+
+
+@pytest.fixture(scope="module")
+def snapshotted(tmp_path_factory):
+    """A run of 4 updates that kept a snapshot at the first checkpoint past 2 updates less one step."""
+    from droneracing.ppo.loop import run_training
+    run = tmp_path_factory.mktemp("snapshotted") / "run"
+    run_training(SNAPSHOT_CFG, run, quiet=True, snapshots=(HALF - 1,))
+    return run
+
+
+def _branch(snapshotted: Path, to: Path, cfg: PPOConfig) -> Path:
+    import shutil
+
+    from droneracing.ppo.loop import SNAPSHOTS, run_training
+    shutil.copytree(snapshotted / SNAPSHOTS / str(HALF), to)
+    run_training(cfg, to, resume=True, quiet=True)
+    return to
+
+
+def test_a_snapshot_is_a_run_directory_whose_resume_ends_where_the_run_ends(snapshotted, tmp_path):
+    from droneracing.ppo.loop import SNAPSHOTS
+    snapshot = snapshotted / SNAPSHOTS / str(HALF)
+    assert sorted(p.name for p in (snapshotted / SNAPSHOTS).iterdir()) == [snapshot.name]  # no partial copy left
+    assert _checkpointed(snapshot) == HALF and not (snapshot / "tb").exists()
+    assert _steps_column(snapshot / "metrics.csv") == [SNAPSHOT_CFG.batch_size, HALF]
+    branch = _branch(snapshotted, tmp_path / "branch", SNAPSHOT_CFG)
+    (a, meta_a), (b, meta_b) = _state(snapshotted), _state(branch)
+    assert _steps_column(branch / "metrics.csv") == _steps_column(snapshotted / "metrics.csv")
+    assert meta_b["steps"] == meta_a["steps"] == SNAPSHOT_CFG.total_steps
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_a_branch_with_a_schedule_moving_at_its_snapshot_is_a_run_with_it_from_the_start(snapshotted, tmp_path):
+    import dataclasses
+
+    from droneracing.ppo.loop import run_training
+    from droneracing.ppo.schedule import Schedule
+    moved = dataclasses.replace(SNAPSHOT_CFG, gamma=Schedule(SNAPSHOT_CFG.gamma.start, 0.9, HALF, HALF))
+    run_training(moved, tmp_path / "scratch", quiet=True)
+    branch = _branch(snapshotted, tmp_path / "branch", moved)
+    (a, _), (b, _), (c, _) = _state(tmp_path / "scratch"), _state(branch), _state(snapshotted)
+
+    def largest(x, y):
+        return max(float(np.max(np.abs(np.asarray(x, float) - np.asarray(y, float)), initial=0.0))
+                   for x, y in zip(jax.tree.leaves(x), jax.tree.leaves(y)))
+    # Equal up to rounding (the two programs compute the same discount differently before the snapshot),
+    # and far from the run that kept its discount.
+    assert largest(a.net_params, b.net_params) < 1e-5 and largest(a.net_params, c.net_params) > 1e-4

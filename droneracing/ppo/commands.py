@@ -33,7 +33,7 @@ def cmd_train(args: argparse.Namespace) -> int:
               "(their step counts are absolute, not shares of the run)", file=sys.stderr)
     argv = getattr(args, "argv", None)
     meta = run_training(cfg, args.out, seed=args.seed, minutes=args.minutes, steps=args.steps,
-                        resume=args.resume, quiet=args.quiet,
+                        resume=args.resume, quiet=args.quiet, snapshots=args.snapshot_steps,
                         command=shlex.join(["droneracing", *argv]) if argv is not None else None)
     best = meta.get("best_lap_time_s")
     if cfg.track_sampler != "fixed":
@@ -120,6 +120,9 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
                         "the step counts of schedules stay as they are")
     p.add_argument("--seed", type=int, default=0, help="seed of the run [0]")
     p.add_argument("--resume", action="store_true", help="continue from the run directory's checkpoint")
+    p.add_argument("--snapshots", default=None, metavar="STEPS[,STEPS...]",
+                   help="also keep the run directory as its checkpoint at these step counts left it, in "
+                        "OUT/snapshots/STEPS: a copy of one resumes from there with other settings (a branch)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--no-evaluate", action="store_true", help="skip the final evaluation")
     p.add_argument("--config", default=None, metavar="FILE",

@@ -24,6 +24,8 @@ from droneracing.validation import steps as steps_rule
 
 TRACK_COPY = "track.yaml"
 """The run directory's copy of the track it trained on (not written for random tracks)."""
+SNAPSHOTS = "snapshots"
+"""The run directory's folder of copies of itself at chosen step counts (:func:`keep_snapshot`)."""
 EVAL_FIELDS = ["wall_s", "steps", "lap_time_s", "crashed", "gates_passed", "laps_completed", "best_lap_time_s"]
 VALIDATION_FIELDS = ["wall_s", "steps", "crash_ratio", "success_rate", "lap_time_s", "gates_passed", "min_margin_m",
                      "level", "best_crash_ratio"]
@@ -108,14 +110,16 @@ def extra_terms_record(extra_terms: dict) -> dict:
 
 def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float | None = None,
                  steps: int | None = None, resume: bool = False, quiet: bool = False,
-                 extra_terms: dict | None = None, command: str | None = None) -> dict:
+                 extra_terms: dict | None = None, command: str | None = None,
+                 snapshots: tuple[int, ...] = ()) -> dict:
     """Train until the wall-clock or step budget is spent; returns the best evaluation. Ctrl-C
     keeps the last checkpoint and raises KeyboardInterrupt on to the caller.
     ``extra_terms``: the user's reward terms, {name: (fn, weight)}, passed to make_train;
     ``command``: the command line that asked for this, added to config.json's ``commands`` (every
-    command that trained the run, the first made it)."""
+    command that trained the run, the first made it); ``snapshots``: step counts at which the run
+    directory is also copied to ``snapshots/STEPS`` (:func:`keep_snapshot`)."""
     out = Path(out)
-    cfg = check_run(cfg, out, seed, minutes, steps, resume)
+    cfg = check_run(cfg, out, seed, minutes, steps, resume, snapshots)
     track, quad = track_and_quad(cfg)
     out.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(out)  # left by a writer killed mid-write; the files they were for are whole
@@ -210,6 +214,8 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
             if improved:  # after the checkpoint that records it; a resume rewrites it from there
                 ckpt.save_policy(out / ckpt.BEST, *best)
             ckpt.save_policy(out / ckpt.LAST, *policy)
+            if any(done_steps < s <= n_steps for s in snapshots):
+                keep_snapshot(out, n_steps)
             done = wall if budget_s else n_steps
             bar.update(min(done, bar.total) - bar.n)  # tqdm drops its total once n passes it
             lap = row["episode/lap_time"]
@@ -295,8 +301,22 @@ def _save(out: Path, ts: TrainState, meta: dict, best: tuple | None) -> None:
     write_json(out / "checkpoint.json", meta)
 
 
+def keep_snapshot(out: Path, steps: int) -> Path:
+    """A copy of the run directory as its checkpoint at ``steps`` left it, in ``out/snapshots/STEPS``
+    (its TensorBoard logs and other snapshots aside): a run directory of its own, which ``--resume``
+    continues, so that a copy of it can try other settings from there (a branch)."""
+    import shutil
+    dest = out / SNAPSHOTS / str(steps)
+    part = dest.with_name(f".{steps}.part")  # a snapshot appears whole or not at all
+    shutil.rmtree(part, ignore_errors=True)
+    shutil.copytree(out, part, ignore=lambda d, names: [n for n in names if Path(d) == out and n in ("tb", SNAPSHOTS)])
+    shutil.rmtree(dest, ignore_errors=True)
+    part.rename(dest)
+    return dest
+
+
 def check_run(cfg: PPOConfig, out: Path, seed: int, minutes: float | None, steps: int | None,
-              resume: bool) -> PPOConfig:
+              resume: bool, snapshots: tuple[int, ...] = ()) -> PPOConfig:
     """The config with its devices resolved, once the config, the budgets and the run directory are
     valid (InputError otherwise): nothing is written before this passes."""
     check_config(cfg)
@@ -305,6 +325,8 @@ def check_run(cfg: PPOConfig, out: Path, seed: int, minutes: float | None, steps
         check(minutes, positive(), "minutes")
     if steps is not None:
         check(steps, steps_rule(1), "steps")
+    for s in snapshots:
+        check(s, steps_rule(1), "snapshots")
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: exists and is not a directory (the run directory to write)")
     if not resume and (out / ckpt.CHECKPOINT).exists():

@@ -16,7 +16,7 @@ from droneracing.ppo.recipe import (
     randomized_gates_settings,
     track_config,
 )
-from droneracing.validation import SEED, InputError, check, one_line, option, positive, steps, unit
+from droneracing.validation import SEED, InputError, check, one_line, option, positive, short, steps, unit
 
 _SKIP = {"track"}
 
@@ -209,6 +209,20 @@ def field_namer(args: argparse.Namespace, base_file: Path | None) -> Callable[[s
     return where
 
 
+def snapshot_steps(text: str | None) -> tuple[int, ...]:
+    """The step counts of option --snapshots ("310640640" or "100000000,200000000"), sorted."""
+    if not text:
+        return ()
+    try:
+        counts = tuple(sorted({int(part) for part in text.split(",")}))
+    except ValueError:
+        raise InputError(f"option --snapshots must be step counts separated by commas (e.g. 100000000,200000000), "
+                         f"got {short(text)}") from None
+    for n in counts:
+        check(n, steps(1), option("snapshots"))
+    return counts
+
+
 def check_train_args(args: argparse.Namespace) -> PPOConfig:
     """The resolved config of ``train``, once every option, the resumed config and the track are valid;
     InputError (or TrackError) otherwise. Nothing is written before this passes."""
@@ -217,6 +231,7 @@ def check_train_args(args: argparse.Namespace) -> PPOConfig:
     for name, rule in (("minutes", positive()), ("steps", steps(1)), ("seed", SEED), ("randomize_gates", unit())):
         if getattr(args, name, None) is not None:
             check(getattr(args, name), rule, option(name))
+    args.snapshot_steps = snapshot_steps(getattr(args, "snapshots", None))
     if getattr(args, "random_tracks", False) and getattr(args, "randomize_gates", None) is not None:
         raise InputError("options --random-tracks and --randomize-gates exclude each other")
     out = Path(args.out)
