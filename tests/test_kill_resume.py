@@ -163,6 +163,14 @@ def test_a_snapshot_is_a_run_directory_whose_resume_ends_where_the_run_ends(snap
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
+def test_a_run_resumed_past_a_snapshots_step_without_it_keeps_the_checkpoint_it_resumes_from(tmp_path):
+    from droneracing.ppo.loop import SNAPSHOTS, run_training
+    run_training(SNAPSHOT_CFG, tmp_path, steps=HALF, quiet=True)  # as if killed before it copied
+    run_training(SNAPSHOT_CFG, tmp_path, resume=True, quiet=True, snapshots=(HALF - 1, HALF + 1))
+    kept = {int(p.name): _checkpointed(p) for p in (tmp_path / SNAPSHOTS).iterdir()}
+    assert kept == {HALF: HALF, HALF + SNAPSHOT_CFG.batch_size: HALF + SNAPSHOT_CFG.batch_size}
+
+
 def test_a_branch_with_a_schedule_moving_at_its_snapshot_is_a_run_with_it_from_the_start(snapshotted, tmp_path):
     import dataclasses
 

@@ -186,6 +186,8 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
         while True:
             wall = wall0 + time.time() - t0
             done_steps = int(ts.steps)
+            if snapshot_due(out, snapshots, done_steps):  # the checkpoint holds ts: the state at done_steps
+                keep_snapshot(out, done_steps)
             if (budget_s and wall >= budget_s) or (budget_steps and done_steps >= budget_steps) or \
                     (not budget_s and not budget_steps and done_steps >= cfg.total_steps):
                 break
@@ -214,8 +216,6 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
             if improved:  # after the checkpoint that records it; a resume rewrites it from there
                 ckpt.save_policy(out / ckpt.BEST, *best)
             ckpt.save_policy(out / ckpt.LAST, *policy)
-            if any(done_steps < s <= n_steps for s in snapshots):
-                keep_snapshot(out, n_steps)
             done = wall if budget_s else n_steps
             bar.update(min(done, bar.total) - bar.n)  # tqdm drops its total once n passes it
             lap = row["episode/lap_time"]
@@ -299,6 +299,14 @@ def _save(out: Path, ts: TrainState, meta: dict, best: tuple | None) -> None:
     meta = {**meta, "steps": int(ts.steps), "updates": int(ts.update)}
     ckpt.save_state(out, ts, meta, best)
     write_json(out / "checkpoint.json", meta)
+
+
+def snapshot_due(out: Path, snapshots: tuple[int, ...], steps: int) -> bool:
+    """Whether the checkpoint at ``steps`` is to be kept as the snapshot of a step count in ``snapshots``:
+    the first checkpoint at or past it that has none yet (on a resume past it, the checkpoint resumed from:
+    a run killed while it copied, or given --snapshots only now)."""
+    kept = [int(p.name) for p in (out / SNAPSHOTS).glob("*") if p.name.isdigit()]
+    return any(s <= steps and not any(s <= k <= steps for k in kept) for s in snapshots)
 
 
 def keep_snapshot(out: Path, steps: int) -> Path:
