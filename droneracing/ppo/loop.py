@@ -305,6 +305,8 @@ def snapshot_due(out: Path, snapshots: tuple[int, ...], steps: int) -> bool:
     """Whether the checkpoint at ``steps`` is to be kept as the snapshot of a step count in ``snapshots``:
     the first checkpoint at or past it that has none yet (on a resume past it, the checkpoint resumed from:
     a run killed while it copied, or given --snapshots only now)."""
+    if not snapshots:  # no directory listing per chunk for runs that keep none
+        return False
     kept = [int(p.name) for p in (out / SNAPSHOTS).glob("*") if p.name.isdigit()]
     return any(s <= steps and not any(s <= k <= steps for k in kept) for s in snapshots)
 
