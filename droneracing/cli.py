@@ -6,15 +6,23 @@ import argparse
 import importlib
 import sys
 
-from droneracing.validation import one_line
+from droneracing.validation import InputError, one_line
 
 
 def _tracks(args: argparse.Namespace) -> None:
     from droneracing.track import builtin_tracks, get_track, track_length
-    print(f"{'name':<12} {'gates':>5} {'length (m)':>11} {'TWR':>5}  title")
-    for name in builtin_tracks():
-        track, meta = get_track(name)
-        print(f"{name:<12} {track.num_gates:>5} {track_length(track):>11.1f} "
+    names = args.tracks or builtin_tracks()
+    if args.twr and not args.twr > 1.0:
+        raise InputError(f"option --twr must be 0 (each track's) or above 1 (the quadrotor must hover), got {args.twr}")
+    if args.settings:
+        from droneracing.ppo.recipe import rule_markdown
+        print(rule_markdown(names, args.twr))
+        return
+    loaded = [(name, *get_track(name)) for name in names]  # a bad file fails before any output
+    width = max(12, *map(len, names))
+    print(f"{'name':<{width}} {'gates':>5} {'length (m)':>11} {'TWR':>5}  title")
+    for name, track, meta in loaded:
+        print(f"{name:<{width}} {track.num_gates:>5} {track_length(track):>11.1f} "
               f"{meta.get('thrust_to_weight', float('nan')):>5.1f}  {meta.get('title', '')}")
 
 
@@ -44,7 +52,15 @@ def _numbers(text: str) -> tuple[float, ...]:
 
 
 def _add_track_parsers(sub) -> None:
-    p = sub.add_parser("tracks", help="list the built-in tracks")
+    p = sub.add_parser("tracks", help="list the built-in tracks (or the given ones), or the training settings "
+                                      "the track rule gives them")
+    p.add_argument("tracks", nargs="*", metavar="TRACK",
+                   help="built-in track names or track files [the built-in tracks]")
+    p.add_argument("--settings", action="store_true",
+                   help="print what the rule reads off each track and the training settings it gives it "
+                        "(as `droneracing train` options), a Markdown table")
+    p.add_argument("--twr", type=float, default=0.0,
+                   help="thrust-to-weight ratio for --settings (0: each track's own, else 3.3)")
     p.set_defaults(func=_tracks)
     p = sub.add_parser("show-track", help="draw a track (3D and top view)")
     p.add_argument("track", help="built-in track name or path of a track .yaml")

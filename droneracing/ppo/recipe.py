@@ -168,6 +168,33 @@ def settings_of_track(name: str, twr: float = 0.0) -> dict[str, Any]:
     return track_settings(track, twr or meta.get("thrust_to_weight", 3.3))
 
 
+def settings_options(settings: dict[str, Any]) -> str:
+    """``settings`` (config fields) as the ``droneracing train`` options that set them, in their order
+    (``--gamma 0.99 --min-log-std=-1.5``: ``=`` before a value that starts with a minus)."""
+    words = []
+    for name, value in settings.items():
+        text = value.text() if isinstance(value, Schedule) else str(value)
+        flag = "--" + name.replace("_", "-")
+        words.append(f"{flag}={text}" if text.startswith("-") else f"{flag} {text}")
+    return " ".join(words)
+
+
+def rule_markdown(names: list[str], twr: float = 0.0) -> str:
+    """A Markdown table of what the rule of :func:`track_settings` reads off the tracks ``names``
+    (built-in names or track files, at thrust-to-weight ``twr``; 0: each file's, else 3.3) and the
+    settings it gives them: the course length L, the longest leg l, that leg's top speed v and flight
+    time t (:func:`track_facts`), and the settings as the options of :func:`settings_options`."""
+    from droneracing.track import get_track
+    rows = ["| track | L | l | v | t | settings |", "|---|---|---|---|---|---|"]
+    for name, (track, meta) in [(name, get_track(name)) for name in names]:  # a bad file fails before any row
+        ratio = twr or meta.get("thrust_to_weight", 3.3)
+        facts = track_facts(track, ratio)
+        rows.append(f"| `{name}` (TWR {ratio:g}) | {facts['length_m']:.1f} m | {facts['longest_leg_m']:.1f} m | "
+                    f"{facts['leg_top_speed_mps']:.1f} m/s | {facts['leg_time_s']:.2f} s | "
+                    f"`{settings_options(track_settings(track, ratio))}` |")
+    return "\n".join(rows)
+
+
 RANDOM_TRACKS_SETTINGS: dict[str, Any] = {"hidden": (128, 128), "gamma": Schedule(0.99), "max_episode_steps": 1000,
                                           "pool_success_threshold": 0.8, "crash_speed": Schedule(0.3),
                                           "gate_scale": Schedule(0.8), "validation_tracks": 200, "eval_every": 40,
