@@ -116,6 +116,11 @@ def one_line(err: BaseException) -> str:
     return " ".join(str(err).split()) or type(err).__name__
 
 
+def flag(name: str) -> str:
+    """The command-line flag of a config field: num_envs -> --num-envs."""
+    return f"--{name.replace('_', '-')}"
+
+
 def option(name: str) -> str:
-    """The command-line option of a config field: num_envs -> option --num-envs."""
-    return f"option --{name.replace('_', '-')}"
+    """The command-line option of a config field, as messages name it: num_envs -> option --num-envs."""
+    return f"option {flag(name)}"

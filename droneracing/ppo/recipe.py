@@ -171,11 +171,12 @@ def settings_of_track(name: str, twr: float = 0.0) -> dict[str, Any]:
 def settings_options(settings: dict[str, Any]) -> str:
     """``settings`` (config fields) as the ``droneracing train`` options that set them, in their order
     (``--gamma 0.99 --min-log-std=-1.5``: ``=`` before a value that starts with a minus)."""
+    from droneracing.ppo.settings import shown
+    from droneracing.validation import flag
     words = []
     for name, value in settings.items():
-        text = value.text() if isinstance(value, Schedule) else str(value)
-        flag = "--" + name.replace("_", "-")
-        words.append(f"{flag}={text}" if text.startswith("-") else f"{flag} {text}")
+        text = shown(value)
+        words.append(f"{flag(name)}={text}" if text.startswith("-") else f"{flag(name)} {text}")
     return " ".join(words)
 
 

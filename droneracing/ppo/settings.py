@@ -16,7 +16,7 @@ from droneracing.ppo.recipe import (
     randomized_gates_settings,
     track_config,
 )
-from droneracing.validation import SEED, InputError, check, one_line, option, positive, short, steps, unit
+from droneracing.validation import SEED, InputError, check, flag, one_line, option, positive, short, steps, unit
 
 _SKIP = {"track"}
 
@@ -68,8 +68,8 @@ def add_config_options(parser: argparse.ArgumentParser) -> None:
             default = fields[name].default
             tuple_kind = _float_list if isinstance(default, tuple) and isinstance(default[0], float) else _int_list
             kind = {bool: _parse_bool, tuple: tuple_kind, Schedule: _schedule}.get(type(default), type(default))
-            flag = {"nargs": "?", "const": True} if isinstance(default, bool) else {}  # a bare --curriculum means true
-            group.add_argument(f"--{name.replace('_', '-')}", dest=name, type=kind, default=None, **flag,
+            bare = {"nargs": "?", "const": True} if isinstance(default, bool) else {}  # a bare --curriculum means true
+            group.add_argument(flag(name), dest=name, type=kind, default=None, **bare,
                                metavar=type(default).__name__.upper(), help=f"{docs.get(name, '')} [{shown(default)}]")
 
 
@@ -99,7 +99,7 @@ def settings_markdown() -> str:
         lines += [f"**Section `{section}`**", "", "| option | default | what it does |", "|---|---|---|"]
         for name in names:
             text = " ".join(docs.get(name, "").replace("%%", "%").split()).replace("|", "\\|")
-            lines.append(f"| `--{name.replace('_', '-')}` | {shown(fields[name].default)} | {text} |")
+            lines.append(f"| `{flag(name)}` | {shown(fields[name].default)} | {text} |")
         lines.append("")
     return "\n".join(lines)
 
