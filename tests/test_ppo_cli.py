@@ -226,36 +226,61 @@ def test_the_library_and_the_command_line_resolve_a_run_alike(tmp_path, capsys, 
     from droneracing.ppo.commands import cmd_train
     monkeypatch.setattr(droneracing.ppo.loop, "run_training", lambda *a, **k: {})  # the resolution, not the run
     cmd_train(parse("--track", "airsim", "--steps", "64", "--no-evaluate"))
-    assert "the schedules gamma=0.995,0.99,310640640,310640640, lr=0.001,0.0001,0,310640640" in capsys.readouterr().err
+    assert ("the schedules min_log_std=-1.0,-2.0,310640640,310640640, gamma=0.995,0.99,310640640,310640640, "
+            "lr=0.001,0.0001,0,310640640") in capsys.readouterr().err
 
 
 RECIPE_RUNS = ("train_split_s_logstd15_seed0", "train_split_s_logstd15_seed1", "train_split_s_logstd15_seed2",
-               "alphapilot_logstd15_seed1", "alphapilot_logstd15_seed2", "train_airsim_longleg_seed0",
+               "alphapilot_logstd15_seed1", "alphapilot_logstd15_seed2",
+               "train_airsim_longleg_floor_falls_seed0", "train_airsim_longleg_floor_falls_seed1",
+               "train_airsim_longleg_floor_falls_seed2",
                "universal_table3_cp40_seed0", "universal_table3_cp40_seed1", "universal_table3_cp40_seed2",
                "universal_table3_no_safety_seed1", "universal_table3_no_safety_seed2",
                "universal_table3_plain_seed0", "universal_table3_plain_seed1",
                "universal_table3_plain_seed2")
-"""Result files of the runs behind the README's tables, each trained by one ``droneracing train`` command."""
+"""Result files of the runs behind the README's tables, each trained by one ``droneracing train`` command
+(and resumes of it that set nothing else)."""
 
 
-@pytest.mark.parametrize("name", RECIPE_RUNS)
-def test_a_measured_runs_command_still_resolves_to_the_config_it_trained_with(tmp_path, name):
+def _recipe_moved(tmp_path, record: dict, argv: list[str]) -> dict:
+    """The fields of ``record``'s config that the train options ``argv`` now resolve to otherwise."""
     import argparse
-    import shlex
-    from pathlib import Path
 
     from droneracing.ppo.commands import add_train_parser
     from droneracing.ppo.config_file import config_to_dict
     from droneracing.ppo.settings import check_train_args
-    record = json.loads((Path(__file__).resolve().parents[1] / "benchmarks" / "results" / f"{name}.json").read_text())
-    [command] = record["commands"]
-    argv = shlex.split(command)[2:]
-    argv[argv.index("--out") + 1] = str(tmp_path / "run")
     parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
-    resolved = config_to_dict(check_train_args(parser.parse_args([*argv, "--quiet"])))
-    changed = {(section, k): (v, resolved[section].get(k)) for section, fields in record["config"].items()
-               for k, v in fields.items() if k != "num_devices" and resolved[section].get(k) != v}
+    resolved = config_to_dict(check_train_args(parser.parse_args([*argv, "--out", str(tmp_path / "run"), "--quiet"])))
+    return {(section, k): (v, resolved[section].get(k)) for section, fields in record["config"].items()
+            for k, v in fields.items() if k != "num_devices" and resolved[section].get(k) != v}
+
+
+def _record(name: str) -> dict:
+    from pathlib import Path
+    return json.loads((Path(__file__).resolve().parents[1] / "benchmarks" / "results" / f"{name}.json").read_text())
+
+
+@pytest.mark.parametrize("name", RECIPE_RUNS)
+def test_a_measured_runs_command_still_resolves_to_the_config_it_trained_with(tmp_path, name):
+    import shlex
+    record = _record(name)
+    command, *resumes = record["commands"]
+    for later in resumes:  # a resume that sets no option keeps the run's config
+        options = {w for w in shlex.split(later)[2:] if w.startswith("--")}
+        assert options <= {"--resume", "--out", "--no-evaluate", "--snapshots"}, later
+    argv = shlex.split(command)[2:]
+    del argv[argv.index("--out"):argv.index("--out") + 2]
+    changed = _recipe_moved(tmp_path, record, argv)
     assert not changed, f"{command}: the recipe moved (recorded, now)"
+
+
+def test_the_readmes_airsim_command_trains_the_config_of_the_rules_runs(tmp_path):
+    """The README's AirSim row is ``droneracing train --track airsim --seed S``; its runs were trained with
+    the late-phase floor as an option before the rule took it."""
+    for seed in (0, 1, 2):
+        changed = _recipe_moved(tmp_path, _record(f"train_airsim_longleg_floor_falls_seed{seed}"),
+                                ["--track", "airsim", "--seed", str(seed)])
+        assert not changed, f"seed {seed}: the rule differs from its runs (recorded, now)"
 
 
 def test_a_config_file_in_sections_with_schedules(tmp_path):
@@ -336,7 +361,8 @@ def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
     assert slow == {**{k: v for k, v in own.items() if k not in ("crash_penalty", "crash_speed")},
                     "gamma": Schedule(0.995, 0.99, 310_640_640, 310_640_640),
                     "approach_funnel": 4.0, "pool_success_threshold": 0.8, "pool_hysteresis": 0.2,
-                    "init_log_std": -1.0, "min_log_std": -1.0, "lr": Schedule(1e-3, 1e-4, 0, 310_640_640),
+                    "init_log_std": -1.0, "min_log_std": Schedule(-1.0, -2.0, 310_640_640, 310_640_640),
+                    "lr": Schedule(1e-3, 1e-4, 0, 310_640_640),
                     "total_steps": 370_640_640}  # the long leg's phases, not the long course's 300 M anneal
     assert facts["leg_time_s"] == pytest.approx(2 * facts["longest_leg_m"] / facts["leg_top_speed_mps"])
     assert "approach_funnel" not in own  # a 1.6 s leg: the 2 s horizon (gamma 0.99, above)
@@ -349,7 +375,8 @@ def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
     assert float(rate.lr.at(155_320_320)) == pytest.approx(5.5e-4) and float(rate.lr.at(340e6)) == pytest.approx(1e-4)
     assert float(rate.gamma.at(rate.total_steps - 1)) == pytest.approx(0.99)  # a default run reaches the late phase
     assert airsim["pool_success_threshold"] == 0.8 and airsim["pool_hysteresis"] == 0.2
-    assert airsim["init_log_std"] == airsim["min_log_std"] == -1.0  # the long leg's wider noise
+    assert airsim["init_log_std"] == airsim["min_log_std"].start == -1.0  # the long leg's wider noise,
+    assert float(rate.min_log_std.at(310_000_000)) == -1.0 and float(rate.min_log_std.at(320e6)) == -2.0  # then less
     assert "pool_hysteresis" not in own
     assert (track_config("airsim").approach_funnel == 4.0
             and track_config("airsim", approach_funnel=1.0).approach_funnel == 1.0)

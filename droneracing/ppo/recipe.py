@@ -33,7 +33,8 @@ learning rate over 300 M steps instead of 200 M."""
 LONG_LEG_S = 2.0
 """Tracks whose longest leg takes longer than this at full thrust train with the horizon of
 LONG_LEG_GAMMA, the approach funnel k = 4, the state pool of LONG_LEG_POOL, the noise of
-LONG_LEG_LOG_STD and the learning rate of LONG_LEG_LR over LONG_LEG_STEPS + LONG_LEG_LATE_STEPS."""
+LONG_LEG_LOG_STD (its floor falling to LONG_LEG_LATE_LOG_STD in the late phase) and the learning rate
+of LONG_LEG_LR over LONG_LEG_STEPS + LONG_LEG_LATE_STEPS."""
 LONG_LEG_STEPS = 310_640_640
 """The long-leg rule's main phase (steps): the learning rate of LONG_LEG_LR falls over it, the
 discount of LONG_LEG_GAMMA switches at its end."""
@@ -53,9 +54,15 @@ LONG_LEG_POOL = {"pool_success_threshold": 0.8, "pool_hysteresis": 0.2}
 """The state pool of the long-leg rule: on once 80% of the gate encounters of hover starts are
 passes (or their crash ratio is below 0.5), and kept on until that crash ratio exceeds 0.7."""
 LONG_LEG_LOG_STD = -1.0
-"""The initial noise and its floor of the long-leg rule, in place of TRACK_LOG_STD: std 0.37 at
-thrust-to-weight 3.3 (TRACK_LOG_STD's 0.22), a wider exploration of the legs flown at full thrust for
-seconds."""
+"""The initial noise and its floor of the long-leg rule until LONG_LEG_STEPS, in place of TRACK_LOG_STD:
+std 0.37 at thrust-to-weight 3.3 (TRACK_LOG_STD's 0.22), a wider exploration of the legs flown at full
+thrust for seconds."""
+LONG_LEG_LATE_LOG_STD = -2.0
+"""The noise floor of the long-leg rule in its late phase, from LONG_LEG_STEPS on: the floor of
+LONG_LEG_LOG_STD holds the policy's noise all the main phase, and lowered once the laps are flown it
+lets the policy narrow its noise onto the fastest lines it has found."""
+LONG_LEG_FLOOR = Schedule(LONG_LEG_LOG_STD, LONG_LEG_LATE_LOG_STD, LONG_LEG_STEPS, LONG_LEG_STEPS)
+"""The noise floor of the long-leg rule (``min_log_std``): LONG_LEG_LOG_STD, then LONG_LEG_LATE_LOG_STD."""
 
 
 def track_facts(track, thrust_to_weight: float) -> dict[str, float]:
@@ -85,7 +92,8 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
       LONG_LEG_STEPS on, so that the laps flown get faster), the approach funnel
       LONG_LEG_FUNNEL (line up with the gate's axis on the way in), the state pool of
       LONG_LEG_POOL (on sooner, and kept on while the crash ratio hovers at its threshold), the
-      noise LONG_LEG_LOG_STD, and the learning rate LONG_LEG_LR over LONG_LEG_STEPS followed by
+      noise LONG_LEG_LOG_STD with the floor LONG_LEG_FLOOR (falling to LONG_LEG_LATE_LOG_STD from
+      LONG_LEG_STEPS on), and the learning rate LONG_LEG_LR over LONG_LEG_STEPS followed by
       LONG_LEG_LATE_STEPS at its least (``total_steps`` 370.6 M);
     - a crash box of a fifth of the longest leg beyond the gates' box, rounded up to a metre,
       where that exceeds the default 5 m (room to swing wide out of fast legs);
@@ -108,7 +116,8 @@ def track_settings(track, thrust_to_weight: float) -> dict[str, Any]:
         out["gamma"] = LONG_LEG_GAMMA
         out["approach_funnel"] = LONG_LEG_FUNNEL
         out.update(LONG_LEG_POOL)
-        out["init_log_std"] = out["min_log_std"] = LONG_LEG_LOG_STD
+        out["init_log_std"] = LONG_LEG_LOG_STD
+        out["min_log_std"] = LONG_LEG_FLOOR
         out["lr"] = LONG_LEG_LR
         out["total_steps"] = LONG_LEG_STEPS + LONG_LEG_LATE_STEPS
     else:
