@@ -269,7 +269,8 @@ def test_a_measured_runs_command_still_resolves_to_the_config_it_trained_with(tm
         options = {w for w in shlex.split(later)[2:] if w.startswith("--")}
         assert options <= {"--resume", "--out", "--no-evaluate", "--snapshots"}, later
     argv = shlex.split(command)[2:]
-    del argv[argv.index("--out"):argv.index("--out") + 2]
+    out = argv.index("--out")
+    del argv[out:out + 2]  # _recipe_moved gives its own
     changed = _recipe_moved(tmp_path, record, argv)
     assert not changed, f"{command}: the recipe moved (recorded, now)"
 

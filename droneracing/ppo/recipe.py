@@ -9,6 +9,7 @@ from typing import Any
 
 from droneracing.ppo.config import SCHEDULE_FIELDS, PPOConfig
 from droneracing.ppo.schedule import Schedule, as_schedule
+from droneracing.validation import flag
 
 LONG_COURSE_M = 100.0
 """Courses (a lap, or start to finish) longer than this train with a 2 s horizon (discount 0.99)."""
@@ -180,8 +181,7 @@ def settings_of_track(name: str, twr: float = 0.0) -> dict[str, Any]:
 def settings_options(settings: dict[str, Any]) -> str:
     """``settings`` (config fields) as the ``droneracing train`` options that set them, in their order
     (``--gamma 0.99 --min-log-std=-1.5``: ``=`` before a value that starts with a minus)."""
-    from droneracing.ppo.settings import shown
-    from droneracing.validation import flag
+    from droneracing.ppo.settings import shown  # settings imports this module
     words = []
     for name, value in settings.items():
         text = shown(value)
