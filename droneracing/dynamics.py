@@ -35,17 +35,23 @@ class QuadParams:
     motor_tau: Array  # () s, time constant of the first-order motor lag (if enabled)
     drag: Array  # (3,) 1/s, linear drag coefficients along the body axes (if enabled)
     gravity: Array  # () m/s^2
+    radius: Array  # () m, the sphere around the centre that holds the body: what touches gates and ground
 
 
-def paper_quad(thrust_to_weight: float = 3.3, mass: float = 0.73) -> QuadParams:
-    """The paper's quadrotor: J, kappa and l from the paper, mass from Flightmare's default."""
+PROPELLER_RADIUS = 0.0635  # m, a 5-inch propeller (the paper's real quadrotor, section V-F)
+BODY_RADIUS = 0.17 + PROPELLER_RADIUS  # m, arm length (paper, section IV) plus propeller radius
+
+
+def paper_quad(thrust_to_weight: float = 3.3, mass: float = 0.73, radius: float = BODY_RADIUS) -> QuadParams:
+    """The paper's quadrotor: J, kappa and l from the paper, mass from Flightmare's default; its
+    body is the sphere through the propeller tips (``radius``)."""
     f_max = thrust_to_weight * mass * GRAVITY / 4.0
     def f32(v):
         return jnp.asarray(v, jnp.float32)
     return QuadParams(
         mass=f32(mass), inertia=f32([0.003, 0.003, 0.005]), arm_length=f32(0.17),
         kappa=f32(0.01), thrust_min=f32(0.0), thrust_max=f32(f_max), motor_tau=f32(0.033),
-        drag=f32([0.3, 0.3, 0.0]), gravity=f32(GRAVITY))
+        drag=f32([0.3, 0.3, 0.0]), gravity=f32(GRAVITY), radius=f32(radius))
 
 
 @struct.dataclass

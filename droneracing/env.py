@@ -62,10 +62,9 @@ class EnvConfig:
     init_behind: float = 1.0
     """Distributed starts closer than this (m) to the next gate's plane, or past it, are moved
     back along its normal, so that no start sits on a gate plane (e.g. between stacked gates)."""
-    frame_width: float = 0.3
-    """Width (m) of the gate frame around the opening; crossing a gate plane there is a crash."""
     bounds_margin: float = 5.0
-    """Margin (m) around the track's bounding box; leaving it is a crash, and so is z < 0."""
+    """Margin (m) around the track's bounding box; leaving it is a crash, and so is the body touching
+    the ground."""
     miss_is_crash: bool = True
     """Crossing the next gate's plane outside its opening (flying past it) is a crash."""
     track_bank: bool = False
@@ -135,6 +134,7 @@ class StepInfo:
     gate_passed: Array  # () bool
     gate_index: Array  # () int, the gate that was the target during this step
     gate_offset: Array  # (2,) m, (y, z) in that gate's frame where its plane was crossed
+    clearance: Array  # () m, closest approach of the body's surface to any gate frame this step
     cross_time: Array  # () s, interpolated time at which that plane was crossed
     lap_completed: Array
     lap_time: Array
@@ -285,14 +285,14 @@ RACE_START_KEY = 0x5747
 
 CRASHES = (*GATE_CRASHES, "ground", "out of bounds")
 """Why a step crashed (StepInfo.crash_kind indexes it): a gate's (droneracing.gates.GATE_CRASHES),
-below the ground, or beyond ``bounds_margin`` of the box of the gates and the start."""
+the body touching the ground, or the centre beyond ``bounds_margin`` of the box of the gates and the start."""
 GROUND, OUT_OF_BOUNDS = CRASHES.index("ground"), CRASHES.index("out of bounds")
 
 
 def _out_of_bounds(track: Track, pos: Array, margin: float) -> Array:
     pts = jnp.concatenate([track.pos, track.start_pos[None]])
     lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
-    return (pos[2] < 0.0) | jnp.any(pos < lo) | jnp.any(pos > hi)
+    return jnp.any(pos < lo) | jnp.any(pos > hi)
 
 
 def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
@@ -333,8 +333,8 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
         track, gate = course(params, state), state.next_gate
         quad = sim_step(params.quad, state.quad, action_to_thrust(params.quad, action))
         p0, p1 = state.quad.pos, quad.pos
-        event = gate_events(track, gate, p0, p1, cfg.frame_width, cfg.miss_is_crash)
-        kind = jnp.where(event.crashed, event.kind, jnp.where(p1[2] < 0.0, GROUND, jnp.where(
+        event = gate_events(track, gate, p0, p1, params.quad.radius, cfg.miss_is_crash)
+        kind = jnp.where(event.crashed, event.kind, jnp.where(p1[2] < params.quad.radius, GROUND, jnp.where(
             _out_of_bounds(track, p1, cfg.bounds_margin), OUT_OF_BOUNDS, 0)))
         crashed = kind > 0
         passed = event.passed & ~crashed
@@ -375,6 +375,7 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
         next_state = jax.tree.map(lambda a, b: jnp.where(done, a, b), reset_state, new)
         obs = jnp.where(done, reset_obs, final_obs)
         info = StepInfo(terms=terms, gate_passed=passed, gate_index=state.next_gate, gate_offset=event.offset,
+                        clearance=event.clearance,
                         cross_time=(state.steps + event.frac) * dt,
                         lap_completed=lap_done, lap_time=new.last_lap_time,
                         crashed=crashed, crash_kind=event.kind, finished=finished, final_obs=final_obs,

@@ -35,6 +35,9 @@ class Rollout:
     gate_sizes: np.ndarray  # (P,) m, side of each crossed gate
     gate_times: np.ndarray  # (P,) s, interpolated time of each crossing
     first_crossing_time: float  # s, start of the first flying lap (nan if gate 1 never passed)
+    gate_margins: np.ndarray  # (P,) m, safety margin of each crossing (:func:`crossing_margins`)
+    clearance: np.ndarray  # (N - 1,) m, closest approach of the body's surface to a frame in each step
+    closed: bool = True  # a circuit (laps) or an open course (one run from the start)
 
 
 def make_rollout(env_cfg: EnvConfig, policy: Policy, num_steps: int) -> Callable:
@@ -75,6 +78,17 @@ def evaluate(env_cfg: EnvConfig, params: EnvParams, policy: Policy, laps: int = 
     return _cut(params, state, thrust, info, laps, dt)
 
 
+def crossing_margins(clearance: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """Safety margin (m) of the crossings at control steps ``steps``: the closest approach of the
+    body's surface to any gate frame from the step before the crossing to the step after it (the
+    body can reach a frame on either side of its plane)."""
+    clearance = np.asarray(clearance, float)
+    if not len(steps):
+        return np.zeros(0)
+    window = np.stack([np.asarray(steps) + d for d in (-1, 0, 1)])
+    return np.min(clearance[np.clip(window, 0, len(clearance) - 1)], axis=0)
+
+
 def _cut(params: EnvParams, state, thrust, info, laps: int, dt: float) -> Rollout:
     """Keep the rollout up to the first crash, course end, or the end of the last timed lap."""
     closed = params.track.closed
@@ -97,11 +111,13 @@ def _cut(params: EnvParams, state, thrust, info, laps: int, dt: float) -> Rollou
     gate_idx = np.asarray(info.gate_index)[passed]
     gate_times = np.asarray(info.cross_time, float)[passed]
     first_t = float(gate_times[gate_idx == 0][0]) if (gate_idx == 0).any() else float("nan")
+    clearance = np.asarray(info.clearance, float)[:end]
     return Rollout(t=np.arange(end + 1) * dt, states=states, thrusts=thrusts, lap_times=lap_times,
                    crashed=crashed, gates_passed=int(len(passed)), gate_index=gate_idx.tolist(),
                    gate_offsets=np.asarray(info.gate_offset)[passed],
                    gate_sizes=np.asarray(params.track.size)[gate_idx],
-                   gate_times=gate_times, first_crossing_time=first_t)
+                   gate_times=gate_times, first_crossing_time=first_t,
+                   gate_margins=crossing_margins(clearance, passed), clearance=clearance, closed=closed)
 
 
 def split_times(rollout: Rollout) -> list[list[float]]:
@@ -122,14 +138,30 @@ def split_times(rollout: Rollout) -> list[list[float]]:
     return laps + ([lap] if lap else [])
 
 
+def race_times(rollout: Rollout) -> tuple[float | None, float | None]:
+    """(from rest, flying lap) in s. Closed tracks: from the start at rest to the end of lap 1
+    (the second crossing of gate 1), and the mean of laps 2..K; open tracks: the course time from
+    rest, twice. None where the rollout has no such lap."""
+    laps = rollout.lap_times
+    if not rollout.closed:
+        return (laps[0], laps[0]) if laps else (None, None)
+    rest = rollout.first_crossing_time + laps[0] if laps else None
+    return rest, (float(np.mean(laps[1:])) if len(laps) > 1 else None)
+
+
 def summarize(rollout: Rollout, laps: int) -> dict:
-    """Figures of a rollout: lap times, crash, gates passed, safety margins."""
+    """Figures of a rollout: the lap from rest and the mean flying lap (``lap_time_s``: the flying
+    lap on a closed track, the course time on an open one), crash, gates passed, safety margins
+    from the body's surface."""
     centre = np.linalg.norm(rollout.gate_offsets, axis=1) if len(rollout.gate_offsets) else np.zeros(0)
-    margin = 0.5 * rollout.gate_sizes - np.max(np.abs(rollout.gate_offsets), axis=1) if len(centre) else np.zeros(0)
+    margin = np.asarray(rollout.gate_margins, float)
     def stat(v):
         return {"mean": float(v.mean()), "std": float(v.std()), "min": float(v.min())} if len(v) else None
+    rest, flying = race_times(rollout)
     return {
-        "lap_time_s": float(np.mean(rollout.lap_times)) if rollout.lap_times else None,
+        "lap_time_s": flying,
+        "from_rest_s": rest,
+        "flying_lap_s": flying,
         "lap_times_s": [float(x) for x in rollout.lap_times],
         "laps_requested": laps,
         "laps_completed": len(rollout.lap_times),
@@ -139,5 +171,6 @@ def summarize(rollout: Rollout, laps: int) -> dict:
         "safety_margin_m": stat(margin),
         "gate_distance_m": stat(centre),
         "max_gate_error_m": float(centre.max()) if len(centre) else None,
+        "min_clearance_m": float(rollout.clearance.min()) if len(rollout.clearance) else None,
         "duration_s": float(rollout.t[-1]),
     }

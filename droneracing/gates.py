@@ -1,7 +1,17 @@
-"""Gate passing and gate collisions of one drone moving along a straight segment."""
+"""Gate passage and collisions of the quadrotor's body moving along a straight segment.
+
+The body is a sphere of radius ``radius`` around the drone's centre (arm plus propeller,
+:class:`droneracing.dynamics.QuadParams`). A gate's frame is a solid square ring in the gate's
+frame (x along the traversal direction): ``|x| <= depth / 2`` and
+``size / 2 <= max(|y|, |z|) <= size / 2 + width``, with ``width`` and ``depth`` from the track
+(:class:`droneracing.track.Track`). One control step moves the centre along the chord p0 -> p1;
+the judge finds the exact closest approach of that chord to each frame's four bars (each a box,
+so the distance along the chord is convex and its minimum is found by bisection on its slope).
+"""
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 from flax import struct
 from jax import Array
@@ -11,16 +21,20 @@ from droneracing.track import Track
 GATE_CRASHES = ("none", "gate frame", "missed gate", "gate backwards")
 """The gate crashes of :class:`GateEvent`'s ``kind``, in order of precedence after "none"."""
 
+BISECTION_STEPS = 24
+"""Halvings of the chord in the closest-approach search: 2^-24 of a step, well under a micrometre."""
+
 
 @struct.dataclass
 class GateEvent:
     """What happened at the gates while the drone moved from p0 to p1."""
 
-    passed: Array  # () bool: crossed the target gate's opening in the traversal direction
-    crashed: Array  # () bool: hit a gate frame, or crossed the target opening backwards
+    passed: Array  # () bool: the body went through the target gate's opening in the traversal direction
+    crashed: Array  # () bool: the body touched a gate frame, missed the target, or crossed it backwards
     kind: Array  # () int: why it crashed, an index of GATE_CRASHES (0: it did not)
     frac: Array  # () fraction in [0, 1] of the segment where the target gate's plane was crossed
-    offset: Array  # (2,) m, (y, z) of that crossing in the target gate's frame
+    offset: Array  # (2,) m, (y, z) of the centre's crossing in the target gate's frame
+    clearance: Array  # () m, closest approach of the body's surface to any gate frame during the step
 
 
 def plane_crossings(track: Track, p0: Array, p1: Array):
@@ -34,13 +48,55 @@ def plane_crossings(track: Track, p0: Array, p1: Array):
     return x0, x1, frac, local[:, 1:]
 
 
-def gate_events(track: Track, target: Array, p0: Array, p1: Array, frame_width: float,
+def frame_bars(track: Track) -> tuple[Array, Array]:
+    """(G, 4, 3) lower and upper corners of each frame's four bars (top, bottom, left, right) in
+    the gate's frame."""
+    h = 0.5 * track.size
+    outer, d = h + track.frame_width, jnp.full_like(h, 0.5 * track.frame_depth)
+    zero = jnp.zeros_like(h)
+    def box(y0, y1, z0, z1):
+        return jnp.stack([-d, y0, z0], -1), jnp.stack([d, y1, z1], -1)
+    bars = [box(-outer, outer, h, outer), box(-outer, outer, -outer, -h),
+            box(h, outer, -h + zero, h), box(-outer, -h, -h + zero, h)]
+    return jnp.stack([b[0] for b in bars], 1), jnp.stack([b[1] for b in bars], 1)
+
+
+def segment_box_distance(q0: Array, q1: Array, lo: Array, hi: Array) -> Array:
+    """Smallest distance (m) from the segment q0 -> q1 (3,) to the box [lo, hi] (..., 3)."""
+    v = q1 - q0
+
+    def excess(t):
+        q = q0 + t[..., None] * v
+        return jnp.maximum(q - hi, 0.0) - jnp.maximum(lo - q, 0.0)  # signed distance outside, per axis
+
+    def halve(_, bracket):
+        a, b = bracket
+        m = 0.5 * (a + b)
+        rising = jnp.sum(excess(m) * v, axis=-1) > 0.0  # slope of the squared distance at m
+        return jnp.where(rising, a, m), jnp.where(rising, m, b)
+
+    zero = jnp.zeros(lo.shape[:-1])
+    a, b = jax.lax.fori_loop(0, BISECTION_STEPS, halve, (zero, zero + 1.0))
+    t = 0.5 * (a + b)
+    return jnp.linalg.norm(excess(t), axis=-1)
+
+
+def frame_clearance(track: Track, p0: Array, p1: Array, radius: Array) -> Array:
+    """(G,) m, closest approach of the body's surface to each gate's frame along p0 -> p1 (< 0: contact)."""
+    lo, hi = frame_bars(track)
+    q0 = jnp.einsum("gij,gi->gj", track.rot, p0 - track.pos)[:, None]  # (G, 1, 3) gate frame
+    q1 = jnp.einsum("gij,gi->gj", track.rot, p1 - track.pos)[:, None]
+    return jnp.min(segment_box_distance(q0, q1, lo, hi), axis=-1) - radius
+
+
+def gate_events(track: Track, target: Array, p0: Array, p1: Array, radius: Array,
                 miss_is_crash: bool = True) -> GateEvent:
     """Check the segment p0 -> p1 against all gates; ``target`` is the index of the next gate.
 
-    Passing requires crossing the target's plane forwards (from x < 0 to x >= 0 in its frame)
-    inside the square opening. Crossing any gate's plane, either way, inside the band of width
-    ``frame_width`` around its opening is a collision with the frame; so is crossing the target's
+    Passing requires the centre to cross the target's plane forwards (from x < 0 to x >= 0 in its
+    frame) inside the square opening and the body to touch no frame. Any contact of the body with
+    a frame is a collision, and so is the centre crossing a plane inside the frame's band (which
+    keeps a point drone, ``radius`` 0 and depth 0, to the same rule); so is crossing the target's
     opening backwards. Openings of other gates may be flown through freely. With
     ``miss_is_crash``, crossing the target's plane forwards anywhere outside its opening (flying
     past the gate) ends the run too, so progress cannot be earned beyond a missed gate.
@@ -51,11 +107,13 @@ def gate_events(track: Track, target: Array, p0: Array, p1: Array, frame_width: 
     extent = jnp.max(jnp.abs(yz), axis=-1)
     half = 0.5 * track.size
     in_opening = extent <= half
-    in_frame = (~in_opening) & (extent <= half + frame_width)
+    in_frame = (~in_opening) & (extent <= half + track.frame_width)
+    clear = frame_clearance(track, p0, p1, radius)
     is_target = jnp.arange(track.capacity) == target
-    passed = jnp.any(is_target & forward & in_opening)
-    frame = jnp.any((forward | backward) & in_frame)
+    frame = jnp.any((forward | backward) & in_frame) | jnp.any(clear < 0.0)
+    passed = jnp.any(is_target & forward & in_opening) & ~frame
     backwards = jnp.any(is_target & backward & in_opening)
     missed = jnp.any(is_target & forward & ~in_opening) if miss_is_crash else jnp.bool_(False)
     kind = jnp.select([frame, missed, backwards], [1, 2, 3], 0)
-    return GateEvent(passed=passed, crashed=kind > 0, kind=kind, frac=frac[target], offset=yz[target])
+    return GateEvent(passed=passed, crashed=kind > 0, kind=kind, frac=frac[target], offset=yz[target],
+                     clearance=jnp.min(clear))

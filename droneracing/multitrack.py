@@ -38,7 +38,7 @@ class RaceResult:
     crash_kind: Array  # () int, why it crashed: an index of droneracing.env.CRASHES (0: it did not)
     lap_time: Array  # () s: course time from the start at rest (open) or mean flying lap (circuit); nan if none
     gates_passed: Array  # () int
-    min_margin: Array  # () m, least distance between the drone and a gate's frame at a crossing; nan if none
+    min_margin: Array  # () m, least safety margin of a crossing (droneracing.evaluate.crossing_margins); nan if none
     margin_sum: Array  # () m, sum of that distance over the gates passed (their mean: / gates_passed)
     margin_sq_sum: Array  # () m^2, sum of its squares over the gates passed
     duration: Array  # () s, until the race ended (or the time limit)
@@ -57,7 +57,8 @@ def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, rec
         acc0 = dict(done=jnp.bool_(False), crashed=jnp.bool_(False), kind=jnp.int32(0), finished=jnp.bool_(False),
                     laps=jnp.int32(0),
                     lap_sum=jnp.float32(0.0), course_time=nan, gates=jnp.int32(0), margin=jnp.float32(jnp.inf),
-                    margin_sum=jnp.float32(0.0), margin_sq=jnp.float32(0.0), end=jnp.float32(num_steps * dt))
+                    margin_sum=jnp.float32(0.0), margin_sq=jnp.float32(0.0), end=jnp.float32(num_steps * dt),
+                    prev_clear=jnp.float32(jnp.inf), pending=nan)
 
         def body(carry, k):
             state, obs, acc = carry
@@ -67,7 +68,11 @@ def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, rec
             live = ~acc["done"]
             passed = live & info.gate_passed
             lap = live & info.lap_completed & (acc["laps"] < laps)
-            margin = 0.5 * params.track.size[info.gate_index] - jnp.max(jnp.abs(info.gate_offset))
+            # A crossing's margin is the least clearance from the step before it to the step after
+            # (droneracing.evaluate.crossing_margins): it is counted one step late, or at the end.
+            clear = jnp.where(live, info.clearance, jnp.inf)
+            settle = ~jnp.isnan(acc["pending"])
+            margin = jnp.minimum(acc["pending"], clear)
             laps_done = acc["laps"] + lap
             finished = live & info.finished
             ends = live & (info.crashed | finished | (bool(params.track.closed) & (laps_done >= laps)))
@@ -76,11 +81,13 @@ def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, rec
                        finished=acc["finished"] | finished, laps=laps_done,
                        lap_sum=acc["lap_sum"] + jnp.where(lap, info.lap_time, 0.0),
                        course_time=jnp.where(finished & ~info.crashed, info.cross_time, acc["course_time"]),
-                       gates=acc["gates"] + passed, margin=jnp.where(passed, jnp.minimum(acc["margin"], margin),
+                       gates=acc["gates"] + passed, margin=jnp.where(settle, jnp.minimum(acc["margin"], margin),
                                                                      acc["margin"]),
-                       margin_sum=acc["margin_sum"] + jnp.where(passed, margin, 0.0),
-                       margin_sq=acc["margin_sq"] + jnp.where(passed, margin ** 2, 0.0),
-                       end=jnp.where(ends, (state.steps + 1) * dt, acc["end"]))
+                       margin_sum=acc["margin_sum"] + jnp.where(settle, margin, 0.0),
+                       margin_sq=acc["margin_sq"] + jnp.where(settle, margin ** 2, 0.0),
+                       end=jnp.where(ends, (state.steps + 1) * dt, acc["end"]),
+                       prev_clear=clear,
+                       pending=jnp.where(passed, jnp.minimum(acc["prev_clear"], clear), nan))
             out = (state.quad.pos, jnp.linalg.norm(state.quad.vel), live) if record else None
             return (nxt, obs2, new), out
 
@@ -95,6 +102,10 @@ def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, rec
                 return c[0] + 1, body(c[1], keys[c[0]])[0]
 
             _, (_, _, acc) = jax.lax.while_loop(cond, step, (jnp.int32(0), (state, obs, acc0)))
+        last = ~jnp.isnan(acc["pending"])  # a crossing in the race's last step
+        acc = {**acc, "margin": jnp.where(last, jnp.minimum(acc["margin"], acc["pending"]), acc["margin"]),
+               "margin_sum": acc["margin_sum"] + jnp.where(last, acc["pending"], 0.0),
+               "margin_sq": acc["margin_sq"] + jnp.where(last, acc["pending"] ** 2, 0.0)}
         closed = bool(params.track.closed)
         success = ~acc["crashed"] & ((acc["laps"] >= laps) if closed else acc["finished"])
         lap_time = jnp.where(acc["laps"] > 0, acc["lap_sum"] / jnp.maximum(acc["laps"], 1), nan) if closed \

@@ -21,6 +21,9 @@ from droneracing.validation import InputError, short
 
 TRACK_DIR = Path(__file__).parent / "track_data"
 DEFAULT_GATE_SIZE = 1.6  # m, square inner opening (see track_data/*.yaml)
+DEFAULT_FRAME_WIDTH = 0.3  # m, width of the frame around the opening (a track file's 'frame_width')
+DEFAULT_FRAME_DEPTH = 0.1  # m, thickness of the frame along the gate normal (a track file's 'frame_depth')
+MAX_FRAME = 10.0  # m, largest frame width or depth accepted
 MAX_COORD = 1e5  # m, largest gate or start coordinate accepted (float32 still resolves 1 cm there)
 MAX_GATE_SIZE = 100.0  # m, largest gate side accepted
 
@@ -40,6 +43,8 @@ class Track:
     start_yaw: Array  # () rad, heading at the start
     closed: bool = struct.field(pytree_node=False, default=True)  # the last gate leads to the first
     count: Array | None = None  # () int, gates in use when padded (:func:`pad_track`); None: all G
+    frame_width: float = struct.field(pytree_node=False, default=DEFAULT_FRAME_WIDTH)  # m, frame around the opening
+    frame_depth: float = struct.field(pytree_node=False, default=DEFAULT_FRAME_DEPTH)  # m, frame along the normal
 
     @property
     def num_gates(self) -> int | Array:
@@ -71,8 +76,11 @@ def _quat_rot(q) -> np.ndarray:
 
 
 def make_track(pos, yaw=None, *, rot=None, size=DEFAULT_GATE_SIZE, start_pos=None, start_yaw=None,
-               closed: bool = True, source: str = "track") -> Track:
-    """Build and validate a Track from gate centres and headings (rad) or rotation matrices."""
+               closed: bool = True, frame_width: float = DEFAULT_FRAME_WIDTH,
+               frame_depth: float = DEFAULT_FRAME_DEPTH, source: str = "track") -> Track:
+    """Build and validate a Track from gate centres and headings (rad) or rotation matrices.
+
+    A gate whose opening reaches below the ground (z = 0) cannot be flown and is refused."""
     pos = np.asarray(pos, float)
     if pos.ndim != 2 or pos.shape[1] != 3:
         raise TrackError(f"{source}: gate positions must be a list of [x, y, z], got shape {pos.shape}")
@@ -93,6 +101,13 @@ def make_track(pos, yaw=None, *, rot=None, size=DEFAULT_GATE_SIZE, start_pos=Non
         if not 0 < size[i] <= MAX_GATE_SIZE:
             raise TrackError(f"{source}: gate {i + 1} field 'size' must be a number in (0, {MAX_GATE_SIZE:g}] m, "
                              f"got {size[i]}")
+        lowest = pos[i, 2] - 0.5 * size[i] * (abs(rot[i][2, 1]) + abs(rot[i][2, 2]))
+        if lowest < 0.0:
+            raise TrackError(f"{source}: gate {i + 1} field 'position' puts its opening {-lowest:.3f} m under the "
+                             f"ground (z = 0), got {short(pos[i].tolist())}")
+    for name, value in (("frame_width", frame_width), ("frame_depth", frame_depth)):
+        if not 0.0 <= value <= MAX_FRAME:
+            raise TrackError(f"{source}: field '{name}' must be a number in [0, {MAX_FRAME:g}] m, got {value}")
     for i in range(g):
         for j in range(i + 1, g):
             d = float(np.linalg.norm(pos[i] - pos[j]))
@@ -112,7 +127,8 @@ def make_track(pos, yaw=None, *, rot=None, size=DEFAULT_GATE_SIZE, start_pos=Non
     def f32(v):
         return jnp.asarray(v, jnp.float32)
     return Track(pos=f32(pos), rot=f32(rot), size=f32(size), start_pos=f32(start_pos),
-                 start_yaw=f32(start_yaw), closed=bool(closed))
+                 start_yaw=f32(start_yaw), closed=bool(closed), frame_width=float(frame_width),
+                 frame_depth=float(frame_depth))
 
 
 def same_frame(p0, r0, s0, p1, r1, s1, tol: float = 0.01) -> bool:
@@ -225,7 +241,8 @@ def parse_track(data: dict, source: str = "track", traversal_axis: str = "-x") -
     closed = data.get("closed", True)
     if not isinstance(closed, bool):
         raise TrackError(f"{source}: field 'closed' must be true or false, got {short(closed)}")
-    meta = {k: v for k, v in data.items() if k not in ("gates", "start")}
+    frame = {k: _number(data[k], f"{source}: field '{k}'") for k in ("frame_width", "frame_depth") if k in data}
+    meta = {k: v for k, v in data.items() if k not in ("gates", "start", "frame_width", "frame_depth")}
     if "thrust_to_weight" in meta:
         twr = _number(meta["thrust_to_weight"], f"{source}: field 'thrust_to_weight'")
         if not twr > 1.0:
@@ -236,7 +253,7 @@ def parse_track(data: dict, source: str = "track", traversal_axis: str = "-x") -
     start_yaw = math.radians(_number(start["yaw_deg"],
                                      f"{source}: field 'start.yaw_deg'")) if "yaw_deg" in start else None
     track = make_track(pos, rot=np.array(rot) if rot else None, size=size, start_pos=start_pos,
-                       start_yaw=start_yaw, closed=closed, source=source)
+                       start_yaw=start_yaw, closed=closed, source=source, **frame)
     return track, meta
 
 
@@ -334,7 +351,8 @@ def track_to_yaml(track: Track, name: str = "track", **meta) -> str:
             entry["quaternion"] = [round(float(v), 6) for v in _rot_quat(r)]
         entry["size"] = round(float(track.size[i]), 4)
         gates.append(entry)
-    data = {"name": name, **meta, "closed": track.closed,
+    data = {"name": name, **meta, "closed": track.closed, "frame_width": track.frame_width,
+            "frame_depth": track.frame_depth,
             "start": {"position": [round(float(v), 4) for v in track.start_pos],
                       "yaw_deg": round(math.degrees(float(track.start_yaw)), 4)},
             "gates": gates}

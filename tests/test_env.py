@@ -241,6 +241,6 @@ def test_split_times_cut_flying_laps_at_gate_1():
     t = np.array([1.0, 1.5, 2.25, 3.0, 3.5])
     roll = Rollout(t=np.zeros(1), states=np.zeros((1, 13)), thrusts=np.zeros((1, 4)), lap_times=[2.0], crashed=True,
                    gates_passed=5, gate_index=[0, 1, 2, 0, 1], gate_offsets=np.zeros((5, 2)), gate_sizes=np.ones(5),
-                   gate_times=t, first_crossing_time=1.0)
+                   gate_times=t, first_crossing_time=1.0, gate_margins=np.zeros(5), clearance=np.zeros(1))
     assert split_times(roll) == [[0.5, 0.75, 0.75], [0.5]]
     assert split_times(dataclasses.replace(roll, gate_index=[1, 2, 1, 2, 1])) == []  # gate 1 never passed

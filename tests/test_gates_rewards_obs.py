@@ -20,13 +20,15 @@ from droneracing.rewards import (
 )
 from droneracing.track import make_track
 
-# Gate 0 at (0, 0, 2) traversed along +x; gate 1 at (10, 0, 2) traversed along +y. Opening 1.6 m.
-TRACK = make_track([[0.0, 0.0, 2.0], [10.0, 0.0, 2.0]], yaw=[0.0, math.pi / 2], closed=False)
-FRAME = 0.3
+# Gate 0 at (0, 0, 2) traversed along +x; gate 1 at (10, 0, 2) traversed along +y. Opening 1.6 m,
+# frame 0.3 m wide and of no depth, and a point drone: the crossing point alone decides
+# (tests/test_body_collisions.py has the body and the frame's depth).
+TRACK = make_track([[0.0, 0.0, 2.0], [10.0, 0.0, 2.0]], yaw=[0.0, math.pi / 2], closed=False, frame_depth=0.0)
+POINT = 0.0
 
 
 def events(p0, p1, target=0, miss_is_crash=False):
-    return gate_events(TRACK, jnp.int32(target), jnp.array(p0), jnp.array(p1), FRAME, miss_is_crash)
+    return gate_events(TRACK, jnp.int32(target), jnp.array(p0), jnp.array(p1), POINT, miss_is_crash)
 
 
 def test_through_the_opening_passes():

@@ -44,7 +44,8 @@ def test_a_race_gives_the_figures_of_the_per_track_evaluation(climb_course):
     assert list(res.success) == [True, False] and list(res.crashed) == [False, True]
     assert list(res.gates_passed) == [2, 1]
     assert res.lap_time[0] == pytest.approx(ref.lap_times[0], abs=1e-5)
-    margin = 0.5 * ref.gate_sizes - np.max(np.abs(ref.gate_offsets), axis=1)
+    margin = ref.gate_margins  # from the body's surface: the 0.8 m half-opening less the body radius
+    assert margin.min() == pytest.approx(0.8 - float(QUAD.radius), abs=1e-4)
     assert res.min_margin[0] == pytest.approx(margin.min(), abs=1e-4)
     assert res.margin_sum[0] == pytest.approx(margin.sum(), abs=1e-4)  # every crossing's margin, for Table V
     first = crossing_margins(jax.tree.map(lambda x: x[:1], res))
