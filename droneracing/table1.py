@@ -71,7 +71,8 @@ def table1(spec: TableSpec, tracks: list[str]) -> dict:
         budget, target = TABLE1_TRACKS[track]
         budget = spec.minutes or budget
         plans = _plans(spec.out, track)
-        optimal = plans["time-optimal"]["lap_time_s"]
+        optimal = plans["time-optimal"]["lap_time_s"]  # the periodic flying lap, planned under the judge's rule
+        from_rest = plans["time-optimal"].get("from_rest_s")
         ratios = []
         for k in spec.keys:
             run = seed_run(spec.runs, track, k)
@@ -84,8 +85,11 @@ def table1(spec: TableSpec, tracks: list[str]) -> dict:
                 s = spec.raced(run)
                 laps = s.get("lap_times_s") or []
                 ok = not s["crashed"] and len(laps) >= TABLE1_LAPS and s["lap_time_s"] is not None
+                rest = s.get("from_rest_s")
                 row.update({"lap_time_s": s["lap_time_s"], "lap_times_s": laps, "crashed": bool(s["crashed"]),
-                            "crash_free_race": ok, "ratio_to_time_optimal": s["lap_time_s"] / optimal if ok else None,
+                            "from_rest_s": rest, "crash_free_race": ok,
+                            "ratio_to_time_optimal": s["lap_time_s"] / optimal if ok else None,
+                            "from_rest_ratio": rest / from_rest if ok and rest and from_rest else None,
                             "git": trained_on(run), **trained_figures(run)})
             ratios.append(row.get("ratio_to_time_optimal"))  # an untrained seed counts as failed
             runs_rows.append(row)
@@ -95,6 +99,10 @@ def table1(spec: TableSpec, tracks: list[str]) -> dict:
         per_track[track] = {"minutes": budget, "target_ratio": target, "met": met, **stats,
                             "median_lap_s": None if stats["median_ratio"] is None else stats["median_ratio"] * optimal,
                             "time_optimal_s": optimal, "min_snap_s": plans["min-snap"]["lap_time_s"],
+                            "time_optimal_from_rest_s": from_rest,
+                            "time_optimal_tracked_from_rest_s": plans["time-optimal"].get("tracked_from_rest_s"),
+                            "time_optimal_tracked_crashed": plans["time-optimal"].get("tracked_crashed"),
+                            "min_snap_tracked_crashed": plans["min-snap"].get("tracked_crashed"),
                             "time_optimal_tracked_s": plans["time-optimal"].get("tracked_lap_time_s"),
                             "min_snap_tracked_s": plans["min-snap"].get("tracked_lap_time_s"),
                             "paper": {m: PAPER_TABLE[m][track] for m in ("min-snap", "time-optimal", "ppo")}}
@@ -122,6 +130,18 @@ def table1_lines(data: dict) -> list[str]:
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     def ratio(r):
         return "-" if r is None else f"{r:.3f}"
+    def flown(t, method):
+        key = "time_optimal" if method == "time-optimal" else "min_snap"
+        return "crashed" if t.get(f"{key}_tracked_crashed") else cell(t.get(f"{key}_tracked_s"), t["time_optimal_s"])
+    lines += ["", "Every lap is judged by one evaluator (the body against the frames, the same start at rest): the "
+              "time-optimal plan is the limit under that rule, and each plan is also flown through the judge by the "
+              "SE(3) tracker (a flight the judge rejects shows as crashed).", "",
+              "| track | time-optimal planned: flying lap / from rest (s) | flown: time-optimal | flown: min-snap |",
+              "|---|---|---|---|"]
+    for name, t in tracks.items():
+        rest = t.get("time_optimal_from_rest_s")
+        lines.append(f"| {name} | {t['time_optimal_s']:.3f} / {'-' if rest is None else f'{rest:.3f}'} | "
+                     f"{flown(t, 'time-optimal')} | {flown(t, 'min-snap')} |")
     lines += ["", "| track | budget (min) | seeds crash-free | median | best | worst | target | met |",
               "|---|---|---|---|---|---|---|---|"]
     for name, t in tracks.items():

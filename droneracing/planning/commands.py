@@ -30,15 +30,19 @@ def add_plan_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path, help="output directory")
     p.add_argument("--twr", type=float, default=None, help="thrust-to-weight ratio (default: the track's)")
     p.add_argument("--tol", type=float, default=0.3, help="time-optimal: gate tolerance (m)")
-    p.add_argument("--gate-mode", choices=["disc", "tolerance", "opening"], default="disc",
-                   help="time-optimal: 'disc' on the gate plane within --tol (default), 'tolerance' CPC's "
-                        "sphere at the node, 'opening' inside the square with --margin")
+    p.add_argument("--gate-mode", choices=["body", "disc", "tolerance", "opening"], default="body",
+                   help="time-optimal: 'body' the judge's rule, the body clear of every frame (default); 'disc' "
+                        "on the gate plane within --tol; 'tolerance' CPC's sphere at the node; 'opening' inside "
+                        "the square with --margin")
     p.add_argument("--margin", type=float, default=0.3, help="time-optimal 'opening' mode: margin (m)")
     p.add_argument("--nodes-per-m", type=float, default=1 / 0.3, help="time-optimal: nodes per metre")
     p.add_argument("--max-body-rate", type=float, default=None, help="rad/s bound on each body rate")
     p.add_argument("--track-margin", type=float, default=0.15,
                    help="fraction of rotor thrust kept for feedback: the tracked reference is planned with "
                         "thrust_max x (1 - margin) and flown on the full quadrotor (0: fly the plan itself)")
+    p.add_argument("--track-clearance", type=float, default=0.1,
+                   help="time-optimal 'body' mode: distance (m) the tracked reference keeps between the body and "
+                        "frames or ground, room for tracking error (the plan itself keeps none)")
     p.add_argument("--laps", type=int, default=4, help="laps flown closed loop from the start at rest")
     p.add_argument("--bounds-margin", type=float, default=10.0,
                    help="environment: crash beyond this margin (m) around the gates' box; planned paths swing "
@@ -73,7 +77,7 @@ def plan_and_fly(args: argparse.Namespace) -> dict[str, Any]:
     from droneracing.evaluate import summarize
     from droneracing.planning.io import plan_summary, tracked_fields
     from droneracing.planning.minsnap import MinSnapConfig
-    from droneracing.planning.timeopt import TimeOptConfig
+    from droneracing.planning.timeopt import TimeOptConfig, from_rest_track
     from droneracing.planning.tracking import fly, reduce_thrust
     from droneracing.planning.trajectory import attach_resim
 
@@ -83,6 +87,7 @@ def plan_and_fly(args: argparse.Namespace) -> dict[str, Any]:
     for name in ("tol", "nodes_per_m", "bounds_margin"):
         check(getattr(args, name), positive(), option(name))
     check(args.margin, at_least(0, float), option("margin"))
+    check(args.track_clearance, at_least(0, float), option("track_clearance"))
     check(args.laps, at_least(1), option("laps"))
     check(args.seed, SEED, option("seed"))
     if args.max_body_rate is not None:
@@ -98,15 +103,22 @@ def plan_and_fly(args: argparse.Namespace) -> dict[str, Any]:
         cfg = MinSnapConfig(max_body_rate=args.max_body_rate)
     plan = _plan(args.method, track, params, cfg)
     attach_resim(params, track, plan)
+    rest = _plan(args.method, from_rest_track(track), params, cfg) if track.closed else plan
     ref_params = reduce_thrust(params, args.track_margin)
-    ref_plan = plan if args.track_margin == 0 else _plan(args.method, track, ref_params, cfg, like=plan)
+    ref_cfg = dataclasses.replace(cfg, clearance=args.track_clearance) if args.method == "time-optimal" else cfg
+    ref_plan = plan if args.track_margin == 0 and ref_cfg == cfg else _plan(args.method, track, ref_params, ref_cfg,
+                                                                           like=plan)
     env_cfg = EnvConfig(bounds_margin=args.bounds_margin)
     rollout = fly(ref_plan, track, params, args.laps, env_cfg, reference_params=ref_params)
     name = str(meta.get("name", Path(args.track).stem))
     config = {"planner": dataclasses.asdict(cfg), "thrust_to_weight": twr, "mass_kg": float(params.mass),
               "track_arg": args.track, "track_margin": args.track_margin, "laps": args.laps,
+              "track_clearance": args.track_clearance, "body_radius_m": float(params.radius),
+              "frame": {"width_m": track.frame_width, "depth_m": track.frame_depth},
               "env": dataclasses.asdict(env_cfg), "controller": "SE(3) (droneracing.control.se3), default gains"}
-    summary = {**plan_summary(plan, track, name, config, args.seed), **tracked_fields(summarize(rollout, args.laps)),
+    summary = {**plan_summary(plan, track, name, config, args.seed, float(params.radius)), **tracked_fields(summarize(rollout, args.laps)),
+               "from_rest_s": rest.lap_time, "flying_lap_s": plan.lap_time,
+               "from_rest_solver_status": rest.solver_status,
                "tracked_reference_lap_time_s": ref_plan.lap_time,
                "tracked_reference_compute_time_s": 0.0 if ref_plan is plan else ref_plan.compute_time_s}
     out = Path(args.out)

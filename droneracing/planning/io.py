@@ -11,13 +11,15 @@ from droneracing.planning.trajectory import Plan, gate_margin
 from droneracing.track import Track
 
 
-def plan_summary(plan: Plan, track: Track, track_name: str, config: dict[str, Any], seed: int = 0) -> dict[str, Any]:
-    """The planned figures, in the summary.json fields shared with RL runs (method 'ppo').
+def plan_summary(plan: Plan, track: Track, track_name: str, config: dict[str, Any], seed: int = 0,
+                 radius: float = 0.0) -> dict[str, Any]:
+    """The planned figures, in the summary.json fields shared with RL runs (method 'ppo'); the
+    safety margin is from the surface of a body of ``radius`` (m) at each gate node.
 
     ``lap_time_s`` is the planned lap; ``crashed`` and ``gates_passed`` describe the plan itself
     (a plan cannot crash); the closed-loop figures are added by :func:`tracked_fields`.
     """
-    margin = gate_margin(track, plan.states[:, :3], plan.gate_index)
+    margin = gate_margin(track, plan.states[:, :3], plan.gate_index) - radius
     return {
         "track": track_name, "method": plan.method, "lap_time_s": plan.lap_time, "planned_lap_time_s": plan.lap_time,
         "lap_times_s": [plan.lap_time], "crashed": False, "gates_passed": int(track.num_gates),
@@ -32,6 +34,6 @@ def plan_summary(plan: Plan, track: Track, track_name: str, config: dict[str, An
 
 def tracked_fields(figures: dict[str, Any]) -> dict[str, Any]:
     """``tracked_*`` fields from :func:`droneracing.evaluate.summarize` of the closed-loop flight."""
-    keys = ("lap_time_s", "lap_times_s", "laps_requested", "laps_completed", "crashed", "gates_passed",
-            "safety_margin_m", "gate_distance_m", "max_gate_error_m", "duration_s", "split_times_s")
+    keys = ("lap_time_s", "from_rest_s", "flying_lap_s", "lap_times_s", "laps_requested", "laps_completed",
+            "crashed", "gates_passed", "min_clearance_m", "safety_margin_m", "gate_distance_m", "max_gate_error_m", "duration_s", "split_times_s")
     return {f"tracked_{k}": figures[k] for k in keys}

@@ -19,6 +19,7 @@ import math
 import time
 
 import casadi as ca
+import jax.numpy as jnp
 import numpy as np
 
 from droneracing.dynamics import QuadParams
@@ -32,11 +33,13 @@ from droneracing.track import Track
 class TimeOptConfig:
     """Settings of the time-optimal planner."""
 
-    gate_mode: str = "disc"
-    """'disc': the node is on the gate plane within ``tol`` of the centre, so the path crosses the
-    plane there; 'tolerance': CPC's |p - g| <= tol at the node only (the plane crossing between
-    nodes may lie farther out); 'opening': on the plane,
-    inside the square with ``margin``."""
+    gate_mode: str = "body"
+    """'body': the judge's rule: the node is on the gate plane and the quadrotor's body (a sphere of
+    ``QuadParams.radius`` plus ``clearance``) keeps clear of the frame's inner edges (at +-depth/2
+    along the normal) on the line of its velocity there (:func:`body_clearance_constraints`), and of
+    the ground; 'disc': on the gate plane within ``tol`` of the centre; 'tolerance': CPC's
+    |p - g| <= tol at the node only (the plane crossing between nodes may lie farther out);
+    'opening': on the plane, inside the square with ``margin``."""
     tol: float = 0.3
     """Gate tolerance (m) in 'disc' and 'tolerance' modes (CPC's 0.3 m)."""
     max_incidence_deg: float = 60.0
@@ -45,6 +48,9 @@ class TimeOptConfig:
     environment never counts the gate."""
     margin: float = 0.3
     """Distance (m) kept from the border of the opening in 'opening' mode."""
+    clearance: float = 0.0
+    """'body' mode: distance (m) the body's surface keeps from frames and the ground (0: touching is
+    the limit, as for the judge)."""
     nodes_per_m: float = 1 / 0.3
     """Shooting nodes per metre of straight-line segment length."""
     min_nodes: int = 5
@@ -54,7 +60,8 @@ class TimeOptConfig:
     dt_max: float = 0.5
     """Upper bound (s) of the per-segment time step."""
     z_min: float = 0.5
-    """Ground clearance (m): z >= z_min at every node."""
+    """Ground clearance (m) of the centre: z >= z_min at every node ('body' mode: the body's
+    radius plus ``clearance`` instead)."""
     max_body_rate: float | None = None
     """Bound (rad/s) on each body rate; None: unbounded."""
     init_speed: float = 5.0
@@ -100,6 +107,24 @@ def initial_guess(params: QuadParams, pts: np.ndarray, nodes: np.ndarray, speed:
     return x, u, np.asarray(dts)
 
 
+def body_clearance_constraints(local: ca.MX, vel: ca.MX, half: float, depth: float, radius: float) -> ca.MX:
+    """(8,) expressions >= 0 iff a body of ``radius`` on the straight line through ``local`` (the
+    node's position in the gate frame, on its plane) along ``vel`` (its velocity, gate frame)
+    clears the four inner edges of a frame of half-opening ``half`` and ``depth``.
+
+    For the edge at y = s * half (s = +-1) the line's closest approach in the (x, y) plane, to the
+    bar's corner at x = +-depth/2 that it meets first, is ((half - s y) v_x - (depth/2) |v_y|) / |(v_x, v_y)|;
+    the same for z. With v_x > 0 the constraint is that distance times |(v_x, v_y)| >= radius |(v_x, v_y)|.
+    """
+    out = []
+    for k in (1, 2):
+        speed = ca.sqrt(vel[0] ** 2 + vel[k] ** 2 + 1e-9)
+        for s in (1.0, -1.0):
+            for side in (1.0, -1.0):  # |v_k| as two smooth constraints
+                out.append((half - s * local[k]) * vel[0] - 0.5 * depth * side * vel[k] - radius * speed)
+    return ca.vertcat(*out)
+
+
 def build_nlp(params: QuadParams, track: Track, cfg: TimeOptConfig, nodes: np.ndarray):
     """The NLP dict, bounds and the slices that unpack the decision vector."""
     n, s, g_num = int(nodes.sum()), len(nodes), track.num_gates
@@ -116,7 +141,7 @@ def build_nlp(params: QuadParams, track: Track, cfg: TimeOptConfig, nodes: np.nd
             cons.append(ca.sumsqr(p - centres[i]))
             lbg.append([0.0])
             ubg.append([cfg.tol ** 2])
-        if cfg.gate_mode in ("disc", "opening"):  # through the plane, forwards (not skimming along it)
+        if cfg.gate_mode in ("disc", "opening", "body"):  # through the plane, forwards (not skimming along it)
             v = X[7:10, int(cross[i])]
             cos_max = math.cos(math.radians(cfg.max_incidence_deg))
             cons.append(ca.dot(ca.DM(rots[i][:, 0]), v) - cos_max * ca.sqrt(ca.sumsqr(v) + 1e-6))
@@ -126,6 +151,12 @@ def build_nlp(params: QuadParams, track: Track, cfg: TimeOptConfig, nodes: np.nd
             cons.append(ca.dot(ca.DM(rots[i][:, 0]), p - centres[i]))
             lbg.append([0.0])
             ubg.append([0.0])
+        elif cfg.gate_mode == "body":
+            local, v_local = ca.mtimes(rots[i].T, p - centres[i]), ca.mtimes(rots[i].T, X[7:10, int(cross[i])])
+            cons += [local[0], body_clearance_constraints(local, v_local, sizes[i] / 2, track.frame_depth,
+                                                          float(params.radius) + cfg.clearance)]
+            lbg += [[0.0], np.zeros(8)]
+            ubg += [[0.0], np.full(8, np.inf)]
         elif cfg.gate_mode == "opening":
             half = sizes[i] / 2 - cfg.margin
             if half <= 0:
@@ -135,7 +166,7 @@ def build_nlp(params: QuadParams, track: Track, cfg: TimeOptConfig, nodes: np.nd
             lbg.append([0.0, -half, -half])
             ubg.append([0.0, half, half])
         elif cfg.gate_mode != "tolerance":
-            raise ValueError(f"unknown gate_mode {cfg.gate_mode!r}: use 'disc', 'tolerance' or 'opening'")
+            raise ValueError(f"unknown gate_mode {cfg.gate_mode!r}: use 'body', 'disc', 'tolerance' or 'opening'")
     if track.closed:
         cons.append(X[:, n] - X[:, 0])
         lbg.append(np.zeros(13))
@@ -145,17 +176,23 @@ def build_nlp(params: QuadParams, track: Track, cfg: TimeOptConfig, nodes: np.nd
     return nlp, np.concatenate(lbg), np.concatenate(ubg), cross
 
 
-def _state_bounds(cfg: TimeOptConfig, n: int) -> tuple[np.ndarray, np.ndarray]:
+def ground_clearance(params: QuadParams, cfg: TimeOptConfig) -> float:
+    """Lowest height (m) of the centre at a node: the body's radius plus ``clearance`` in 'body'
+    mode (the judge's ground contact), else ``z_min``."""
+    return float(params.radius) + cfg.clearance if cfg.gate_mode == "body" else cfg.z_min
+
+
+def _state_bounds(cfg: TimeOptConfig, n: int, z_min: float) -> tuple[np.ndarray, np.ndarray]:
     """(n+1, 13) lower and upper state bounds: ground clearance, body rates."""
     rate = cfg.max_body_rate if cfg.max_body_rate is not None else np.inf
-    xl = np.tile(np.r_[-np.inf, -np.inf, cfg.z_min, -1.1 * np.ones(4), -np.inf * np.ones(3), -rate * np.ones(3)],
+    xl = np.tile(np.r_[-np.inf, -np.inf, z_min, -1.1 * np.ones(4), -np.inf * np.ones(3), -rate * np.ones(3)],
                  (n + 1, 1))
     xu = np.tile(np.r_[np.inf * np.ones(3), 1.1 * np.ones(4), np.inf * np.ones(3), rate * np.ones(3)], (n + 1, 1))
     return xl, xu
 
 
 def _bounds(params: QuadParams, track: Track, cfg: TimeOptConfig, n: int, s: int):
-    xl, xu = _state_bounds(cfg, n)
+    xl, xu = _state_bounds(cfg, n, ground_clearance(params, cfg))
     if not track.closed:
         x0 = np.r_[np.asarray(track.start_pos, float), np.asarray(quat_from_yaw(track.start_yaw), float), np.zeros(6)]
         xl[0], xu[0] = x0, x0
@@ -199,6 +236,20 @@ def plan_time_optimal(track: Track, params: QuadParams, cfg: TimeOptConfig = Tim
 
 
 
+def from_rest_track(track: Track) -> Track:
+    """The open course that a race's first lap flies on a closed track: from the start at rest
+    through gates 1..G and gate 1 again (its plan's time is the lap from rest); an open track as it is."""
+    if not track.closed:
+        return track
+    first = lambda x: jnp.concatenate([x, x[:1]])  # noqa: E731
+    return track.replace(pos=first(track.pos), rot=first(track.rot), size=first(track.size), closed=False)
+
+
+def plan_from_rest(track: Track, params: QuadParams, cfg: TimeOptConfig = TimeOptConfig()) -> Plan:
+    """Minimum-time flight from the start at rest to the end of the first lap (:func:`from_rest_track`)."""
+    return plan_time_optimal(from_rest_track(track), params, cfg)
+
+
 def plan_transfer(params: QuadParams, x_start: np.ndarray, x_end: np.ndarray, cfg: TimeOptConfig = TimeOptConfig(),
                   init_speed: float = 3.0, behind: tuple[np.ndarray, np.ndarray] | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -229,7 +280,7 @@ def plan_transfer(params: QuadParams, x_start: np.ndarray, x_end: np.ndarray, cf
         lbg = np.r_[lbg, np.full(n + 1, -np.inf)]
         ubg = np.r_[ubg, np.full(n + 1, max(0.0, normal @ (x_end[:3] - point)) + 1e-6)]
     nlp = {"x": ca.vertcat(ca.vec(X), ca.vec(U), DT), "f": n * DT, "g": g}
-    xl, xu = _state_bounds(cfg, n)
+    xl, xu = _state_bounds(cfg, n, ground_clearance(params, cfg))
     lbw = np.concatenate([xl.ravel(), np.full(4 * n, float(params.thrust_min)), [cfg.dt_min]])
     ubw = np.concatenate([xu.ravel(), np.full(4 * n, float(params.thrust_max)), [cfg.dt_max]])
     s = np.linspace(0.0, 1.0, n + 1)[:, None]

@@ -10,7 +10,7 @@ import numpy as np
 from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config_file import config_to_dict
 from droneracing.ppo.report import make_evaluator, plot_learning_curve, write_results
-from droneracing.ppo.train import make_train
+from droneracing.ppo.train import make_train, run_track_and_quad
 from droneracing.validation import InputError, at_least, check, unit
 
 POLICIES = ("best", "last")
@@ -31,7 +31,7 @@ def load_run_policy(run_dir: str | Path, policy: str = "best"):
     if not (run_dir / source).exists():
         raise ValueError(f"{run_dir}: no trained policy yet (neither {ckpt.BEST} nor {ckpt.LAST})" if policy == "best"
                          else f"{run_dir}: no {ckpt.LAST} yet (option --policy last)")
-    trainer = make_train(cfg)
+    trainer = make_train(cfg, *run_track_and_quad(cfg, run_dir))
     template = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
     net_params, stats = ckpt.load_policy(run_dir / source, template.net_params, template.stats)
     return trainer, net_params, stats, data, source

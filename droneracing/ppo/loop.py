@@ -17,12 +17,19 @@ from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig, check_config
 from droneracing.ppo.parallel import make_chunk, place, resolve_devices
 from droneracing.ppo.report import better_validation, is_nominal, make_evaluator, make_validator
-from droneracing.ppo.train import TrainState, full_steps_for, make_train, policy_weights, track_and_quad
+from droneracing.ppo.train import (
+    RUN_TRACK,
+    TrainState,
+    full_steps_for,
+    make_train,
+    policy_weights,
+    run_track_and_quad,
+)
 from droneracing.track import track_to_yaml
 from droneracing.validation import MAX_STEPS, SEED, InputError, check, positive
 from droneracing.validation import steps as steps_rule
 
-TRACK_COPY = "track.yaml"
+TRACK_COPY = RUN_TRACK
 """The run directory's copy of the track it trained on (not written for random tracks)."""
 SNAPSHOTS = "snapshots"
 """The run directory's folder of copies of itself at chosen step counts (:func:`keep_snapshot`)."""
@@ -120,7 +127,7 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     directory is also copied to ``snapshots/STEPS`` (:func:`keep_snapshot`)."""
     out = Path(out)
     cfg = check_run(cfg, out, seed, minutes, steps, resume, snapshots)
-    track, quad = track_and_quad(cfg)
+    track, quad = run_track_and_quad(cfg, out if resume else None)
     out.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(out)  # left by a writer killed mid-write; the files they were for are whole
     resuming = resume and (out / ckpt.CHECKPOINT).exists()

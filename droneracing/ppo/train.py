@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 from typing import Callable, NamedTuple
 
 import jax
@@ -66,7 +67,7 @@ from droneracing.ppo.tracks import (
     with_replayed,
 )
 from droneracing.rewards import ExtraTerm, reward_params, split_extra_terms, weighted_terms
-from droneracing.track import DEFAULT_GATE_SIZE, Track, course_length, get_track
+from droneracing.track import DEFAULT_GATE_SIZE, Track, course_length, get_track, load_track
 
 
 @struct.dataclass
@@ -248,6 +249,20 @@ def track_and_quad(cfg: PPOConfig) -> tuple[Track, QuadParams]:
     if cfg.gate_size:
         track = track.replace(size=jnp.full_like(track.size, cfg.gate_size))
     return track, paper_quad(cfg.twr or meta.get("thrust_to_weight", 3.3))
+
+
+RUN_TRACK = "track.yaml"
+"""A run directory's copy of its nominal track as flown (gate sizes and thrust-to-weight included)."""
+
+
+def run_track_and_quad(cfg: PPOConfig, run_dir: str | Path | None) -> tuple[Track, QuadParams]:
+    """The run's own track and quadrotor: from ``run_dir``'s track.yaml where it has one (so that an
+    edited or moved track file changes nothing of a trained run), else :func:`track_and_quad`."""
+    copy = None if run_dir is None else Path(run_dir) / RUN_TRACK
+    if copy is None or cfg.track_sampler == "random" or not copy.exists():
+        return track_and_quad(cfg)
+    track, meta = load_track(copy)
+    return track, paper_quad(float(meta.get("thrust_to_weight", cfg.twr or 3.3)))
 
 
 def learning_rate(cfg: PPOConfig, steps: Array | None = None):

@@ -1,0 +1,35 @@
+"""A run directory owns its track: evaluating a trained run reads RUN/track.yaml, so editing, moving
+or deleting the track file it was trained on changes nothing."""
+
+import dataclasses
+import json
+
+from droneracing.ppo.config import PPOConfig
+from droneracing.ppo.evaluation import evaluate_run
+from droneracing.ppo.loop import run_training
+from droneracing.track import TRACK_DIR
+
+TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=1, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 2,
+                 num_devices=2, eval_every=1, eval_laps=2, eval_max_lap_s=2.0)
+
+
+def test_an_edited_or_deleted_track_file_does_not_change_evaluate_run(tmp_path):
+    track_file = tmp_path / "mine.yaml"
+    track_file.write_text((TRACK_DIR / "split_s.yaml").read_text())
+    cfg = dataclasses.replace(TINY, track=str(track_file))
+    run = tmp_path / "run"
+    run_training(cfg, run, steps=2 * TINY.batch_size, quiet=True)
+    before = evaluate_run(run, laps=2)
+    # Gates turned (a valid edit), then the file made invalid, then deleted: the run flies the track
+    # it was trained on each time.
+    text = track_file.read_text()
+    track_file.write_text(text.replace("yaw_deg: 0.0}", "yaw_deg: 90.0}").replace("[-0.9, -1.27, 3.48]", "[3, 3, 3]"))
+    after_edit = evaluate_run(run, laps=2)
+    track_file.write_text(text.replace("[-0.9, -1.27, 3.48]", "[-0.9, -1.27]"))
+    after_break = evaluate_run(run, laps=2)
+    track_file.unlink()
+    after_delete = evaluate_run(run, laps=2)
+    keys = ("duration_s", "gates_passed", "crashed", "split_times_s", "min_clearance_m")
+    assert [before[k] for k in keys] == [after_edit[k] for k in keys] == [after_break[k] for k in keys] \
+        == [after_delete[k] for k in keys]
+    assert json.loads((run / "summary.json").read_text())["duration_s"] == before["duration_s"]
