@@ -101,7 +101,8 @@ def test_trajectory_starts_come_with_the_pool_and_are_counted_apart(tmp_path):
     _, plain = jax.jit(make_train(base, SQUARE, QUAD).train)(jax.random.PRNGKey(0))
     # before the pool is on, the run is the one without trajectory starts
     for k in plain:
-        np.testing.assert_allclose(metrics[k][0], plain[k][0], rtol=1e-4, atol=1e-6, err_msg=k)  # two programs: ulps apart
+        np.testing.assert_allclose(metrics[k][0], plain[k][0], rtol=1e-4, atol=1e-6,
+                                   err_msg=k)  # two programs: ulps apart
     # then every reset starts on the lap at 10 m/s, and the untrained policy crashes from there
     assert float(metrics["episode/count_trajectory"][0]) == 0
     assert float(metrics["episode/count_trajectory"][-1]) > 0

@@ -116,7 +116,8 @@ def plan_and_fly(args: argparse.Namespace) -> dict[str, Any]:
               "track_clearance": args.track_clearance, "body_radius_m": float(params.radius),
               "frame": {"width_m": track.frame_width, "depth_m": track.frame_depth},
               "env": dataclasses.asdict(env_cfg), "controller": "SE(3) (droneracing.control.se3), default gains"}
-    summary = {**plan_summary(plan, track, name, config, args.seed, float(params.radius)), **tracked_fields(summarize(rollout, args.laps)),
+    summary = {**plan_summary(plan, track, name, config, args.seed, float(params.radius)),
+               **tracked_fields(summarize(rollout, args.laps)),
                "from_rest_s": rest.lap_time, "flying_lap_s": plan.lap_time,
                "from_rest_solver_status": rest.solver_status,
                "tracked_reference_lap_time_s": ref_plan.lap_time,

@@ -35,5 +35,6 @@ def plan_summary(plan: Plan, track: Track, track_name: str, config: dict[str, An
 def tracked_fields(figures: dict[str, Any]) -> dict[str, Any]:
     """``tracked_*`` fields from :func:`droneracing.evaluate.summarize` of the closed-loop flight."""
     keys = ("lap_time_s", "from_rest_s", "flying_lap_s", "lap_times_s", "laps_requested", "laps_completed",
-            "crashed", "gates_passed", "min_clearance_m", "safety_margin_m", "gate_distance_m", "max_gate_error_m", "duration_s", "split_times_s")
+            "crashed", "gates_passed", "min_clearance_m", "safety_margin_m", "gate_distance_m", "max_gate_error_m",
+            "duration_s", "split_times_s")
     return {f"tracked_{k}": figures[k] for k in keys}
