@@ -206,6 +206,9 @@ class PPOConfig:
     then), so that a learning-rate drop, penalty rise or gate shrinking comes when the curriculum
     has reached full complexity, however long that takes on a track. Without the curriculum both
     clocks agree."""
+    validation_starts: int = 8
+    """Fixed-track runs: held-out start states (near the track's start, droneracing.ppo.report.
+    validation_starts) whose races choose the policy a run keeps; the race from the start is the test."""
     validation_tracks: int = 100
     """Unseen perturbed or random tracks (a fixed set) that every evaluation in training flies; the
     policy with the lowest crash ratio on them is kept (then the fastest)."""
@@ -250,7 +253,8 @@ SECTIONS: dict[str, tuple[str, ...]] = {
                "crash_speed", "gate_bonus", "gate_scale"),
     "curriculum": ("curriculum", "curriculum_start", "curriculum_step", "curriculum_raise_below",
                    "curriculum_lower_above", "track_replay", "schedule_clock"),
-    "evaluation": ("validation_tracks", "eval_every", "eval_laps", "eval_max_lap_s", "policy_average"),
+    "evaluation": ("validation_starts", "validation_tracks", "eval_every", "eval_laps", "eval_max_lap_s",
+                   "policy_average"),
 }
 """The sections of a config file and of a run's config.json, and the fields of each: PPO, the
 environment (track, quadrotor, starts, track sampler), the reward, the curriculum, the evaluation."""
@@ -281,6 +285,7 @@ RULES: dict[str, Rule] = {
     "gate_size": at_least(0, float), "track_bank": at_least(1), "curriculum": Rule(bool),
     "curriculum_start": unit(), "curriculum_step": unit(), "curriculum_raise_below": unit(),
     "curriculum_lower_above": unit(), "track_replay": unit(hi_open=True), "validation_tracks": at_least(1),
+    "validation_starts": at_least(1),
     "schedule_clock": Rule(str, choices=("steps", "full_level")),
 }
 """What each PPOConfig field may hold (every field has a rule; a schedule's start and end each)."""

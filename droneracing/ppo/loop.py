@@ -16,7 +16,7 @@ from droneracing.io import atomic_write_text, git_state, remove_stale_temporarie
 from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig, check_config
 from droneracing.ppo.parallel import make_chunk, place, resolve_devices
-from droneracing.ppo.report import better_validation, is_nominal, make_evaluator, make_validator
+from droneracing.ppo.report import better_validation, make_evaluator, make_start_validator, make_validator
 from droneracing.ppo.train import (
     RUN_TRACK,
     TrainState,
@@ -33,7 +33,8 @@ TRACK_COPY = RUN_TRACK
 """The run directory's copy of the track it trained on (not written for random tracks)."""
 SNAPSHOTS = "snapshots"
 """The run directory's folder of copies of itself at chosen step counts (:func:`keep_snapshot`)."""
-EVAL_FIELDS = ["wall_s", "steps", "lap_time_s", "crashed", "gates_passed", "laps_completed", "best_lap_time_s"]
+EVAL_FIELDS = ["wall_s", "steps", "lap_time_s", "crashed", "gates_passed", "laps_completed", "validation_crash_ratio",
+               "validation_lap_time_s", "best_lap_time_s"]
 VALIDATION_FIELDS = ["wall_s", "steps", "crash_ratio", "success_rate", "lap_time_s", "gates_passed", "min_margin_m",
                      "level", "best_crash_ratio"]
 """evals.csv columns of runs on perturbed or random tracks (validation on cfg.validation_tracks tracks)."""
@@ -254,22 +255,26 @@ def _close_writer(tb, timeout_s: float | None) -> None:
 
 
 def _nominal(trainer, meta: dict):
-    """assess(policy, steps, wall) -> (evals.csv row, improved, status text): a K-lap evaluation on the
-    nominal track; the fastest crash-free one is the best (meta's best_* entries are updated)."""
+    """assess(policy, steps, wall) -> (evals.csv row, improved, status text) of a fixed-track run: the
+    policy kept is chosen on races from held-out starts (report.validation_starts: the lowest crash
+    ratio, then the fastest mean lap), never on the race from the track's start, which is the test;
+    that race is flown too and logged (lap_time_s, crashed) as the learning curve."""
     evaluate_policy = make_evaluator(trainer, trainer.cfg.eval_laps)
+    validate = make_start_validator(trainer)
 
     def assess(policy, n_steps: int, wall: float):
         _, summary = evaluate_policy(*policy)
-        fastest = meta["best_lap_time_s"]
-        improved = is_nominal(summary, trainer.env_params.track.closed) and (
-            fastest is None or summary["lap_time_s"] < fastest)
+        check = validate(*policy)
+        improved = better_validation(check, meta.get("best_validation"))
         if improved:
-            meta.update(best_lap_time_s=summary["lap_time_s"], best_steps=n_steps, best_wall_s=wall)
+            meta.update(best_validation={k: check[k] for k in ("crash_ratio", "success_rate", "mean_lap_time_s")},
+                        best_lap_time_s=check["mean_lap_time_s"], best_steps=n_steps, best_wall_s=wall)
         ev = {"wall_s": wall, "steps": n_steps, "lap_time_s": summary["lap_time_s"],
               "crashed": int(summary["crashed"]), "gates_passed": summary["gates_passed"],
-              "laps_completed": summary["laps_completed"], "best_lap_time_s": meta["best_lap_time_s"]}
+              "laps_completed": summary["laps_completed"], "validation_crash_ratio": check["crash_ratio"],
+              "validation_lap_time_s": check["mean_lap_time_s"], "best_lap_time_s": meta["best_lap_time_s"]}
         status = (f"eval {summary['lap_time_s'] or float('nan'):.2f} s{'(x)' if summary['crashed'] else ''}, "
-                  f"best {meta['best_lap_time_s'] or float('nan'):.2f} s")
+                  f"validation crash {check['crash_ratio']:.2f} lap {check['mean_lap_time_s'] or float('nan'):.2f} s")
         return ev, improved, status
 
     return assess

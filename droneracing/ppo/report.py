@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Callable
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
@@ -80,6 +81,44 @@ def make_validator(trainer: Trainer) -> Callable:
 
     def validate(net_params, stats) -> dict:
         return aggregate(race_many(fn, (net_params, stats), tracks, batch=cfg.validation_tracks))
+
+    return validate
+
+
+START_NOISE_M = 0.5
+"""Half-width (m) of the box around a track's start where its validation starts are drawn."""
+START_NOISE_YAW = 0.3
+"""Half-width (rad) of the validation starts' heading noise."""
+
+
+def validation_starts(track: Track, n: int, key: Array | None = None) -> Track:
+    """``n`` copies of ``track`` (batched) whose races start at rest at held-out states near its
+    start: the start moved by up to START_NOISE_M along each axis (kept above 0.5 m) and turned by up
+    to START_NOISE_YAW. The same for every run and evaluation (a fixed key): the policy a run keeps
+    is chosen on them, never on the race from the start itself, which is the test."""
+    from droneracing.multitrack import VALIDATION_SEED
+    key = jax.random.PRNGKey(VALIDATION_SEED) if key is None else key
+    k_pos, k_yaw = jax.random.split(key)
+    pos = track.start_pos + jax.random.uniform(k_pos, (n, 3), minval=-START_NOISE_M, maxval=START_NOISE_M)
+    pos = pos.at[:, 2].set(jnp.maximum(pos[:, 2], 0.5))
+    yaw = track.start_yaw + jax.random.uniform(k_yaw, (n,), minval=-START_NOISE_YAW, maxval=START_NOISE_YAW)
+    copies = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), track)
+    return copies.replace(start_pos=pos, start_yaw=yaw)
+
+
+def make_start_validator(trainer: Trainer) -> Callable:
+    """``validate(net_params, stats) -> summary`` of a fixed-track run: races of cfg.eval_laps laps
+    from its cfg.validation_starts held-out starts (:func:`validation_starts`), compiled once;
+    :func:`droneracing.multitrack.aggregate`'s summary."""
+    from droneracing.multitrack import aggregate, batched_race, race_many, race_steps
+    cfg = trainer.cfg
+    tracks = validation_starts(trainer.env_params.track, cfg.validation_starts)
+    num_steps = race_steps(tracks, cfg.eval_laps, cfg.eval_max_lap_s, trainer.env.cfg.sim.ctrl_dt)
+    env_cfg = dataclasses.replace(trainer.env.cfg, track_bank=False)
+    fn = batched_race(env_cfg, trainer.env_params.replace(bank=None), num_steps, cfg.eval_laps, policy_from(trainer))
+
+    def validate(net_params, stats) -> dict:
+        return aggregate(race_many(fn, (net_params, stats), tracks, batch=cfg.validation_starts))
 
     return validate
 
