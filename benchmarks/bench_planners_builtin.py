@@ -1,8 +1,11 @@
 """Both planners on the three built-in tracks: planned laps, node doubling, and closed-loop tracking.
 
-Each plan is flown with the SE(3) tracker through ``droneracing.evaluate`` (from the start at
-rest, 4 timed laps), once as planned (at the rotor limits) and once re-planned with 15% of the
-rotor thrust kept for feedback (``droneracing plan``'s default ``--track-margin 0.15``).
+The time-optimal plan is made under the judge's rule (gate mode 'body': the quadrotor's body clear
+of every frame), periodic and from rest. Each plan is flown with the SE(3) tracker through the
+judge, ``droneracing.evaluate`` (from the start at rest, 4 timed laps), once as planned (at the
+rotor limits) and once re-planned with 15% of the rotor thrust kept for feedback and, for the
+time-optimal plan, 0.1 m between the body and the frames (``droneracing plan``'s defaults
+``--track-margin 0.15 --track-clearance 0.1``).
 
 Usage: .venv/bin/python benchmarks/bench_planners_builtin.py [--tracks ...] [--margin 0.15]
 Writes benchmarks/results/planners_builtin.json.
@@ -20,7 +23,7 @@ from droneracing.evaluate import summarize
 from droneracing.io import provenance, write_json
 from droneracing.planning.commands import PAPER_TABLE
 from droneracing.planning.minsnap import plan_min_snap
-from droneracing.planning.timeopt import TimeOptConfig, plan_time_optimal
+from droneracing.planning.timeopt import TimeOptConfig, plan_from_rest, plan_time_optimal
 from droneracing.planning.tracking import fly, reduce_thrust
 from droneracing.planning.trajectory import attach_resim
 from droneracing.track import get_track
@@ -36,23 +39,28 @@ def tracked(plan, track, params, ref_params, prefix: str) -> dict:
         s = summarize(fly(plan, track, params, LAPS, ENV, reference_params=ref_params), LAPS)
     except ValueError as err:  # no lead-in found
         return {f"{prefix}_error": str(err)}
-    return {f"{prefix}_lap_s": s["lap_time_s"], f"{prefix}_laps_s": s["lap_times_s"], f"{prefix}_crashed": s["crashed"],
+    return {f"{prefix}_lap_s": s["lap_time_s"], f"{prefix}_from_rest_s": s["from_rest_s"],
+            f"{prefix}_laps_s": s["lap_times_s"], f"{prefix}_crashed": s["crashed"],
+            f"{prefix}_min_clearance_m": s["min_clearance_m"],
             f"{prefix}_gates_passed": s["gates_passed"], f"{prefix}_max_gate_error_m": s["max_gate_error_m"],
             f"{prefix}_safety_margin_min_m": (s["safety_margin_m"] or {}).get("min")}
 
 
-def bench_track(name: str, margin: float) -> dict:
+def bench_track(name: str, margin: float, clearance: float) -> dict:
     """One row: both planners, the doubled time-optimal plan, tracking at 0 and ``margin``."""
     track, meta = get_track(name)
     params = paper_quad(float(meta["thrust_to_weight"]))
     weak = reduce_thrust(params, margin)
     row = {"track": name, "thrust_to_weight": meta["thrust_to_weight"], "load_1min": os.getloadavg()[0],
-           "track_margin": margin}
+           "track_margin": margin, "track_clearance": clearance, "body_radius_m": float(params.radius),
+           "frame": {"width_m": track.frame_width, "depth_m": track.frame_depth}}
     to = plan_time_optimal(track, params)
     attach_resim(params, track, to)
+    rest = plan_from_rest(track, params)
     fine = plan_time_optimal(track, params, TimeOptConfig(nodes_per_m=2 / 0.3))
-    to_weak = plan_time_optimal(track, weak)
+    to_weak = plan_time_optimal(track, weak, TimeOptConfig(clearance=clearance))
     row.update({"timeopt_lap_s": to.lap_time, "timeopt_compute_s": to.compute_time_s,
+                "timeopt_from_rest_s": rest.lap_time, "timeopt_from_rest_status": rest.solver_status,
                 "timeopt_status": to.solver_status,
                 "timeopt_iters": to.iterations, "timeopt_nodes": int(to.extras["nodes"].sum()),
                 "timeopt_resim_max_gate_error_m": to.max_gate_error,
@@ -80,10 +88,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--tracks", nargs="+", default=["alphapilot", "split_s", "airsim"])
     ap.add_argument("--margin", type=float, default=0.15)
+    ap.add_argument("--clearance", type=float, default=0.1)
     args = ap.parse_args()
     rows = []
     for name in args.tracks:
-        rows.append(bench_track(name, args.margin))
+        rows.append(bench_track(name, args.margin, args.clearance))
         print({k: v for k, v in rows[-1].items() if not k.endswith("laps_s")}, flush=True)
     write_json(RESULTS / "planners_builtin.json", {"rows": rows, "laps": LAPS,
                                                    "env": {"bounds_margin": ENV.bounds_margin},

@@ -89,13 +89,17 @@ def git_state() -> dict[str, Any]:
 
 
 def provenance(seed: int | None = None, config: Any = None) -> dict[str, Any]:
-    """What a result came from: package versions, git commit (and whether the tree was dirty), JAX
-    backend and device count, the seed and the resolved config (a dataclass or a mapping; left out
-    when None)."""
+    """What a result came from: package versions, git commit (and whether the tree was dirty), the
+    command line, JAX backend and device count, the seed and the resolved config (a dataclass or a
+    mapping; left out when None)."""
+    import shlex
+    import sys
+
     import jax
     if dataclasses.is_dataclass(config):
         config = dataclasses.asdict(config)
-    out = {"versions": versions(), "git": git_state(), "backend": jax.default_backend(),
+    out = {"versions": versions(), "git": git_state(), "command": shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+           "backend": jax.default_backend(),
            "device_count": jax.local_device_count(), "seed": seed}
     return out if config is None else {**out, "config": config}
 
