@@ -11,11 +11,14 @@ import math
 from typing import Callable
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
 from droneracing.dynamics import to_vector
 from droneracing.env import EnvConfig, EnvParams, EnvState, action_to_thrust, make_env
+from droneracing.gates import gate_events
+from droneracing.track import Track
 
 Policy = Callable[[EnvState, Array, Array], Array]
 
@@ -120,15 +123,14 @@ def _cut(params: EnvParams, state, thrust, info, laps: int, dt: float) -> Rollou
                    gate_margins=crossing_margins(clearance, passed), clearance=clearance, closed=closed)
 
 
-def split_times(rollout: Rollout) -> list[list[float]]:
-    """Gate-to-gate times (s) of each flying lap: from gate 1 to gate 2, ..., and back to gate 1.
-
-    A lap's list may be short where the rollout ended (crash or last lap) before its gate 1.
-    """
-    first = np.flatnonzero(np.asarray(rollout.gate_index) == 0)
+def group_laps(gate_times, gate_index) -> list[list[float]]:
+    """Gate-to-gate times (s) of each lap from the first passage of gate 1 (index 0): gate 1 to
+    gate 2, ..., and back to gate 1; the last lap's list may be short where the passages end."""
+    idx = np.asarray(gate_index)
+    first = np.flatnonzero(idx == 0)
     if not len(first):
         return []
-    t, idx = rollout.gate_times[first[0]:], np.asarray(rollout.gate_index)[first[0]:]
+    t, idx = np.asarray(gate_times, float)[first[0]:], idx[first[0]:]
     laps, lap = [], []
     for k in range(1, len(t)):
         lap.append(float(t[k] - t[k - 1]))
@@ -136,6 +138,33 @@ def split_times(rollout: Rollout) -> list[list[float]]:
             laps.append(lap)
             lap = []
     return laps + ([lap] if lap else [])
+
+
+def split_times(rollout: Rollout) -> list[list[float]]:
+    """Gate-to-gate times (s) of each flying lap (:func:`group_laps` of the rollout's passages)."""
+    return group_laps(rollout.gate_times, rollout.gate_index)
+
+
+def path_passages(track: Track, t: np.ndarray, pos: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """The judge (:func:`droneracing.gates.gate_events`, the environment's own rule) over a recorded
+    path ``pos`` (N, 3) at times ``t`` (N,), chord by chord from row to row: (times (P,) of the gates
+    passed in race order, their indices (P,), the row where the body crashed or -1)."""
+    pos, t = jnp.asarray(pos, jnp.float32), np.asarray(t, float)
+
+    def chord(carry, seg):
+        target, crashed = carry
+        e = gate_events(track, target, seg[0], seg[1], radius)
+        passed = e.passed & ~crashed
+        nxt = jnp.where(passed, (target + 1) % track.num_gates, target)
+        return (nxt, crashed | e.crashed), (passed, target, e.frac, e.crashed & ~crashed)
+
+    segs = jnp.stack([pos[:-1], pos[1:]], axis=1)
+    _, (passed, target, frac, crash) = jax.lax.scan(chord, (jnp.int32(0), jnp.bool_(False)), segs)
+    passed, target, frac, crash = (np.asarray(x) for x in (passed, target, frac, crash))
+    rows = np.flatnonzero(passed)
+    times = t[rows] + frac[rows] * (t[rows + 1] - t[rows])
+    hit = np.flatnonzero(crash)
+    return times, target[rows], int(hit[0]) if len(hit) else -1
 
 
 def race_times(rollout: Rollout) -> tuple[float | None, float | None]:

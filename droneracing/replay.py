@@ -8,6 +8,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from droneracing.dynamics import BODY_RADIUS
+from droneracing.evaluate import group_laps, path_passages
 from droneracing.io import atomic_write_text, read_summary, read_trajectory_csv
 from droneracing.track import Track, TrackError, get_track
 
@@ -58,44 +60,24 @@ def same_track(a: Track, b: Track) -> bool:
         for x, y in ((a.pos, b.pos), (a.rot, b.rot), (a.size, b.size)))
 
 
-def gate_passages(track: Track, t: np.ndarray, pos: np.ndarray) -> list[tuple[float, int]]:
-    """(time, gate) of each gate flown through in race order: forwards across its plane, inside its opening."""
-    normal, rot = np.asarray(track.normal), np.asarray(track.rot)
-    centre, half = np.asarray(track.pos), 0.5 * np.asarray(track.size)
-    x = np.einsum("gi,ngi->ng", normal, pos[:, None, :] - centre[None])  # (N, G) signed plane distances
-    out, target = [], 0
-    for k in range(len(t) - 1):
-        x0, x1 = x[k, target], x[k + 1, target]
-        if x0 < 0.0 <= x1:
-            frac = x0 / (x0 - x1)
-            hit = pos[k] + frac * (pos[k + 1] - pos[k])
-            local = rot[target].T @ (hit - centre[target])
-            if np.max(np.abs(local[1:])) <= half[target]:
-                out.append((float(t[k] + frac * (t[k + 1] - t[k])), target))
-                target = (target + 1) % track.num_gates
-    return out
+def gate_passages(track: Track, t: np.ndarray, pos: np.ndarray, radius: float = BODY_RADIUS) -> list[tuple[float, int]]:
+    """(time, gate) of each gate passed in race order under the judge's rule
+    (:func:`droneracing.evaluate.path_passages`), until the body touches a frame."""
+    times, gates, _ = path_passages(track, t, pos, radius)
+    return [(float(x), int(g)) for x, g in zip(times, gates)]
 
 
-def planned_lap_splits(track: Track, t: np.ndarray, pos: np.ndarray) -> list[list[float]]:
+def planned_lap_splits(track: Track, t: np.ndarray, pos: np.ndarray, radius: float = BODY_RADIUS) -> list[list[float]]:
     """Gate-to-gate laps of a periodic planned lap (flown three times over, so any start point works)."""
     period = float(t[-1] - t[0])
     tt = np.concatenate([t, t[1:] + period, t[1:] + 2 * period])
     pp = np.concatenate([pos, pos[1:], pos[1:]])
-    return _laps(gate_passages(track, tt, pp))
+    return _laps(gate_passages(track, tt, pp, radius))
 
 
 def _laps(passages: list[tuple[float, int]]) -> list[list[float]]:
-    """Split times grouped into laps from the first passage of gate 1 (as droneracing.evaluate does)."""
-    first = next((i for i, (_, g) in enumerate(passages) if g == 0), None)
-    if first is None:
-        return []
-    laps, lap = [], []
-    for (t0, _), (t1, g) in zip(passages[first:], passages[first + 1:]):
-        lap.append(t1 - t0)
-        if g == 0:
-            laps.append(lap)
-            lap = []
-    return laps + ([lap] if lap else [])
+    """Split times grouped into laps from the first passage of gate 1 (droneracing.evaluate.group_laps)."""
+    return group_laps([p[0] for p in passages], [p[1] for p in passages])
 
 
 def num_splits(track: Track) -> int:

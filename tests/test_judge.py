@@ -1,0 +1,36 @@
+"""One judge: the environment's rollout, a recorded path judged chord by chord, and the replay page
+give the same passages and splits."""
+
+import jax.numpy as jnp
+import numpy as np
+
+from droneracing.dynamics import paper_quad
+from droneracing.env import EnvConfig, make_params
+from droneracing.evaluate import evaluate, group_laps, path_passages, split_times
+from droneracing.replay import gate_passages
+
+QUAD = paper_quad(3.3)
+
+
+def test_a_recorded_race_judged_again_gives_the_evaluators_passages(climb_course):
+    roll = evaluate(EnvConfig(), make_params(QUAD, climb_course), lambda s, o, k: jnp.ones(4), laps=1, max_time=10.0)
+    assert roll.gates_passed == 2 and not roll.crashed
+    times, gates, crash = path_passages(climb_course, roll.t, roll.states[:, :3], float(QUAD.radius))
+    np.testing.assert_allclose(times, roll.gate_times, atol=1e-6)
+    assert gates.tolist() == roll.gate_index and crash == -1
+    replayed = gate_passages(climb_course, roll.t, roll.states[:, :3], float(QUAD.radius))
+    assert [g for _, g in replayed] == roll.gate_index
+    np.testing.assert_allclose([t for t, _ in replayed], roll.gate_times, atol=1e-6)
+    np.testing.assert_allclose(group_laps(times, gates), split_times(roll), atol=1e-6)
+    assert len(split_times(roll)) == 1 and len(split_times(roll)[0]) == 1
+
+
+def test_a_path_that_grazes_a_frame_stops_the_passages_there(climb_course):
+    # Straight up beside the first gate's opening: 0.1 m inside its edge, nearer than the body radius.
+    x = 0.8 - 0.1
+    t = np.arange(0, 41) * 0.1
+    pos = np.stack([np.full_like(t, x), np.zeros_like(t), 1.0 + 2.5 * t], axis=1)  # 1 m to 11 m
+    times, gates, crash = path_passages(climb_course, t, pos, float(QUAD.radius))
+    assert crash >= 0 and len(times) == 0
+    times, gates, crash = path_passages(climb_course, t, pos, 0.05)  # a body thinner than 0.1 m passes
+    assert crash == -1 and gates.tolist() == [0, 1]
