@@ -37,3 +37,15 @@ def test_provenance_names_the_commit_and_the_config(tmp_path):
     assert p["seed"] == 7 and p["config"] == {"lr": 0.001} and p["device_count"] >= 1
     assert p["versions"]["droneracing"] and p["versions"]["jax"]
     write_json(tmp_path / "r.json", p)  # JSON-serialisable as it is
+    assert p["command"]  # the command line that made it
+
+
+def test_every_result_file_records_a_clean_commit_or_is_listed_as_legacy():
+    record = (ROOT / "docs" / "experiments.md").read_text()
+    legacy = record[record.index("## Legacy result files"):]
+    unlisted = []
+    for f in sorted((ROOT / "benchmarks" / "results").glob("*.json")):
+        text = f.read_text()
+        if ('"commit"' not in text or '"dirty": true' in text) and f"`{f.name}`" not in legacy:
+            unlisted.append(f.name)
+    assert unlisted == []
