@@ -193,6 +193,16 @@ def _quaternion(value: Any, where: str) -> list[float]:
     return [v / scale for v in q]  # so that the norm cannot overflow
 
 
+def _matrix(value: Any, where: str) -> np.ndarray:
+    """A rotation matrix given as three rows (the gate's axes as columns): orthonormal, right-handed."""
+    if not isinstance(value, (list, tuple)) or len(value) != 3:
+        raise TrackError(f"{where} must be three rows of three numbers, got {short(value)}")
+    m = np.array([_vector(row, 3, where) for row in value])
+    if not np.allclose(m @ m.T, np.eye(3), atol=1e-5) or np.linalg.det(m) < 0:
+        raise TrackError(f"{where} must be a rotation (orthonormal, determinant 1), got {short(value)}")
+    return m
+
+
 def _number(value: Any, where: str) -> float:
     if isinstance(value, bool):
         raise TrackError(f"{where} must be a number, got {short(value)}")
@@ -227,7 +237,9 @@ def parse_track(data: dict, source: str = "track", traversal_axis: str = "-x") -
         if "position" not in gate:
             raise TrackError(f"{where}: missing field 'position'")
         pos.append(_vector(gate["position"], 3, f"{where}: field 'position'"))
-        if "quaternion" in gate:
+        if "rotation_matrix" in gate:
+            rot.append(_matrix(gate["rotation_matrix"], f"{where}: field 'rotation_matrix'"))
+        elif "quaternion" in gate:
             rot.append(_quat_rot(_quaternion(gate["quaternion"], f"{where}: field 'quaternion'")))
         elif "yaw_deg" in gate:
             rot.append(_yaw_rot(math.radians(_number(gate["yaw_deg"], f"{where}: field 'yaw_deg'"))))
@@ -338,23 +350,28 @@ def course_length(track: Track) -> Array:
     return jnp.sum(jnp.where(last, seg, 0.0)) + lead
 
 
-def track_to_yaml(track: Track, name: str = "track", **meta) -> str:
-    """Serialize a track (upright gates as yaw_deg, others as quaternion) to our YAML format."""
+def track_to_yaml(track: Track, name: str = "track", exact: bool = False, **meta) -> str:
+    """Serialize a track (upright gates as yaw_deg, others as quaternion) to our YAML format; with
+    ``exact``, every number as it is held (float32) and each gate's rotation as its matrix, so that
+    the file loads back into the same arrays bit for bit (a run directory's copy)."""
+    def num(v, digits):
+        return float(v) if exact else round(float(v), digits)
     gates = []
     for i in range(track.num_gates):
         r = np.asarray(track.rot[i], float)
-        p = [round(float(v), 4) for v in track.pos[i]]
-        entry = {"name": f"G{i + 1}", "position": p}
-        if abs(r[2, 2] - 1.0) < 1e-6:
+        entry = {"name": f"G{i + 1}", "position": [num(v, 4) for v in track.pos[i]]}
+        if exact:
+            entry["rotation_matrix"] = [[float(v) for v in row] for row in r]
+        elif abs(r[2, 2] - 1.0) < 1e-6:
             entry["yaw_deg"] = round(math.degrees(math.atan2(r[1, 0], r[0, 0])), 4)
         else:
             entry["quaternion"] = [round(float(v), 6) for v in _rot_quat(r)]
-        entry["size"] = round(float(track.size[i]), 4)
+        entry["size"] = num(track.size[i], 4)
         gates.append(entry)
     data = {"name": name, **meta, "closed": track.closed, "frame_width": track.frame_width,
             "frame_depth": track.frame_depth,
-            "start": {"position": [round(float(v), 4) for v in track.start_pos],
-                      "yaw_deg": round(math.degrees(float(track.start_yaw)), 4)},
+            "start": {"position": [num(v, 4) for v in track.start_pos],
+                      "yaw_deg": num(math.degrees(float(track.start_yaw)), 4)},
             "gates": gates}
     return yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
 

@@ -382,8 +382,10 @@ def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
     assert (track_config("airsim").approach_funnel == 4.0
             and track_config("airsim", approach_funnel=1.0).approach_funnel == 1.0)
     for scale, expect in ((0.4, {}), (0.8, {"gamma"}), (1.0, set(own)), (1.7, set(own) | {"approach_funnel"})):
-        small = data | {"gates": [g | {"position": [scale * c for c in g["position"]]} for g in data["gates"]],
-                        "start": {"position": [scale * c for c in data["start"]["position"]]}}
+        def scaled(p):  # horizontally, and heights above the lowest opening's reach, so no gate sinks underground
+            return [scale * p[0], scale * p[1], 1.0 + scale * (p[2] - 1.0)]
+        small = data | {"gates": [g | {"position": scaled(g["position"])} for g in data["gates"]],
+                        "start": {"position": scaled(data["start"]["position"])}}
         (tmp_path / "s.yaml").write_text(yaml.safe_dump(small))
         assert set(settings_of_track(str(tmp_path / "s.yaml"))) >= set(expect)
         if not expect:

@@ -18,11 +18,13 @@ from droneracing.ppo.config import PPOConfig, check_config
 from droneracing.ppo.parallel import make_chunk, place, resolve_devices
 from droneracing.ppo.report import better_validation, make_evaluator, make_start_validator, make_validator
 from droneracing.ppo.train import (
+    RUN_QUAD,
     RUN_TRACK,
     TrainState,
     full_steps_for,
     make_train,
     policy_weights,
+    quad_to_dict,
     run_track_and_quad,
 )
 from droneracing.track import track_to_yaml
@@ -166,10 +168,11 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
                            {**git_state(), "from_steps": int(ts.steps)}]
     ckpt.save_config(out, cfg, {"seed": meta["seed"], "observation_normalization": "running",
                                 "devices": [str(d) for d in jax.local_devices()[:cfg.num_devices]], **extra})
+    write_json(out / RUN_QUAD, quad_to_dict(quad))
     if cfg.track_sampler != "random":  # the nominal track as flown (gate sizes and thrust-to-weight included)
         twr = 4 * float(quad.thrust_max) / (float(quad.mass) * float(quad.gravity))
-        atomic_write_text(out / TRACK_COPY, track_to_yaml(track, name=Path(cfg.track).stem,
-                                                          thrust_to_weight=round(twr, 4)))
+        atomic_write_text(out / TRACK_COPY, track_to_yaml(track, name=Path(cfg.track).stem, exact=True,
+                                                          thrust_to_weight=twr))
     chunk = jax.jit(make_chunk(trainer, cfg.eval_every))
     multi = cfg.track_sampler != "fixed"
     assess = _validation(trainer, meta) if multi else _nominal(trainer, meta)
