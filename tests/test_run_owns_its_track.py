@@ -33,3 +33,19 @@ def test_an_edited_or_deleted_track_file_does_not_change_evaluate_run(tmp_path):
     assert [before[k] for k in keys] == [after_edit[k] for k in keys] == [after_break[k] for k in keys] \
         == [after_delete[k] for k in keys]
     assert json.loads((run / "summary.json").read_text())["duration_s"] == before["duration_s"]
+
+
+def test_a_run_directory_another_process_writes_is_refused(tmp_path):
+    import pytest
+    from filelock import FileLock
+
+    from droneracing.ppo.loop import LOCK
+    from droneracing.validation import InputError
+    run = tmp_path / "run"
+    run.mkdir()
+    with FileLock(run / LOCK):  # as a training process holds it
+        with pytest.raises(InputError, match="another process is training this run directory"):
+            run_training(TINY, run, steps=TINY.batch_size, quiet=True)
+    assert not (run / "config.json").exists()  # nothing was written
+    run_training(TINY, run, steps=TINY.batch_size, quiet=True)  # free again
+    assert (run / "config.json").exists()

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
+from filelock import FileLock, Timeout
 
 from droneracing import starts
 from droneracing.io import atomic_write_text, git_state, remove_stale_temporaries, write_json
@@ -32,6 +33,8 @@ from droneracing.validation import MAX_STEPS, SEED, InputError, check, positive
 from droneracing.validation import steps as steps_rule
 
 TRACK_COPY = RUN_TRACK
+LOCK = ".lock"
+"""The file a training process locks in its run directory while it writes there (filelock)."""
 """The run directory's copy of the track it trained on (not written for random tracks)."""
 SNAPSHOTS = "snapshots"
 """The run directory's folder of copies of itself at chosen step counts (:func:`keep_snapshot`)."""
@@ -130,6 +133,21 @@ def run_training(cfg: PPOConfig, out: str | Path, seed: int = 0, minutes: float 
     directory is also copied to ``snapshots/STEPS`` (:func:`keep_snapshot`)."""
     out = Path(out)
     cfg = check_run(cfg, out, seed, minutes, steps, resume, snapshots)
+    out.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(out / LOCK, timeout=0)
+    try:
+        lock.acquire()
+    except Timeout:
+        raise InputError(f"{out}: another process is training this run directory (it holds {out / LOCK})") from None
+    try:
+        return _train(cfg, out, seed, minutes, steps, resume, quiet, extra_terms, command, snapshots)
+    finally:
+        lock.release()
+
+
+def _train(cfg: PPOConfig, out: Path, seed: int, minutes: float | None, steps: int | None, resume: bool, quiet: bool,
+           extra_terms: dict | None, command: str | None, snapshots: tuple[int, ...]) -> dict:
+    """run_training's work, in a run directory it holds the lock of."""
     track, quad = run_track_and_quad(cfg, out if resume else None)
     out.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(out)  # left by a writer killed mid-write; the files they were for are whole
@@ -334,7 +352,8 @@ def keep_snapshot(out: Path, steps: int) -> Path:
     dest = out / SNAPSHOTS / str(steps)
     part = dest.with_name(f".{steps}.part")  # a snapshot appears whole or not at all
     shutil.rmtree(part, ignore_errors=True)
-    shutil.copytree(out, part, ignore=lambda d, names: [n for n in names if Path(d) == out and n in ("tb", SNAPSHOTS)])
+    left_out = ("tb", SNAPSHOTS, LOCK)
+    shutil.copytree(out, part, ignore=lambda d, names: [n for n in names if Path(d) == out and n in left_out])
     shutil.rmtree(dest, ignore_errors=True)
     part.rename(dest)
     return dest
