@@ -6,6 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from droneracing.track import TRACK_DIR
+
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 DOCS = [README, ROOT / "CHANGELOG.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -128,8 +130,10 @@ def test_python_example_trains_and_evaluates(tmp_path, monkeypatch):
         assert code.count(old) == 1, f"the README's example no longer has {old!r}"
         code = code.replace(old, new)
     monkeypatch.chdir(tmp_path)
+    (tmp_path / "my_track.yaml").write_text((TRACK_DIR / "alphapilot.yaml").read_text())
     scope: dict = {}
     exec(compile(code, "README.md", "exec"), scope)
+    assert scope["run"].policy_file in ("best.msgpack", "last.msgpack")
     assert "best_lap_time_s" in scope["best"]
     assert scope["summary"]["track"] == "split_s" and scope["summary"]["laps_requested"] == 1
     for name in ("summary.json", "trajectory.csv",
