@@ -7,7 +7,7 @@ rotor limits) and once re-planned with 15% of the rotor thrust kept for feedback
 time-optimal plan, 0.1 m between the body and the frames (``droneracing plan``'s defaults
 ``--track-margin 0.15 --track-clearance 0.1``).
 
-Usage: .venv/bin/python benchmarks/bench_planners_builtin.py [--tracks ...] [--margin 0.15]
+Usage: .venv/bin/python benchmarks/bench_planners_builtin.py [--tracks ...] [--margin 0.15] [--doubled]
 Writes benchmarks/results/planners_builtin.json.
 """
 
@@ -46,7 +46,7 @@ def tracked(plan, track, params, ref_params, prefix: str) -> dict:
             f"{prefix}_safety_margin_min_m": (s["safety_margin_m"] or {}).get("min")}
 
 
-def bench_track(name: str, margin: float, clearance: float) -> dict:
+def bench_track(name: str, margin: float, clearance: float, doubled: bool) -> dict:
     """One row: both planners, the doubled time-optimal plan, tracking at 0 and ``margin``."""
     track, meta = get_track(name)
     params = paper_quad(float(meta["thrust_to_weight"]))
@@ -57,7 +57,7 @@ def bench_track(name: str, margin: float, clearance: float) -> dict:
     to = plan_time_optimal(track, params)
     attach_resim(params, track, to)
     rest = plan_from_rest(track, params)
-    fine = plan_time_optimal(track, params, TimeOptConfig(nodes_per_m=2 / 0.3))
+    fine = plan_time_optimal(track, params, TimeOptConfig(nodes_per_m=2 / 0.3)) if doubled else None
     to_weak = plan_time_optimal(track, weak, TimeOptConfig(clearance=clearance))
     row.update({"timeopt_lap_s": to.lap_time, "timeopt_compute_s": to.compute_time_s,
                 "timeopt_from_rest_s": rest.lap_time, "timeopt_from_rest_status": rest.solver_status,
@@ -65,8 +65,8 @@ def bench_track(name: str, margin: float, clearance: float) -> dict:
                 "timeopt_iters": to.iterations, "timeopt_nodes": int(to.extras["nodes"].sum()),
                 "timeopt_resim_max_gate_error_m": to.max_gate_error,
                 "timeopt_planned_max_gate_error_m": float(to.gate_error.max()),
-                "doubled_lap_s": fine.lap_time, "doubled_compute_s": fine.compute_time_s,
-                "doubling_change_pct": 100 * (to.lap_time - fine.lap_time) / fine.lap_time,
+                **({"doubled_lap_s": fine.lap_time, "doubled_compute_s": fine.compute_time_s,
+                    "doubling_change_pct": 100 * (to.lap_time - fine.lap_time) / fine.lap_time} if fine else {}),
                 "timeopt_margin_lap_s": to_weak.lap_time, "timeopt_margin_compute_s": to_weak.compute_time_s})
     row.update(tracked(to, track, params, params, "timeopt_tracked_nomargin"))
     row.update(tracked(to_weak, track, params, weak, "timeopt_tracked"))
@@ -89,10 +89,11 @@ def main() -> None:
     ap.add_argument("--tracks", nargs="+", default=["alphapilot", "split_s", "airsim"])
     ap.add_argument("--margin", type=float, default=0.15)
     ap.add_argument("--clearance", type=float, default=0.1)
+    ap.add_argument("--doubled", action="store_true", help="also plan with twice the nodes (convergence check)")
     args = ap.parse_args()
     rows = []
     for name in args.tracks:
-        rows.append(bench_track(name, args.margin, args.clearance))
+        rows.append(bench_track(name, args.margin, args.clearance, args.doubled))
         print({k: v for k, v in rows[-1].items() if not k.endswith("laps_s")}, flush=True)
     write_json(RESULTS / "planners_builtin.json", {"rows": rows, "laps": LAPS,
                                                    "env": {"bounds_margin": ENV.bounds_margin},
