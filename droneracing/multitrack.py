@@ -79,7 +79,7 @@ def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, rec
             new = dict(done=acc["done"] | ends, crashed=acc["crashed"] | (live & info.crashed),
                        kind=jnp.where(live & info.crashed, info.crash_kind, acc["kind"]),
                        finished=acc["finished"] | finished, laps=laps_done,
-                       lap_sum=acc["lap_sum"] + jnp.where(lap, info.lap_time, 0.0),
+                       lap_sum=acc["lap_sum"] + jnp.where(lap & (acc["laps"] >= 1), info.lap_time, 0.0),
                        course_time=jnp.where(finished & ~info.crashed, info.cross_time, acc["course_time"]),
                        gates=acc["gates"] + passed, margin=jnp.where(settle, jnp.minimum(acc["margin"], margin),
                                                                      acc["margin"]),
@@ -108,7 +108,8 @@ def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, rec
                "margin_sq": acc["margin_sq"] + jnp.where(last, acc["pending"] ** 2, 0.0)}
         closed = bool(params.track.closed)
         success = ~acc["crashed"] & ((acc["laps"] >= laps) if closed else acc["finished"])
-        lap_time = jnp.where(acc["laps"] > 0, acc["lap_sum"] / jnp.maximum(acc["laps"], 1), nan) if closed \
+        # The flying lap, laps 2..K, as droneracing.evaluate.race_times; the first lap starts from rest.
+        lap_time = jnp.where(acc["laps"] > 1, acc["lap_sum"] / jnp.maximum(acc["laps"] - 1, 1), nan) if closed \
             else acc["course_time"]
         result = RaceResult(success=success, crashed=acc["crashed"], crash_kind=acc["kind"], lap_time=lap_time,
                             gates_passed=acc["gates"],
@@ -185,6 +186,7 @@ def aggregate(result: RaceResult) -> dict:
     ok = np.asarray(result.success, bool)
     n = len(ok)
     laps = np.asarray(result.lap_time, float)[ok]
+    laps = laps[np.isfinite(laps)]  # a one-lap race of a circuit has no flying lap
     margin = np.asarray(result.min_margin, float)
     margin = margin[np.isfinite(margin)]
     kinds = np.asarray(result.crash_kind)
