@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from pathlib import Path
 
 from droneracing.validation import InputError, one_line
 
@@ -126,6 +127,7 @@ class Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser."""
     parser = Parser(prog="droneracing", description=__doc__)
+    parser.add_argument("--debug", action="store_true", help="show the full traceback of every error")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_track_parsers(sub)
     for module, names in _GROUPS:
@@ -133,6 +135,21 @@ def build_parser() -> argparse.ArgumentParser:
         for name in names:
             getattr(mod, name)(sub)
     return parser
+
+
+def _ours(err: BaseException) -> bool:
+    """An error about the user's input: raised by droneracing's own code (a ValueError it raised with
+    the file, option or field named) or a file that cannot be read or written; anything else is a bug
+    and keeps its traceback."""
+    if isinstance(err, (InputError, OSError)):
+        return True
+    tb = err.__traceback__
+    while tb is not None and tb.tb_next is not None:
+        tb = tb.tb_next
+    return tb is not None and Path(tb.tb_frame.f_code.co_filename).resolve().is_relative_to(PACKAGE)
+
+
+PACKAGE = Path(__file__).resolve().parent
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -145,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         code = args.func(args)
     except (ValueError, OSError) as err:  # InputError, TrackError; unreadable or unwritable files
+        if args.debug or not _ours(err):
+            raise
         print(f"droneracing {args.command}: error: {one_line(err)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

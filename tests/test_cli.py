@@ -30,3 +30,23 @@ def test_bad_track_file_is_one_clear_line(tmp_path):
     out = run("show-track", str(bad), "--out", str(tmp_path / "t.png"))
     assert out.returncode == 2
     assert "Traceback" not in out.stderr and "at least two gates" in out.stderr and str(bad) in out.stderr
+
+
+def test_only_input_errors_become_one_line_and_debug_shows_every_traceback(capsys):
+    import numpy as np
+    import pytest
+
+    from droneracing.cli import _ours, main
+    from droneracing.track import TrackError, make_track
+    try:
+        np.zeros(-1)  # a bug's ValueError, raised outside droneracing
+    except ValueError as err:
+        assert not _ours(err)
+    try:
+        make_track([[0.0, 0.0, 2.0]], yaw=[0.0])  # a bad track: droneracing names the field
+    except TrackError as err:
+        assert _ours(err)
+    assert main(["show-track", "no_such_track"]) == 2
+    assert "unknown track 'no_such_track'" in capsys.readouterr().err
+    with pytest.raises(TrackError):
+        main(["--debug", "show-track", "no_such_track"])
