@@ -15,6 +15,7 @@ from droneracing.table_runs import (
     TableSpec,
     has_policy,
     over_seeds,
+    raced_run,
     run_command,
     seed_run,
     train_run,
@@ -62,9 +63,23 @@ def seed_stats(ratios: list[float | None]) -> dict:
             "best_ratio": spread["best"], "worst_ratio": spread["worst"]}
 
 
+def raced_figures(s: dict, optimal: float, from_rest: float | None) -> dict:
+    """A PPO race's figures against the time-optimal plan's: the flying lap (laps 2..K) against the
+    periodic lap, the lap from rest against the plan from rest; ratios only for a crash-free race of
+    every lap."""
+    laps = s.get("lap_times_s") or []
+    ok = not s["crashed"] and len(laps) >= TABLE1_LAPS and s["lap_time_s"] is not None
+    rest = s.get("from_rest_s")
+    return {"lap_time_s": s["lap_time_s"], "lap_times_s": laps, "crashed": bool(s["crashed"]), "from_rest_s": rest,
+            "crash_free_race": ok, "ratio_to_time_optimal": s["lap_time_s"] / optimal if ok else None,
+            "from_rest_ratio": rest / from_rest if ok and rest and from_rest else None,
+            "min_clearance_m": s.get("min_clearance_m"), "policy_file": s.get("policy_file")}
+
+
 def table1(spec: TableSpec, tracks: list[str]) -> dict:
     """Plan both baselines on each track, train (``spec.train``: within the track's budget unless
-    ``spec.minutes``) and race the PPO runs of the spec's seeds per track; write table1.md and table1.json."""
+    ``spec.minutes``) and race the PPO runs of the spec's seeds per track, the kept and the last policy
+    of each; write table1.md and table1.json."""
     from droneracing.planning.commands import PAPER_TABLE
     per_track, runs_rows = {}, []
     for track in tracks:
@@ -73,7 +88,7 @@ def table1(spec: TableSpec, tracks: list[str]) -> dict:
         plans = _plans(spec.out, track)
         optimal = plans["time-optimal"]["lap_time_s"]  # the periodic flying lap, planned under the judge's rule
         from_rest = plans["time-optimal"].get("from_rest_s")
-        ratios = []
+        ratios, last_ratios = [], []
         for k in spec.keys:
             run = seed_run(spec.runs, track, k)
             options = ["--track", track]
@@ -82,21 +97,20 @@ def table1(spec: TableSpec, tracks: list[str]) -> dict:
             row = {"track": track, "seed": k, "run": str(run),
                    "command": run_command(run, options, budget, k, spec.config), "trained": has_policy(run)}
             if row["trained"]:
-                s = spec.raced(run)
-                laps = s.get("lap_times_s") or []
-                ok = not s["crashed"] and len(laps) >= TABLE1_LAPS and s["lap_time_s"] is not None
-                rest = s.get("from_rest_s")
-                row.update({"lap_time_s": s["lap_time_s"], "lap_times_s": laps, "crashed": bool(s["crashed"]),
-                            "from_rest_s": rest, "crash_free_race": ok,
-                            "ratio_to_time_optimal": s["lap_time_s"] / optimal if ok else None,
-                            "from_rest_ratio": rest / from_rest if ok and rest and from_rest else None,
+                row.update({**raced_figures(raced_run(run, "best"), optimal, from_rest),
+                            **{f"last_{k}": v for k, v in raced_figures(raced_run(run, "last"), optimal,
+                                                                          from_rest).items()},
                             "git": trained_on(run), **trained_figures(run)})
+            last_ratios.append(row.get("last_ratio_to_time_optimal"))
             ratios.append(row.get("ratio_to_time_optimal"))  # an untrained seed counts as failed
             runs_rows.append(row)
         stats = seed_stats(ratios)
         met = (stats["seeds"] == spec.seeds and stats["crash_free"] == spec.seeds and stats["median_ratio"] is not None
                and stats["median_ratio"] <= target)
+        last = seed_stats(last_ratios)
         per_track[track] = {"minutes": budget, "target_ratio": target, "met": met, **stats,
+                            "last": {**last, "median_lap_s": None if last["median_ratio"] is None
+                                     else last["median_ratio"] * optimal},
                             "median_lap_s": None if stats["median_ratio"] is None else stats["median_ratio"] * optimal,
                             "time_optimal_s": optimal, "min_snap_s": plans["min-snap"]["lap_time_s"],
                             "time_optimal_from_rest_s": from_rest,
@@ -128,6 +142,10 @@ def table1_lines(data: dict) -> list[str]:
             paper = t["paper"][method]
             cells += [cell(t[ours], t["time_optimal_s"]), f"{paper:.2f} ({paper / t['paper']['time-optimal']:.3f})"]
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    cells = []
+    for t in tracks.values():
+        cells += [cell(t.get("last", {}).get("median_lap_s"), t["time_optimal_s"]), "-"]
+    lines.append("| ppo, last policy | " + " | ".join(cells) + " |")
     def ratio(r):
         return "-" if r is None else f"{r:.3f}"
     def flown(t, method):
