@@ -10,6 +10,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
+from droneracing.io import atomic_write_text
 from droneracing.table_runs import (
     RACE_LAPS,
     TableSpec,
@@ -122,7 +125,37 @@ def table1(spec: TableSpec, tracks: list[str]) -> dict:
                             "paper": {m: PAPER_TABLE[m][track] for m in ("min-snap", "time-optimal", "ppo")}}
     data = {"table": "I", "laps": TABLE1_LAPS, "tracks": per_track, "runs": runs_rows, **spec.provenance(tracks=tracks)}
     write_table(spec.out, "table1", data, table1_lines(data))
+    atomic_write_text(spec.out / "table1_readme.md", readme_table(data))
     return data
+
+
+TRACK_TITLES = {"split_s": "Split-S", "alphapilot": "AlphaPilot", "airsim": "AirSim"}
+
+
+def readme_table(data: dict) -> str:
+    """The README's Table I, from a table1.json: per track the time-optimal plan (flying lap and from
+    rest), both baselines flown by the judge, PPO's median kept and last policy, and the ratios."""
+    def s(v, fmt="{:.2f}"):
+        return "-" if v is None else fmt.format(v)
+    lines = ["| track | time-optimal plan: flying / from rest | flown: time-opt / min-snap | PPO kept: flying "
+             "(x time-opt; paper) | seeds (kept) | PPO last: flying (x) | PPO from rest (x) |",
+             "|---|---|---|---|---|---|---|"]
+    for name, t in data["tracks"].items():
+        opt = t["time_optimal_s"]
+        flown = [("crashed" if t.get(f"{k}_tracked_crashed") else s(t.get(f"{k}_tracked_s")))
+                 for k in ("time_optimal", "min_snap")]
+        runs = [r for r in data["runs"] if r["track"] == name]
+        seeds = " / ".join("crash" if r.get("ratio_to_time_optimal") is None else s(r["lap_time_s"]) for r in runs)
+        rest = [r.get("from_rest_ratio") for r in runs if r.get("from_rest_ratio") is not None]
+        paper = t["paper"]["ppo"] / t["paper"]["time-optimal"]
+        last = t.get("last", {})
+        lines.append(
+            f"| {TRACK_TITLES.get(name, name)} | **{opt:.3f}** / {s(t.get('time_optimal_from_rest_s'), '{:.3f}')} s | "
+            f"{flown[0]} / {flown[1]} s | **{s(t['median_lap_s'])}** ({s(t['median_ratio'], '{:.3f}')}, worst "
+            f"{s(t['worst_ratio'], '{:.3f}')}; {paper:.3f}) | {seeds}, {t['crash_free']} of {t['seeds']} crash-free | "
+            f"{s(last.get('median_lap_s'))} ({s(last.get('median_ratio'), '{:.3f}')}) | "
+            f"{s(float(np.median(rest)) if rest else None, '{:.3f}')} |")
+    return "\n".join(lines) + "\n"
 
 
 def table1_lines(data: dict) -> list[str]:
