@@ -23,7 +23,7 @@ import numpy as np
 
 from droneracing.io import atomic_write_bytes
 
-FORMATS = ("onnx", "npz")
+FORMATS = ("onnx", "npz", "c")
 FORMAT_VERSION = 2
 """2: the npz holds tanh_output (files of version 1 have a tanh on every layer)."""
 NORM_EPS = 1e-8  # the epsilon under the square root in networks.normalize
@@ -171,7 +171,8 @@ def npz_bytes(policy: ExportedPolicy, metadata: dict) -> bytes:
 
 
 def export_run(run_dir: str | Path, fmt: str = "onnx", out: str | Path | None = None) -> Path:
-    """Write the run's deterministic policy as ``fmt`` to ``out`` (default RUN/policy.<fmt>); returns the path."""
+    """Write the run's deterministic policy as ``fmt`` to ``out`` (default RUN/policy.<fmt>; for "c" a
+    directory, default RUN/policy_c, with droneracing_policy.h and .c); returns the path."""
     if fmt not in FORMATS:
         raise ValueError(f"--format: unknown format {fmt!r} (choose {' or '.join(FORMATS)})")
     if fmt == "onnx":
@@ -183,6 +184,15 @@ def export_run(run_dir: str | Path, fmt: str = "onnx", out: str | Path | None = 
     trainer, net_params, stats, data, source = load_run_policy(run_dir)
     policy = fold_policy(trainer.model, net_params, stats)
     metadata = policy_metadata(trainer, data, source)
+    if fmt == "c":  # a directory: droneracing_policy.h and .c (droneracing.export_c)
+        from droneracing.export_c import HEADER, SOURCE, c_header, c_source
+        quad = trainer.env_params.quad
+        out = Path(out) if out is not None else Path(run_dir) / "policy_c"
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(out / HEADER, c_header(policy, float(quad.thrust_min), float(quad.thrust_max),
+                                                  metadata).encode())
+        atomic_write_bytes(out / SOURCE, c_source(policy).encode())
+        return out
     out = Path(out) if out is not None else Path(run_dir) / f"policy.{fmt}"
     blob = onnx_model(policy, metadata).SerializeToString() if fmt == "onnx" else npz_bytes(policy, metadata)
     atomic_write_bytes(out, blob)
@@ -225,10 +235,11 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 def add_export_parser(subparsers) -> argparse.ArgumentParser:
     """``export RUN [--format onnx|npz] [--out FILE]``."""
-    p = subparsers.add_parser("export", help="export a run's deterministic policy (ONNX or npz)")
+    p = subparsers.add_parser("export", help="export a run's deterministic policy (ONNX, npz or C99)")
     p.add_argument("run_dir", help="a directory written by `train`")
     # No argparse choices: a wrong format is reported in one line like every other bad input.
-    p.add_argument("--format", default="onnx", help="onnx (default) or npz")
-    p.add_argument("--out", default=None, help="file to write (default RUN/policy.onnx or RUN/policy.npz)")
+    p.add_argument("--format", default="onnx", help="onnx (default), npz, or c (a C99 header and source)")
+    p.add_argument("--out", default=None, help="file to write (default RUN/policy.onnx or RUN/policy.npz; for c a "
+                                               "directory, default RUN/policy_c)")
     p.set_defaults(func=cmd_export)
     return p
