@@ -101,7 +101,10 @@ def optimal_course_times(out: Path, seed: int, samples: int, n: int, twr: float,
     from droneracing.planning.timeopt import plan_time_optimal
     from droneracing.track import unpad_track
     path = out / "time_optimal_courses.json"
-    key = {"seed": seed, "samples": samples, "thrust_to_weight": round(twr, 4), "gates": gates, "gate_size": size}
+    from droneracing.dynamics import BODY_RADIUS
+    from droneracing.planning.timeopt import TimeOptConfig
+    key = {"seed": seed, "samples": samples, "thrust_to_weight": round(twr, 4), "gates": gates, "gate_size": size,
+           "gate_mode": TimeOptConfig().gate_mode, "body_radius_m": round(BODY_RADIUS, 4)}  # the judge's rule
     try:
         kept = json.loads(path.read_text()) if path.exists() else {}
     except (json.JSONDecodeError, UnicodeDecodeError):
@@ -121,13 +124,18 @@ def optimal_course_times(out: Path, seed: int, samples: int, n: int, twr: float,
 
 
 def _ratio_to_optimal(races: list[dict], optimal: list) -> dict:
-    """Mean of the policy's course time over the time-optimal one, on the courses both finished."""
+    """Mean, median and worst of the policy's course time over the time-optimal one, on the courses
+    both finished."""
     pairs = [(races[i]["lap_time_s"], t) for i, t in enumerate(optimal)
              if t and races[i]["success"] and races[i]["lap_time_s"]]
     if not pairs:
         return {"optimal_courses_flown": 0, "mean_ratio_to_time_optimal": None}
+    ratios = sorted(a / b for a, b in pairs)
     return {"optimal_courses_flown": len(pairs),
-            "mean_ratio_to_time_optimal": sum(a / b for a, b in pairs) / len(pairs),
+            "mean_ratio_to_time_optimal": sum(ratios) / len(ratios),
+            "median_ratio_to_time_optimal": ratios[len(ratios) // 2] if len(ratios) % 2
+            else 0.5 * (ratios[len(ratios) // 2 - 1] + ratios[len(ratios) // 2]),
+            "worst_ratio_to_time_optimal": ratios[-1],
             "mean_course_time_s_on_those": sum(a for a, _ in pairs) / len(pairs),
             "mean_time_optimal_s_on_those": sum(b for _, b in pairs) / len(pairs)}
 

@@ -143,6 +143,7 @@ def test_course_time_ratio_counts_only_courses_both_finished():
     r = _ratio_to_optimal(races, [4.0, 4.0, 5.0, None])  # the planner failed on course 3
     assert r["optimal_courses_flown"] == 2 and r["mean_ratio_to_time_optimal"] == pytest.approx((1.5 + 2.0) / 2)
     assert r["mean_time_optimal_s_on_those"] == pytest.approx(4.5)
+    assert r["median_ratio_to_time_optimal"] == pytest.approx(1.75) and r["worst_ratio_to_time_optimal"] == 2.0
     assert _ratio_to_optimal(races[1:2], [4.0])["mean_ratio_to_time_optimal"] is None
 
 
