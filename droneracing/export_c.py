@@ -73,8 +73,8 @@ void droneracing_act(const float *obs, float *action);
 def c_source(policy: ExportedPolicy) -> str:
     """The source: constant weights, the z-score, the layers and the clip."""
     widths = [k.shape[1] for k in policy.kernels]
-    parts = [f'/* droneracing policy: {len(widths)} layers {" -> ".join(map(str, [policy.kernels[0].shape[0], *widths]))}.'
-             ' Generated; do not edit. */',
+    shape = " -> ".join(map(str, [policy.kernels[0].shape[0], *widths]))
+    parts = [f"/* droneracing policy: {len(widths)} layers {shape}. Generated; do not edit. */",
              f'#include <math.h>\n#include "{HEADER}"\n',
              f"#define WIDEST {max(widths + [policy.obs_mean.shape[0]])}",
              f"static const float OBS_MEAN[{policy.obs_mean.size}] = {{\n    {_floats(policy.obs_mean)}}};",

@@ -286,8 +286,9 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("table", choices=["table1", "table2", "table3", "table4", "table5"])
     p.add_argument("--train", action="store_true", help="train the table's runs that are missing or unfinished first")
     p.add_argument("--minutes", type=float, default=None,
-                   help="training budget per run [table1: 20 / 30 / 45 for Split-S / AlphaPilot / AirSim; "
-                        "table3: 60; table2, table4, table5: none, each run trains to its config's total_steps]")
+                   help="wall-clock training budget per run, in place of the step budgets [table1: 135 M / 227 M "
+                        "steps on Split-S / AlphaPilot, the recipe's 370.6 M on AirSim; table3: 60 min; table2, "
+                        "table4, table5: none, each run trains to its config's total_steps]")
     p.add_argument("--runs", default=None,
                    help="directory of the table's runs [runs/<table>; table4, table5: runs/table2, whose randomized "
                         "run is a row of theirs]")

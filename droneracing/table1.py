@@ -1,6 +1,7 @@
 """``droneracing reproduce table1``: min-snap, time-optimal and PPO on the paper's three tracks.
 
-PPO is trained ``--seeds`` times per track (3) within its budget (20 / 30 / 45 minutes), each run
+PPO is trained ``--seeds`` times per track (3) to its step budget (135 M / 227 M steps and the
+recipe's 370.6 M on AirSim; ``--minutes`` trains wall-clock minutes instead), each run
 flown 4 laps from the start at rest; the table gives the median, best and worst flying lap over the
 seeds against the time-optimal lap (a seed that crashes or does not fly every lap counts as the
 slowest), each seed's run with its command and the commit it was trained on.
@@ -28,8 +29,9 @@ from droneracing.table_runs import (
 )
 from droneracing.validation import InputError
 
-TABLE1_TRACKS = {"split_s": (20.0, 1.05), "alphapilot": (30.0, 1.03), "airsim": (45.0, 1.05)}
-"""Track -> (training minutes per seed, the ratio to the time-optimal lap the median seed must reach)."""
+TABLE1_TRACKS = {"split_s": (135_004_160, 1.05), "alphapilot": (227_409_920, 1.03), "airsim": (None, 1.05)}
+"""Track -> (training steps per seed, None: the recipe's total_steps; the ratio to the time-optimal lap
+the median seed must reach). The README's budgets; ``--minutes`` overrides them with wall-clock time."""
 TABLE1_LAPS = RACE_LAPS
 """Laps of each PPO race, from the start at rest."""
 
@@ -86,8 +88,8 @@ def table1(spec: TableSpec, tracks: list[str]) -> dict:
     from droneracing.planning.commands import PAPER_TABLE
     per_track, runs_rows = {}, []
     for track in tracks:
-        budget, target = TABLE1_TRACKS[track]
-        budget = spec.minutes or budget
+        steps, target = TABLE1_TRACKS[track]
+        budget = spec.minutes
         plans = _plans(spec.out, track)
         optimal = plans["time-optimal"]["lap_time_s"]  # the periodic flying lap, planned under the judge's rule
         from_rest = plans["time-optimal"].get("from_rest_s")
@@ -96,9 +98,9 @@ def table1(spec: TableSpec, tracks: list[str]) -> dict:
             run = seed_run(spec.runs, track, k)
             options = ["--track", track]
             if spec.train:
-                train_run(run, options, budget, k, spec.quiet, spec.config)
+                train_run(run, options, budget, k, spec.quiet, spec.config, steps)
             row = {"track": track, "seed": k, "run": str(run),
-                   "command": run_command(run, options, budget, k, spec.config), "trained": has_policy(run)}
+                   "command": run_command(run, options, budget, k, spec.config, steps), "trained": has_policy(run)}
             if row["trained"]:
                 row.update({**raced_figures(raced_run(run, "best"), optimal, from_rest),
                             **{f"last_{k}": v for k, v in raced_figures(raced_run(run, "last"), optimal,
@@ -111,7 +113,7 @@ def table1(spec: TableSpec, tracks: list[str]) -> dict:
         met = (stats["seeds"] == spec.seeds and stats["crash_free"] == spec.seeds and stats["median_ratio"] is not None
                and stats["median_ratio"] <= target)
         last = seed_stats(last_ratios)
-        per_track[track] = {"minutes": budget, "target_ratio": target, "met": met, **stats,
+        per_track[track] = {"minutes": budget, "steps": steps, "target_ratio": target, "met": met, **stats,
                             "last": {**last, "median_lap_s": None if last["median_ratio"] is None
                                      else last["median_ratio"] * optimal},
                             "median_lap_s": None if stats["median_ratio"] is None else stats["median_ratio"] * optimal,
@@ -193,10 +195,13 @@ def table1_lines(data: dict) -> list[str]:
         rest = t.get("time_optimal_from_rest_s")
         lines.append(f"| {name} | {t['time_optimal_s']:.3f} / {'-' if rest is None else f'{rest:.3f}'} | "
                      f"{flown(t, 'time-optimal')} | {flown(t, 'min-snap')} |")
-    lines += ["", "| track | budget (min) | seeds crash-free | median | best | worst | target | met |",
+    def budget(t):
+        return f"{t['minutes']:g} min" if t.get("minutes") else (f"{t['steps'] / 1e6:.1f} M steps" if t.get("steps")
+                                                                else "the recipe's steps")
+    lines += ["", "| track | budget | seeds crash-free | median | best | worst | target | met |",
               "|---|---|---|---|---|---|---|---|"]
     for name, t in tracks.items():
-        lines.append(f"| {name} | {t['minutes']:g} | {t['crash_free']} of {t['seeds']} | {ratio(t['median_ratio'])} | "
+        lines.append(f"| {name} | {budget(t)} | {t['crash_free']} of {t['seeds']} | {ratio(t['median_ratio'])} | "
                      f"{ratio(t['best_ratio'])} | {ratio(t['worst_ratio'])} | {t['target_ratio']} | "
                      f"{'yes' if t['met'] else 'no'} |")
     lines += ["", "| track | seed | trained (min, M steps) | laps (s) | x time-optimal | commit | command |",

@@ -104,7 +104,8 @@ class TableSpec:
                                       "policy": self.policy, **extra})
 
 
-def run_command(run: Path, options: list[str], minutes: float | None, seed: int, config: str | None = None) -> str:
+def run_command(run: Path, options: list[str], minutes: float | None, seed: int, config: str | None = None,
+                steps: int | None = None) -> str:
     """The commands that trained the run (config.json's ``commands``, joined by '; '), else the one
     ``--train`` would run."""
     try:
@@ -113,19 +114,21 @@ def run_command(run: Path, options: list[str], minutes: float | None, seed: int,
         made = None
     if made:
         return "; ".join(made)
-    budget = [] if minutes is None else ["--minutes", f"{minutes:g}"]
+    budget = (["--steps", str(steps)] if steps else []) if minutes is None else ["--minutes", f"{minutes:g}"]
     return shlex.join(["droneracing", "train", "--out", str(run), *budget, "--seed", str(seed),
                        "--no-evaluate", *(["--config", config] if config else []), *options])
 
 
-def train_run(run: Path, options: list[str], minutes: float | None, seed: int, quiet: bool, config: str | None) -> None:
-    """Train (or resume) one run until it has spent ``minutes``, or (None) its config's total_steps."""
+def train_run(run: Path, options: list[str], minutes: float | None, seed: int, quiet: bool, config: str | None,
+              steps: int | None = None) -> None:
+    """Train (or resume) one run until it has spent ``minutes``, or (None) its config's total_steps
+    (``steps`` for a new run: its step budget and total)."""
     from droneracing.cli import build_parser
     from droneracing.ppo import checkpoint as ckpt
     from droneracing.ppo.commands import cmd_train
     meta = ckpt.load_meta(run) if has_policy(run) else {}
     if minutes is None:
-        budget = []
+        budget = ["--steps", str(steps)] if steps and not meta else []  # a resume runs on to its total
         if meta and meta.get("steps", 0) >= ckpt.load_config(run)[0].total_steps:
             return
     else:
