@@ -6,10 +6,10 @@ import subprocess
 
 import numpy as np
 import pytest
+from test_export import CFG, _jax_actions, _observations, _run  # noqa: F401 (the fixture's run)
 
 from droneracing import export
 from droneracing.export_c import HEADER, SOURCE
-from test_export import _jax_actions, _observations, _run, CFG  # noqa: F401 (the fixture's run)
 
 HARNESS = r"""
 #include <stdio.h>
