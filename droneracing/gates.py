@@ -6,12 +6,12 @@ frame (x along the traversal direction): ``|x| <= depth / 2`` and
 ``size / 2 <= max(|y|, |z|) <= size / 2 + width``, with ``width`` and ``depth`` from the track
 (:class:`droneracing.track.Track`). One control step moves the centre along the chord p0 -> p1;
 the judge finds the exact closest approach of that chord to each frame's four bars (each a box,
-so the distance along the chord is convex and its minimum is found by bisection on its slope).
+so the squared distance along the chord is convex and piecewise quadratic: its minimum is where the
+piecewise-linear slope changes sign, found exactly).
 """
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 from flax import struct
 from jax import Array
@@ -20,10 +20,6 @@ from droneracing.track import Track
 
 GATE_CRASHES = ("none", "gate frame", "missed gate", "gate backwards")
 """The gate crashes of :class:`GateEvent`'s ``kind``, in order of precedence after "none"."""
-
-BISECTION_STEPS = 24
-"""Halvings of the chord in the closest-approach search: 2^-24 of a step, well under a micrometre."""
-
 
 @struct.dataclass
 class GateEvent:
@@ -62,23 +58,34 @@ def frame_bars(track: Track) -> tuple[Array, Array]:
 
 
 def segment_box_distance(q0: Array, q1: Array, lo: Array, hi: Array) -> Array:
-    """Smallest distance (m) from the segment q0 -> q1 (3,) to the box [lo, hi] (..., 3)."""
+    """Smallest distance (m) from the segment q0 -> q1 (3,) to the box [lo, hi] (..., 3), exactly.
+
+    The squared distance along the segment is convex and piecewise quadratic in t, with breaks where
+    a coordinate enters or leaves the box's slab; its slope is piecewise linear and rising. So the
+    minimum lies between the last of the ends and breaks with a falling slope and the first with a
+    rising one, where linear interpolation of the slope finds its zero.
+    """
     v = q1 - q0
+    moving = v != 0.0
+    safe = jnp.where(moving, v, 1.0)
+    ends = jnp.zeros(lo.shape[:-1] + (1,))
+    t = jnp.concatenate([jnp.where(moving, jnp.clip((lo - q0) / safe, 0.0, 1.0), 0.0),
+                         jnp.where(moving, jnp.clip((hi - q0) / safe, 0.0, 1.0), 0.0), ends, ends + 1.0], -1)
 
-    def excess(t):
-        q = q0 + t[..., None] * v
-        return jnp.maximum(q - hi, 0.0) - jnp.maximum(lo - q, 0.0)  # signed distance outside, per axis
+    def excess(t):  # (..., K, 3) signed distance outside the box per axis at each t
+        q = q0[..., None, :] + t[..., None] * v[..., None, :]
+        return jnp.maximum(q - hi[..., None, :], 0.0) - jnp.maximum(lo[..., None, :] - q, 0.0)
 
-    def halve(_, bracket):
-        a, b = bracket
-        m = 0.5 * (a + b)
-        rising = jnp.sum(excess(m) * v, axis=-1) > 0.0  # slope of the squared distance at m
-        return jnp.where(rising, a, m), jnp.where(rising, m, b)
-
-    zero = jnp.zeros(lo.shape[:-1])
-    a, b = jax.lax.fori_loop(0, BISECTION_STEPS, halve, (zero, zero + 1.0))
-    t = 0.5 * (a + b)
-    return jnp.linalg.norm(excess(t), axis=-1)
+    slope = jnp.sum(excess(t) * v[..., None, :], axis=-1)  # (..., 8): half the squared distance's slope
+    falling = slope < 0.0
+    t_a = jnp.max(jnp.where(falling, t, 0.0), axis=-1)  # the last point before the minimum (or the start)
+    t_b = jnp.min(jnp.where(falling, 1.0, t), axis=-1)  # the first point after it (or the end)
+    s_a = jnp.max(jnp.where(falling, slope, -jnp.inf), axis=-1)
+    s_b = jnp.min(jnp.where(falling, jnp.inf, slope), axis=-1)
+    width = jnp.where(jnp.isfinite(s_a) & jnp.isfinite(s_b) & (s_b > s_a), s_b - s_a, 1.0)
+    star = jnp.where(~jnp.isfinite(s_a), 0.0, jnp.where(~jnp.isfinite(s_b), 1.0,
+                                                          t_a - s_a * (t_b - t_a) / width))
+    return jnp.linalg.norm(excess(star[..., None])[..., 0, :], axis=-1)
 
 
 def frame_clearance(track: Track, p0: Array, p1: Array, radius: Array) -> Array:
