@@ -7,6 +7,7 @@ import numpy as np
 from droneracing.dynamics import paper_quad
 from droneracing.env import EnvConfig, make_params
 from droneracing.evaluate import evaluate, group_laps, path_passages, split_times
+from droneracing.gates import frame_clearance
 from droneracing.replay import gate_passages
 
 QUAD = paper_quad(3.3)
@@ -34,3 +35,19 @@ def test_a_path_that_grazes_a_frame_stops_the_passages_there(climb_course):
     assert crash >= 0 and len(times) == 0
     times, gates, crash = path_passages(climb_course, t, pos, 0.05)  # a body thinner than 0.1 m passes
     assert crash == -1 and gates.tolist() == [0, 1]
+
+
+def test_a_time_optimal_plan_under_the_judges_rule_is_accepted_by_the_judge(five_gates):
+    from droneracing.planning.timeopt import TimeOptConfig, plan_time_optimal
+    plan = plan_time_optimal(five_gates, QUAD, TimeOptConfig())
+    assert plan.extras["success"]
+    # The periodic lap starts on gate 1's plane: judge it from after the last gate, then twice round.
+    k = int(plan.gate_index[-1]) + 1
+    t = np.concatenate([plan.times[k:], plan.times[1:] + plan.lap_time, plan.times[1:] + 2 * plan.lap_time])
+    pos = np.concatenate([plan.states[k:, :3], plan.states[1:, :3], plan.states[1:, :3]])
+    times, gates, crash = path_passages(five_gates, t, pos, float(QUAD.radius))
+    assert crash == -1 and gates.tolist() == [0, 1, 2, 3, 4] * 2 + [0]
+    # The body only just clears: the plan uses the opening to the limit the judge allows.
+    clear = [float(frame_clearance(five_gates, jnp.asarray(a, jnp.float32), jnp.asarray(b, jnp.float32),
+                                   float(QUAD.radius)).min()) for a, b in zip(pos[:-1], pos[1:])]
+    assert -1e-5 < min(clear) < 0.01

@@ -38,7 +38,7 @@ def _line_track():
 
 def test_straight_line_time_near_bang_bang_bound():
     params = paper_quad(3.3)
-    plan = plan_time_optimal(_line_track(), params, TimeOptConfig(tol=0.3))
+    plan = plan_time_optimal(_line_track(), params, TimeOptConfig(gate_mode="disc", tol=0.3))
     assert plan.extras["success"], plan.solver_status
     # Lower bound: from rest, the largest horizontal acceleration that still holds altitude is
     # a = sqrt((4 f_max / m)^2 - g^2) = g sqrt(3.3^2 - 1) = 30.85 m/s^2, over 20 - 0.3 m:
@@ -60,7 +60,10 @@ def test_small_closed_lap_faster_than_min_snap_and_resim_close(five_gates):
     np.testing.assert_allclose(q, 1.0, atol=1e-6)  # normalization inside the transcription
     np.testing.assert_allclose(to.states[-1], to.states[0], atol=1e-6)  # periodic lap
     attach_resim(params, track, to)
-    assert np.max(to.resim_gate_error) < 0.3 + 0.15  # tolerance plus open-loop drift
+    # The judge's rule: each crossing inside the opening less the body (0.8 - 0.2335 m on either
+    # axis, so at most 0.80 m from the centre), plus open-loop drift.
+    assert np.max(to.resim_gate_error) < 0.5665 * math.sqrt(2) + 0.15
+    assert np.max(to.extras["node_gate_error"]) > 0.3  # it uses more of the opening than CPC's 0.3 m disc
 
 
 def test_node_doubling_changes_lap_little(five_gates):

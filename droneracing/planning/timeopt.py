@@ -36,8 +36,9 @@ class TimeOptConfig:
     gate_mode: str = "body"
     """'body': the judge's rule: the node is on the gate plane and the quadrotor's body (a sphere of
     ``QuadParams.radius`` plus ``clearance``) keeps clear of the frame's inner edges (at +-depth/2
-    along the normal) on the line of its velocity there (:func:`body_clearance_constraints`), and of
-    the ground; 'disc': on the gate plane within ``tol`` of the centre; 'tolerance': CPC's
+    along the normal) on the line of its velocity there and on the chords between the nodes around it,
+    which the judge measures (:func:`body_clearance_constraints`, :func:`judged_lines`), and of the
+    ground; 'disc': on the gate plane within ``tol`` of the centre; 'tolerance': CPC's
     |p - g| <= tol at the node only (the plane crossing between nodes may lie farther out);
     'opening': on the plane, inside the square with ``margin``."""
     tol: float = 0.3
@@ -107,22 +108,41 @@ def initial_guess(params: QuadParams, pts: np.ndarray, nodes: np.ndarray, speed:
     return x, u, np.asarray(dts)
 
 
-def body_clearance_constraints(local: ca.MX, vel: ca.MX, half: float, depth: float, radius: float) -> ca.MX:
-    """(8,) expressions >= 0 iff a body of ``radius`` on the straight line through ``local`` (the
-    node's position in the gate frame, on its plane) along ``vel`` (its velocity, gate frame)
-    clears the four inner edges of a frame of half-opening ``half`` and ``depth``.
+def body_clearance_constraints(point: ca.MX, direction: ca.MX, half: float, depth: float, radius: float) -> ca.MX:
+    """(8,) expressions >= 0 iff a body of ``radius`` moving along the straight line through ``point``
+    in ``direction`` (both in the gate's frame, the line crossing the gate's plane forwards near the
+    opening) clears the four inner edges of a frame of half-opening ``half`` and ``depth``.
 
-    For the edge at y = s * half (s = +-1) the line's closest approach in the (x, y) plane, to the
-    bar's corner at x = +-depth/2 that it meets first, is ((half - s y) v_x - (depth/2) |v_y|) / |(v_x, v_y)|;
-    the same for z. With v_x > 0 the constraint is that distance times |(v_x, v_y)| >= radius |(v_x, v_y)|.
+    The line meets the plane x = 0 at y0 = y - x d_y / d_x. For the edge at y = s * half (s = +-1)
+    its closest approach in the (x, y) plane, to the bar's corner at x = +-depth/2 that it meets
+    first, is ((half - s y0) d_x - (depth/2) |d_y|) / |(d_x, d_y)|; the same for z. Multiplied out by
+    d_x > 0 the constraints are polynomial but for the norm: ``half d_x - s (y d_x - x d_y) -
+    (depth/2) (+-d_y) >= radius |(d_x, d_y)|``.
     """
     out = []
     for k in (1, 2):
-        speed = ca.sqrt(vel[0] ** 2 + vel[k] ** 2 + 1e-9)
+        norm = ca.sqrt(direction[0] ** 2 + direction[k] ** 2 + 1e-9)
+        crossing = point[k] * direction[0] - point[0] * direction[k]  # y0 * d_x
         for s in (1.0, -1.0):
-            for side in (1.0, -1.0):  # |v_k| as two smooth constraints
-                out.append((half - s * local[k]) * vel[0] - 0.5 * depth * side * vel[k] - radius * speed)
+            for side in (1.0, -1.0):  # |d_k| as two smooth constraints
+                out.append(half * direction[0] - s * crossing - 0.5 * depth * side * direction[k] - radius * norm)
     return ca.vertcat(*out)
+
+
+def judged_lines(X: ca.MX, c: int, n: int, closed: bool) -> list[tuple[ca.MX, ca.MX]]:
+    """(point, direction) in world coordinates of the straight lines the judge's rule is kept on at
+    the gate node ``c``: the velocity there, and the chords between nodes c-2 .. c+2 (the judge
+    measures chords; nodes ~0.3 m apart put the body within reach of a frame over about two of them)."""
+    lines = [(X[0:3, c], X[7:10, c])]
+    for j in range(c - 2, c + 2):
+        if closed:
+            j0, j1 = j % n, (j % n) + 1  # node n is node 0: the chord (n-1, n) closes the lap
+        elif 0 <= j < n:
+            j0, j1 = j, j + 1
+        else:
+            continue
+        lines.append((X[0:3, j0], X[0:3, j1] - X[0:3, j0]))
+    return lines
 
 
 def build_nlp(params: QuadParams, track: Track, cfg: TimeOptConfig, nodes: np.ndarray):
@@ -152,11 +172,15 @@ def build_nlp(params: QuadParams, track: Track, cfg: TimeOptConfig, nodes: np.nd
             lbg.append([0.0])
             ubg.append([0.0])
         elif cfg.gate_mode == "body":
-            local, v_local = ca.mtimes(rots[i].T, p - centres[i]), ca.mtimes(rots[i].T, X[7:10, int(cross[i])])
-            cons += [local[0], body_clearance_constraints(local, v_local, sizes[i] / 2, track.frame_depth,
-                                                          float(params.radius) + cfg.clearance)]
-            lbg += [[0.0], np.zeros(8)]
-            ubg += [[0.0], np.full(8, np.inf)]
+            cons.append(ca.dot(ca.DM(rots[i][:, 0]), p - centres[i]))
+            lbg.append([0.0])
+            ubg.append([0.0])
+            for point, direction in judged_lines(X, int(cross[i]), n, track.closed):
+                cons.append(body_clearance_constraints(ca.mtimes(rots[i].T, point - centres[i]),
+                                                       ca.mtimes(rots[i].T, direction), sizes[i] / 2,
+                                                       track.frame_depth, float(params.radius) + cfg.clearance))
+                lbg.append(np.zeros(8))
+                ubg.append(np.full(8, np.inf))
         elif cfg.gate_mode == "opening":
             half = sizes[i] / 2 - cfg.margin
             if half <= 0:
