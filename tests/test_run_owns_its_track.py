@@ -49,3 +49,16 @@ def test_a_run_directory_another_process_writes_is_refused(tmp_path):
     assert not (run / "config.json").exists()  # nothing was written
     run_training(TINY, run, steps=TINY.batch_size, quiet=True)  # free again
     assert (run / "config.json").exists()
+
+
+def test_a_csv_log_keeps_every_column_a_later_row_adds(tmp_path):
+    import csv
+
+    from droneracing.ppo.loop import CsvLog
+    log = CsvLog(tmp_path / "metrics.csv")
+    log.write({"steps": 1, "a": 1.0})
+    resumed = CsvLog(tmp_path / "metrics.csv")  # a resumed run whose code logs one more column
+    resumed.write({"steps": 2, "a": 2.0, "b": 3.0})
+    with open(tmp_path / "metrics.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert rows == [{"steps": "1", "a": "1.0", "b": ""}, {"steps": "2", "a": "2.0", "b": "3.0"}]

@@ -54,6 +54,10 @@ class CsvLog:
             with open(path, newline="") as f:
                 self.fields = next(csv.reader(f))
 
+    def _widen(self, added: list[str]) -> None:
+        _widen_rows(self.path, self.fields, added)
+        self.fields = self.fields + added
+
     def keep_until(self, steps: int) -> None:
         """Drop the rows logged after ``steps`` environment steps, and a last line cut short by a kill."""
         if not self.path.exists():
@@ -76,11 +80,25 @@ class CsvLog:
     def write(self, row: dict) -> None:
         new = self.fields is None or not self.path.exists()
         self.fields = self.fields or list(row)
+        added = [k for k in row if k not in self.fields]
+        if added and not new:  # a column this run adds (a resumed run of newer code): the file gets it
+            self._widen(added)
+        elif added:
+            self.fields = self.fields + added
         with open(self.path, "a", newline="") as f:
             w = csv.DictWriter(f, self.fields, extrasaction="ignore")
             if new:
                 w.writeheader()
             w.writerow({k: "" if row.get(k) is None else row[k] for k in self.fields})
+
+
+def _widen_rows(path: Path, fields: list[str], added: list[str]) -> None:
+    """Rewrite the CSV at ``path`` (header ``fields``) with ``added`` columns, empty in its rows."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))[1:]
+    out = io.StringIO()
+    csv.writer(out).writerows([fields + added, *[r + [""] * len(added) for r in rows]])
+    atomic_write_text(path, out.getvalue())
 
 
 def _is_int(text: str) -> bool:
