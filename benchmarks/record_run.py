@@ -49,7 +49,8 @@ def summarize(run: Path) -> dict:
     gates = int(track.num_gates)
     evals = [{"steps": int(r["steps"]), "wall_s": round(float(r["wall_s"]), 1), "gates_passed": int(r["gates_passed"]),
               "laps_completed": int(r["laps_completed"]), "crashed": int(r["crashed"]),
-              "lap_time_s": _float(r["lap_time_s"])} for r in rows]
+              "lap_time_s": _float(r["lap_time_s"]),
+              **{k: _float(r[k]) for k in ("validation_crash_ratio", "validation_lap_time_s") if k in r}} for r in rows]
     all_gates = [e for e in evals if e["gates_passed"] >= gates]
     races = [e for e in evals if not e["crashed"] and e["laps_completed"] >= laps]
     laps_flown = [e["lap_time_s"] for e in evals if e["laps_completed"] > 0 and e["lap_time_s"] is not None]
@@ -60,10 +61,12 @@ def summarize(run: Path) -> dict:
               "evaluations_with_a_lap": sum(e["laps_completed"] > 0 for e in evals),
               "crash_free_races": len(races), "first_race_at_steps": races[0]["steps"] if races else None,
               "best_lap_time_s": min(laps_flown) if laps_flown else None}
-    if (run / "summary.json").is_file():
-        s = json.loads((run / "summary.json").read_text())
-        result["final_evaluation"] = {k: s.get(k) for k in ("laps_completed", "crashed", "gates_passed", "lap_time_s",
-                                                            "lap_times_s", "duration_s", "safety_margin_m")}
+    keys = ("policy_file", "laps_completed", "crashed", "gates_passed", "lap_time_s", "from_rest_s", "flying_lap_s",
+            "lap_times_s", "duration_s", "safety_margin_m", "min_clearance_m")
+    for name, where in (("final_evaluation", run), ("last_policy_evaluation", run / "eval_last")):
+        if (where / "summary.json").is_file():  # droneracing evaluate RUN [--policy last]
+            s = json.loads((where / "summary.json").read_text())
+            result[name] = {k: s.get(k) for k in keys}
     return _with_provenance(meta, result, evals)
 
 
