@@ -58,7 +58,11 @@ def test_plan_flies_closed_loop_and_compare_reads_plans_and_ppo(tmp_path):
     # gate-to-gate splits of each flying lap: one per gate, adding up to the lap time
     assert [len(lap) for lap in s["tracked_split_times_s"]] == [4, 4]
     np.testing.assert_allclose([sum(lap) for lap in s["tracked_split_times_s"]], s["tracked_lap_times_s"], atol=1e-4)
-    assert s["max_gate_error_m"] <= 0.3 + 0.02  # 'disc' gates: crossing on the plane within tol (plus drift)
+    # The judge's rule: crossings inside the opening less the body (0.5665 m on either axis), plus drift;
+    # the plan itself touches no frame, and its lap from rest is planned too.
+    assert s["max_gate_error_m"] <= 0.5665 * np.sqrt(2) + 0.02 and s["safety_margin_m"] >= -1e-3
+    assert s["from_rest_s"] > 0 and s["from_rest_solver_status"] == "Solve_Succeeded"
+    assert s["tracked_from_rest_s"] > s["tracked_lap_times_s"][0] > 0
     tracked = read_trajectory_csv(tmp_path / "time-optimal" / "tracked_trajectory.csv")
     assert list(tracked) == TRAJECTORY_COLUMNS
     np.testing.assert_allclose([tracked["px"][0], tracked["py"][0], tracked["vx"][0]], [-3.0, -1.0, 0.0], atol=1e-5)

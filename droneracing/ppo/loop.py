@@ -208,7 +208,7 @@ def _train(cfg: PPOConfig, out: Path, seed: int, minutes: float | None, steps: i
     if cfg.track_sampler != "random":  # the nominal track as flown (gate sizes and thrust-to-weight included)
         twr = 4 * float(quad.thrust_max) / (float(quad.mass) * float(quad.gravity))
         atomic_write_text(out / TRACK_COPY, track_to_yaml(track, name=Path(cfg.track).stem, exact=True,
-                                                          thrust_to_weight=twr))
+                                                          thrust_to_weight=round(twr, 6)))  # quad.json: exact
     chunk = jax.jit(make_chunk(trainer, cfg.eval_every))
     multi = cfg.track_sampler != "fixed"
     assess = _validation(trainer, meta) if multi else _nominal(trainer, meta)
