@@ -10,7 +10,8 @@ import numpy as np
 from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config_file import config_to_dict
 from droneracing.ppo.report import make_evaluator, plot_learning_curve, write_results
-from droneracing.ppo.train import make_train, run_track_and_quad
+from droneracing.ppo.run_files import run_track_and_quad
+from droneracing.ppo.train import make_train
 from droneracing.validation import InputError, at_least, check, unit
 
 POLICIES = ("best", "last")

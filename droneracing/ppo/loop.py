@@ -18,16 +18,8 @@ from droneracing.ppo import checkpoint as ckpt
 from droneracing.ppo.config import PPOConfig, check_config
 from droneracing.ppo.parallel import make_chunk, place, resolve_devices
 from droneracing.ppo.report import better_validation, make_evaluator, make_start_validator, make_validator
-from droneracing.ppo.train import (
-    RUN_QUAD,
-    RUN_TRACK,
-    TrainState,
-    full_steps_for,
-    make_train,
-    policy_weights,
-    quad_to_dict,
-    run_track_and_quad,
-)
+from droneracing.ppo.run_files import RUN_QUAD, RUN_TRACK, quad_to_dict, run_track_and_quad
+from droneracing.ppo.train import TrainState, full_steps_for, make_train, policy_weights
 from droneracing.track import track_to_yaml
 from droneracing.validation import MAX_STEPS, SEED, InputError, check, positive
 from droneracing.validation import steps as steps_rule

@@ -15,14 +15,11 @@ rarely enough the state pool is refilled from each rollout and drawn from with p
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-from pathlib import Path
 from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import optax
 from flax import struct
 from jax import Array
@@ -69,7 +66,7 @@ from droneracing.ppo.tracks import (
     with_replayed,
 )
 from droneracing.rewards import ExtraTerm, reward_params, split_extra_terms, weighted_terms
-from droneracing.track import DEFAULT_GATE_SIZE, Track, course_length, get_track, load_track
+from droneracing.track import DEFAULT_GATE_SIZE, Track, course_length, get_track
 
 
 @struct.dataclass
@@ -251,39 +248,6 @@ def track_and_quad(cfg: PPOConfig) -> tuple[Track, QuadParams]:
     if cfg.gate_size:
         track = track.replace(size=jnp.full_like(track.size, cfg.gate_size))
     return track, paper_quad(cfg.twr or meta.get("thrust_to_weight", 3.3))
-
-
-RUN_TRACK = "track.yaml"
-"""A run directory's copy of its nominal track as flown (gate sizes and thrust-to-weight included), exact."""
-RUN_QUAD = "quad.json"
-"""A run directory's copy of its quadrotor's parameters, exact."""
-
-
-def quad_to_dict(quad: QuadParams) -> dict:
-    """The quadrotor's parameters as JSON numbers (float32 values, exact)."""
-    return {f.name: np.asarray(getattr(quad, f.name)).tolist() for f in dataclasses.fields(QuadParams)}
-
-
-def quad_from_dict(data: dict, default: QuadParams) -> QuadParams:
-    """:func:`quad_to_dict`'s inverse; fields a file lacks (written before they existed) are ``default``'s."""
-    return default.replace(**{k: jnp.asarray(v, jnp.float32) for k, v in data.items()
-                              if k in {f.name for f in dataclasses.fields(QuadParams)}})
-
-
-def run_track_and_quad(cfg: PPOConfig, run_dir: str | Path | None) -> tuple[Track, QuadParams]:
-    """The run's own track and quadrotor: from ``run_dir``'s track.yaml and quad.json where it has them
-    (so that an edited or moved track file changes nothing of a trained run), else :func:`track_and_quad`."""
-    run_dir = None if run_dir is None else Path(run_dir)
-    if run_dir is None or not ((run_dir / RUN_TRACK).exists() or (run_dir / RUN_QUAD).exists()):
-        return track_and_quad(cfg)
-    if cfg.track_sampler != "random" and (run_dir / RUN_TRACK).exists():
-        track, meta = load_track(run_dir / RUN_TRACK)
-        quad = paper_quad(float(meta.get("thrust_to_weight", cfg.twr or 3.3)))
-    else:
-        track, quad = track_and_quad(cfg)
-    if (run_dir / RUN_QUAD).exists():
-        quad = quad_from_dict(json.loads((run_dir / RUN_QUAD).read_text()), quad)
-    return track, quad
 
 
 def learning_rate(cfg: PPOConfig, steps: Array | None = None):
