@@ -49,11 +49,10 @@ def frame_bars(track: Track) -> tuple[Array, Array]:
     the gate's frame."""
     h = 0.5 * track.size
     outer, d = h + track.frame_width, jnp.full_like(h, 0.5 * track.frame_depth)
-    zero = jnp.zeros_like(h)
     def box(y0, y1, z0, z1):
         return jnp.stack([-d, y0, z0], -1), jnp.stack([d, y1, z1], -1)
     bars = [box(-outer, outer, h, outer), box(-outer, outer, -outer, -h),
-            box(h, outer, -h + zero, h), box(-outer, -h, -h + zero, h)]
+            box(h, outer, -h, h), box(-outer, -h, -h, h)]
     return jnp.stack([b[0] for b in bars], 1), jnp.stack([b[1] for b in bars], 1)
 
 

@@ -133,12 +133,6 @@ def better_validation(summary: dict, best: dict | None) -> bool:
     return lap is not None and (best_lap is None or lap < best_lap)
 
 
-def is_nominal(summary: dict, closed: bool) -> bool:
-    """A crash-free evaluation that completed every requested lap (or the open course)."""
-    laps_ok = summary["laps_completed"] >= summary["laps_requested"] if closed else summary["laps_completed"] >= 1
-    return (not summary["crashed"]) and summary["lap_time_s"] is not None and laps_ok
-
-
 def write_results(out: str | Path, trainer: Trainer, rollout: Rollout, summary: dict, seed: int,
                   extra: dict | None = None) -> dict:
     """trajectory.csv, summary.json and trajectory.png in ``out``; returns the summary written."""
