@@ -12,10 +12,10 @@ from pathlib import Path
 
 import jax
 
-from droneracing.dynamics import paper_quad
-from droneracing.env import EnvConfig, make_env, make_params
-from droneracing.io import provenance, write_json
-from droneracing.track import get_track
+from droneracing.core.dynamics import paper_quad
+from droneracing.core.env import EnvConfig, make_env, make_params
+from droneracing.core.files import provenance, write_json
+from droneracing.core.track import get_track
 
 
 def make_run(env, params, num_envs: int, num_steps: int):

@@ -1,6 +1,6 @@
 """Planner computation time vs number of gates on seeded random closed tracks (paper's Fig.).
 
-Tracks: ``droneracing.generate.random_circuit(PRNGKey(seed + gates), gates)``, the generator the
+Tracks: ``droneracing.core.generate.random_circuit(PRNGKey(seed + gates), gates)``, the generator the
 RL side uses, so both methods can be timed on the same courses.
 
 Usage: .venv/bin/python benchmarks/bench_planner_scaling.py [--gates 5 7 11 ...] [--seed 0]
@@ -17,13 +17,13 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from droneracing.dynamics import paper_quad
-from droneracing.generate import random_circuit
-from droneracing.io import provenance, write_json
-from droneracing.planning.minsnap import plan_min_snap
-from droneracing.planning.timeopt import plan_time_optimal
-from droneracing.plotting import save_figure
-from droneracing.track import track_length
+from droneracing.baselines.minsnap import plan_min_snap
+from droneracing.baselines.timeopt import plan_time_optimal
+from droneracing.core.dynamics import paper_quad
+from droneracing.core.files import provenance, write_json
+from droneracing.core.generate import random_circuit
+from droneracing.core.track import track_length
+from droneracing.evaluation.plots import save_figure
 
 RESULTS = Path(__file__).parent / "results"
 PAPER_CPC_H = {5: (0.10, 0.23), 7: (0.13, 0.13), 11: (0.77, 0.77), 15: (1.15, 2.33), 21: (6.6, 6.6),

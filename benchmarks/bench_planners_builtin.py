@@ -2,7 +2,7 @@
 
 The time-optimal plan is made under the judge's rule (gate mode 'body': the quadrotor's body clear
 of every frame), periodic and from rest. Each plan is flown with the SE(3) tracker through the
-judge, ``droneracing.evaluate`` (from the start at rest, 4 timed laps), once as planned (at the
+judge, ``droneracing.evaluation.rollout`` (from the start at rest, 4 timed laps), once as planned (at the
 rotor limits) and once re-planned with 15% of the rotor thrust kept for feedback and, for the
 time-optimal plan, 0.1 m between the body and the frames (``droneracing plan``'s defaults
 ``--track-margin 0.15 --track-clearance 0.1``).
@@ -17,16 +17,16 @@ import argparse
 import os
 from pathlib import Path
 
-from droneracing.dynamics import paper_quad
-from droneracing.env import EnvConfig
-from droneracing.evaluate import summarize
-from droneracing.io import provenance, write_json
-from droneracing.planning.commands import PAPER_TABLE
-from droneracing.planning.minsnap import plan_min_snap
-from droneracing.planning.timeopt import TimeOptConfig, plan_from_rest, plan_time_optimal
-from droneracing.planning.tracking import fly, reduce_thrust
-from droneracing.planning.trajectory import attach_resim
-from droneracing.track import get_track
+from droneracing.baselines.minsnap import plan_min_snap
+from droneracing.baselines.timeopt import TimeOptConfig, plan_from_rest, plan_time_optimal
+from droneracing.baselines.tracking import fly, reduce_thrust
+from droneracing.baselines.trajectory import attach_resim
+from droneracing.core.dynamics import paper_quad
+from droneracing.core.env import EnvConfig
+from droneracing.core.files import provenance, write_json
+from droneracing.core.track import get_track
+from droneracing.evaluation.rollout import summarize
+from droneracing.experiments.table1 import PAPER_TABLE1
 
 RESULTS = Path(__file__).parent / "results"
 LAPS = 4
@@ -78,8 +78,9 @@ def bench_track(name: str, margin: float, clearance: float, doubled: bool) -> di
                 "minsnap_margin_lap_s": ms_weak.lap_time})
     row.update(tracked(ms, track, params, params, "minsnap_tracked_nomargin"))
     row.update(tracked(ms_weak, track, params, weak, "minsnap_tracked"))
-    row.update({"paper_timeopt_s": PAPER_TABLE["time-optimal"][name], "paper_minsnap_s": PAPER_TABLE["min-snap"][name],
-                "paper_ratio_minsnap": PAPER_TABLE["min-snap"][name] / PAPER_TABLE["time-optimal"][name]})
+    row.update({"paper_timeopt_s": PAPER_TABLE1["time-optimal"][name],
+                "paper_minsnap_s": PAPER_TABLE1["min-snap"][name],
+                "paper_ratio_minsnap": PAPER_TABLE1["min-snap"][name] / PAPER_TABLE1["time-optimal"][name]})
     return row
 
 

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import jax
 
-from droneracing.devices import split_cpu
-from droneracing.io import provenance, write_json
-from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.parallel import make_chunk, place, resolve_devices
-from droneracing.ppo.train import make_train
+from droneracing.core.devices import split_cpu
+from droneracing.core.files import provenance, write_json
+from droneracing.learning.config import PPOConfig
+from droneracing.learning.parallel import make_chunk, place, resolve_devices
+from droneracing.learning.train import make_train
 
 
 def measure(cfg: PPOConfig, updates: int, repeats: int) -> dict:

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from droneracing.io import provenance, write_json
-from droneracing.validation import InputError, one_line
+from droneracing.core.files import provenance, write_json
+from droneracing.core.validation import InputError, one_line
 
 FEATURES = ("leg_m", "leg_before_m", "climb_deg", "turn_before_deg", "turn_deg", "gate_yaw_off_deg", "height_m")
 
@@ -54,7 +54,7 @@ def analyse(eval_dir: Path) -> dict:
     """Crash rates by course geometry of one many-track evaluation of random courses."""
     import jax
 
-    from droneracing import multitrack as mt
+    from droneracing.evaluation import races as mt
     path = eval_dir / "summary.json"
     if not path.is_file():
         raise InputError(f"{path}: not found (give a directory written by "

@@ -21,10 +21,10 @@ import json
 import sys
 from pathlib import Path
 
-from droneracing.io import write_json
-from droneracing.ppo.report import better_validation
-from droneracing.track import get_track
-from droneracing.validation import InputError, one_line
+from droneracing.core.files import write_json
+from droneracing.core.track import get_track
+from droneracing.core.validation import InputError, one_line
+from droneracing.learning.report import better_validation
 
 
 def _float(text: str) -> float | None:

@@ -14,19 +14,18 @@ import shlex
 import sys
 from pathlib import Path
 
-from droneracing.devices import split_cpu
-from droneracing.io import provenance, write_json
-from droneracing.planning.commands import PAPER_TABLE
-from droneracing.ppo.checkpoint import load_meta, run_config_fields
-from droneracing.ppo.config_file import config_to_dict
-from droneracing.ppo.evaluation import evaluate_run
-from droneracing.ppo.loop import run_training
-from droneracing.ppo.parallel import resolve_devices
-from droneracing.ppo.recipe import track_config
-from droneracing.table1 import TABLE1_TRACKS
+from droneracing.core.devices import split_cpu
+from droneracing.core.files import provenance, write_json
+from droneracing.experiments.table1 import PAPER_TABLE1, TABLE1_TRACKS
+from droneracing.learning.checkpoint import load_meta, run_config_fields
+from droneracing.learning.config_file import config_to_dict
+from droneracing.learning.loop import run_training
+from droneracing.learning.parallel import resolve_devices
+from droneracing.learning.recipe import track_config
+from droneracing.runs.evaluation import evaluate_run
 
 # track: (minutes budget, allowed ratio to time-optimal, paper time-optimal s, paper RL s)
-TARGETS = {t: (*TABLE1_TRACKS[t], PAPER_TABLE["time-optimal"][t], PAPER_TABLE["ppo"][t]) for t in TABLE1_TRACKS}
+TARGETS = {t: (*TABLE1_TRACKS[t], PAPER_TABLE1["time-optimal"][t], PAPER_TABLE1["ppo"][t]) for t in TABLE1_TRACKS}
 
 PLANNERS = Path(__file__).parent / "results" / "planners_builtin.json"
 
@@ -42,7 +41,7 @@ def time_optimal_lap(track: str) -> tuple[float, str]:
 
 def training_tail(run_dir: Path, rows: int = 5) -> dict:
     """Training gate rate, crash ratio and throughput over the last few logged chunks of a run."""
-    from droneracing.ppo.report import read_csv
+    from droneracing.learning.report import read_csv
     m = read_csv(run_dir / "metrics.csv")
     def tail(k):
         return float(m[k][-rows:].mean()) if k in m and len(m[k]) else None

@@ -14,10 +14,10 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from droneracing.ppo.loop import run_training
-from droneracing.ppo.recipe import track_config
-from droneracing.ppo.report import read_csv
-from droneracing.validation import one_line
+from droneracing.core.validation import one_line
+from droneracing.learning.loop import run_training
+from droneracing.learning.recipe import track_config
+from droneracing.learning.report import read_csv
 
 
 def low_altitude(params, state, new_state, action):

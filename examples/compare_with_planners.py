@@ -13,13 +13,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from droneracing.cli import build_parser
-from droneracing.planning.commands import compare_runs, plan_and_fly
-from droneracing.ppo.evaluation import evaluate_run
-from droneracing.ppo.loop import run_training
-from droneracing.ppo.recipe import track_config
-from droneracing.track import get_track
-from droneracing.validation import one_line
+from droneracing.baselines.flown import PlanRequest, plan_and_fly
+from droneracing.core.track import get_track
+from droneracing.core.validation import one_line
+from droneracing.interfaces.cli import build_parser
+from droneracing.interfaces.plan_commands import compare_runs
+from droneracing.learning.loop import run_training
+from droneracing.learning.recipe import track_config
+from droneracing.runs.evaluation import evaluate_run
 
 
 def main(argv=None) -> None:
@@ -38,8 +39,7 @@ def main(argv=None) -> None:
     dirs = []
     for method in ("time-optimal", "min-snap"):
         dirs.append(args.out / method)
-        plan_and_fly(cli.parse_args(["plan", "--method", method, "--track", args.track, "--out", str(dirs[-1]),
-                                     "--laps", str(args.laps)]))
+        plan_and_fly(PlanRequest(method=method, track=args.track, out=dirs[-1], laps=args.laps))
     run = args.run
     if run is None:
         run = args.out / "ppo"

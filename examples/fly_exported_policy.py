@@ -19,11 +19,11 @@ import jax.numpy as jnp
 import numpy as np
 import yaml
 
-from droneracing.dynamics import QuadParams, SimConfig
-from droneracing.env import EnvConfig, make_params
-from droneracing.evaluate import evaluate, summarize
-from droneracing.export import load_npz_policy, read_metadata
-from droneracing.track import parse_track
+from droneracing.core.dynamics import QuadParams, SimConfig
+from droneracing.core.env import EnvConfig, make_params
+from droneracing.core.track import parse_track
+from droneracing.evaluation.rollout import evaluate, summarize
+from droneracing.runs.export import load_npz_policy, read_metadata
 
 
 def load_policy(path: Path):

@@ -3,9 +3,9 @@
     pip install -e '.[sb3]'
     python examples/sb3_ppo.py --timesteps 200000 --out runs/sb3_split_s
 
-A small budget only shows that the pieces fit; the trainer in droneracing.ppo (thousands of
+A small budget only shows that the pieces fit; the trainer in droneracing.learning (thousands of
 drones per jitted step) is the way to learn laps. Observations are normalised on the way in
-(VecNormalize), as droneracing.ppo normalises them.
+(VecNormalize), as droneracing.learning normalises them.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
-import droneracing.gym  # noqa: F401  (registers DroneRacing-v0)
+import droneracing.interfaces.gymnasium_env  # noqa: F401  (registers DroneRacing-v0)
 
 
 def parse(argv: list[str] | None) -> argparse.Namespace:

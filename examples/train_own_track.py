@@ -12,10 +12,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from droneracing.ppo.evaluation import evaluate_run
-from droneracing.ppo.loop import run_training
-from droneracing.ppo.recipe import track_config
-from droneracing.validation import one_line
+from droneracing.core.validation import one_line
+from droneracing.learning.loop import run_training
+from droneracing.learning.recipe import track_config
+from droneracing.runs.evaluation import evaluate_run
 
 # Gate centres in metres (world frame, z up); yaw_deg is the heading of the traversal direction
 # (0 = +x, 90 = +y); thrust_to_weight sets the quadrotor trained for this track.

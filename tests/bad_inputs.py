@@ -1,6 +1,6 @@
 """Bad inputs to every command, what each must print, and the table of them in docs/bad_inputs.md.
 
-``python tests/bad_inputs.py`` runs every case through ``droneracing.cli.main`` and rewrites
+``python tests/bad_inputs.py`` runs every case through ``droneracing.interfaces.cli.main`` and rewrites
 docs/bad_inputs.md; tests/test_bad_input_cli.py runs the same cases and asserts one line on stderr,
 naming what it must, and exit status 2.
 """
@@ -18,7 +18,7 @@ from typing import Callable, NamedTuple
 import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
-TRACK = yaml.safe_load((ROOT / "droneracing" / "track_data" / "split_s.yaml").read_text())
+TRACK = yaml.safe_load((ROOT / "droneracing" / "core" / "track_data" / "split_s.yaml").read_text())
 TINY = {"num_envs": 16, "num_steps": 8, "num_minibatches": 2, "num_epochs": 1, "hidden": [16, 16]}
 
 
@@ -56,7 +56,7 @@ def text(name: str, content: str | bytes) -> Callable[[Path], None]:
 
 def config(**change) -> Callable[[Path], None]:
     """Setup writing a run directory {d}/run whose config.json holds a tiny config with ``change``."""
-    from droneracing.ppo.config import SECTIONS
+    from droneracing.learning.config import SECTIONS
     fields = {"track": "split_s", **TINY, **change}
     home = {name: section for section, names in SECTIONS.items() for name in names}
     sections: dict = {}
@@ -70,9 +70,9 @@ def policy(hidden: tuple[int, ...], cut: int = 0, name: str = "best.msgpack") ->
     def setup(d: Path) -> None:
         import jax
 
-        from droneracing.ppo import checkpoint as ckpt
-        from droneracing.ppo.config import PPOConfig
-        from droneracing.ppo.train import make_train
+        from droneracing.learning import checkpoint as ckpt
+        from droneracing.learning.config import PPOConfig
+        from droneracing.learning.train import make_train
         config()(d)
         cfg = PPOConfig(**{**TINY, "hidden": hidden})
         ts = jax.eval_shape(make_train(cfg).init, jax.random.PRNGKey(0))
@@ -313,7 +313,7 @@ CASES = [
 
 def run_case(case: Case, directory: Path) -> tuple[int, str]:
     """(exit status, what was printed on stderr) of the case run in ``directory``."""
-    from droneracing.cli import main
+    from droneracing.interfaces.cli import main
     case.setup(directory)
     argv = [a.replace("{d}", str(directory)) for a in case.argv]
     err, out = io.StringIO(), io.StringIO()
@@ -344,7 +344,7 @@ def table() -> str:
 
 if __name__ == "__main__":
     sys.path.insert(0, str(ROOT))
-    from droneracing.devices import split_cpu
+    from droneracing.core.devices import split_cpu
     split_cpu(2)
     (ROOT / "docs" / "bad_inputs.md").write_text(table())
     print(f"wrote docs/bad_inputs.md ({len(CASES)} cases)")

@@ -28,7 +28,7 @@ jax.config.update("jax_num_cpu_devices", 2)
 @pytest.fixture
 def five_gates():
     """A small closed track of five gates (about 34 m a lap) for the planner tests."""
-    from droneracing.track import make_track
+    from droneracing.core.track import make_track
     return make_track([[0.0, 0, 2], [6, 2, 3], [8, 9, 2], [1, 10, 4], [-4, 5, 2.5]],
                       yaw=[0.3, 1.2, 2.5, -2.6, -1.2], size=1.6, start_pos=[-3.0, -2.0, 2.0], start_yaw=0.3)
 
@@ -38,7 +38,7 @@ def climb_course():
     """Two gates stacked above the start, facing up: full thrust flies straight through both."""
     import numpy as np
 
-    from droneracing.track import make_track
+    from droneracing.core.track import make_track
     up = np.array([[0.0, 0, -1], [0, 1, 0], [1, 0, 0]])  # gate x axis (traversal) = world z
     return make_track([[0, 0, 4.0], [0, 0, 9.0]], rot=np.stack([up, up]), start_pos=[0, 0, 1.0], start_yaw=0.0,
                       closed=False)

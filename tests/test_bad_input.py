@@ -8,10 +8,10 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.config_file import config_from_dict, config_to_dict
-from droneracing.track import TRACK_DIR, TrackError, parse_track
-from droneracing.validation import InputError
+from droneracing.core.track import TRACK_DIR, TrackError, parse_track
+from droneracing.core.validation import InputError
+from droneracing.learning.config import PPOConfig
+from droneracing.learning.config_file import config_from_dict, config_to_dict
 
 SPLIT_S = yaml.safe_load((TRACK_DIR / "split_s.yaml").read_text())
 FLIGHTMARE = {"start_pos": [0.0, 0.0, 1.0], "gates": {

@@ -8,9 +8,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from droneracing.dynamics import BODY_RADIUS
-from droneracing.gates import GATE_CRASHES, frame_clearance, gate_events, segment_box_distance
-from droneracing.track import TrackError, make_track
+from droneracing.core.dynamics import BODY_RADIUS
+from droneracing.core.gates import GATE_CRASHES, frame_clearance, gate_events, segment_box_distance
+from droneracing.core.track import TrackError, make_track
 
 R = 0.2  # m, body radius of these cases
 H = 0.8  # m, half of the 1.6 m opening

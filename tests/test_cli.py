@@ -5,7 +5,7 @@ import sys
 
 
 def run(*args):
-    return subprocess.run([sys.executable, "-m", "droneracing.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "droneracing", *args], capture_output=True, text=True,
                           timeout=300)
 
 
@@ -36,8 +36,8 @@ def test_only_input_errors_become_one_line_and_debug_shows_every_traceback(capsy
     import numpy as np
     import pytest
 
-    from droneracing.cli import _ours, main
-    from droneracing.track import TrackError, make_track
+    from droneracing.core.track import TrackError, make_track
+    from droneracing.interfaces.cli import _ours, main
     try:
         np.zeros(-1)  # a bug's ValueError, raised outside droneracing
     except ValueError as err:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from droneracing.dynamics import (
+from droneracing.core.dynamics import (
     GRAVITY,
     QuadState,
     SimConfig,
@@ -18,7 +18,7 @@ from droneracing.dynamics import (
     paper_quad,
     to_vector,
 )
-from droneracing.math import quat_from_yaw, quat_mul, quat_to_rot, rotate
+from droneracing.core.vecmath import quat_from_yaw, quat_mul, quat_to_rot, rotate
 
 PARAMS = paper_quad(3.3)
 STEP = jax.jit(make_step(SimConfig()))

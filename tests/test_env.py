@@ -7,8 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from droneracing.dynamics import GRAVITY, paper_quad, to_vector
-from droneracing.env import (
+from droneracing.core.dynamics import GRAVITY, paper_quad, to_vector
+from droneracing.core.env import (
     EnvConfig,
     action_to_thrust,
     demo_pool,
@@ -17,9 +17,9 @@ from droneracing.env import (
     start_shares,
     thrust_to_action,
 )
-from droneracing.evaluate import Rollout, evaluate, split_times, summarize
-from droneracing.rewards import reward_params
-from droneracing.track import get_track, make_track
+from droneracing.core.rewards import reward_params
+from droneracing.core.track import get_track, make_track
+from droneracing.evaluation.rollout import Rollout, evaluate, split_times, summarize
 
 QUAD = paper_quad(3.3)
 HOVER = thrust_to_action(QUAD, QUAD.mass * GRAVITY / 4.0)

@@ -11,11 +11,11 @@ import onnx  # the test extra installs onnx and onnxruntime: their absence is a 
 import onnxruntime as ort
 import pytest
 
-from droneracing import export
-from droneracing.ppo import checkpoint as ckpt
-from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.networks import RunningStats, init_stats, make_policy
-from droneracing.ppo.train import make_train
+from droneracing.learning import checkpoint as ckpt
+from droneracing.learning.config import PPOConfig
+from droneracing.learning.networks import RunningStats, init_stats, make_policy
+from droneracing.learning.train import make_train
+from droneracing.runs import export
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "fly_exported_policy.py"
 CFG = PPOConfig(num_envs=16, num_steps=16, eval_every=1, total_steps=512, eval_max_lap_s=2.0)
@@ -127,7 +127,7 @@ def test_metadata_describes_observation_action_track_and_config(run):
     assert meta["action_size"] == 4 and meta["ctrl_dt_s"] == pytest.approx(0.02)
     assert meta["track"]["name"] == "split_s" and "gates:" in meta["track"]["yaml"]
     assert meta["config"]["ppo"]["num_envs"] == 16 and meta["config"]["ppo"]["hidden"] == list(CFG.hidden)
-    from droneracing import __version__
+    from droneracing.core.version import __version__
     assert meta["droneracing_version"] == __version__ and meta["policy_file"] == ckpt.BEST
     model = onnx.load(str(run["onnx"]))
     assert _dims(model.graph.input[0]) == ["batch", size] and _dims(model.graph.output[0]) == ["batch", 4]
@@ -135,7 +135,7 @@ def test_metadata_describes_observation_action_track_and_config(run):
 
 
 def test_cli_exports_both_formats(run, tmp_path, capsys):
-    from droneracing.cli import main
+    from droneracing.interfaces.cli import main
     out = tmp_path / "p.npz"
     assert main(["export", str(run["dir"]), "--format", "npz", "--out", str(out)]) == 0
     assert str(out) in capsys.readouterr().out
@@ -149,7 +149,7 @@ def test_cli_exports_both_formats(run, tmp_path, capsys):
 @pytest.mark.parametrize("case, needle", [("missing", "missing"), ("untrained", "no trained policy"),
                                           ("format", "--format")])
 def test_cli_bad_input_is_one_line_and_exit_2(run, tmp_path, capsys, case, needle):
-    from droneracing.cli import main
+    from droneracing.interfaces.cli import main
     untrained = tmp_path / "untrained"
     ckpt.save_config(untrained, CFG)
     args = {"missing": [str(tmp_path / "missing")], "untrained": [str(untrained)],
@@ -167,7 +167,7 @@ def test_example_flies_the_export_like_the_jax_policy(run, capsys):
     line = capsys.readouterr().out.strip().splitlines()[-1]
     assert line.startswith("track split_s: lap time") and "gates passed" in line
     # The same rollout with the JAX policy, in the simulator the example rebuilds from the metadata.
-    from droneracing.evaluate import evaluate, summarize
+    from droneracing.evaluation.rollout import evaluate, summarize
     env_cfg, params = example["simulator"](export.read_metadata(run["npz"]))
     assert dataclasses.asdict(env_cfg) == dataclasses.asdict(run["trainer"].env.cfg)
     policy = make_policy(run["trainer"].model, run["net_params"], run["stats"], deterministic=True)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from test_export import CFG, _jax_actions, _observations, _run  # noqa: F401 (the fixture's run)
 
-from droneracing import export
-from droneracing.export_c import HEADER, SOURCE
+from droneracing.runs import export
+from droneracing.runs.export_c import HEADER, SOURCE
 
 HARNESS = r"""
 #include <stdio.h>

@@ -6,11 +6,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from droneracing.dynamics import QuadState
-from droneracing.gates import GATE_CRASHES, gate_events
-from droneracing.math import quat_from_yaw
-from droneracing.observation import observe, observe_gates, spherical
-from droneracing.rewards import (
+from droneracing.core.dynamics import QuadState
+from droneracing.core.gates import GATE_CRASHES, gate_events
+from droneracing.core.observation import observe, observe_gates, spherical
+from droneracing.core.rewards import (
     approach_reward,
     crash_reward,
     gate_distances,
@@ -18,7 +17,8 @@ from droneracing.rewards import (
     progress_reward,
     safety_reward,
 )
-from droneracing.track import make_track
+from droneracing.core.track import make_track
+from droneracing.core.vecmath import quat_from_yaw
 
 # Gate 0 at (0, 0, 2) traversed along +x; gate 1 at (10, 0, 2) traversed along +y. Opening 1.6 m,
 # frame 0.3 m wide and of no depth, and a point drone: the crossing point alone decides

@@ -4,8 +4,8 @@ import jax
 import numpy as np
 import pytest
 
-from droneracing.generate import perturb_track, random_circuit, random_track
-from droneracing.track import get_track, make_track
+from droneracing.core.generate import perturb_track, random_circuit, random_track
+from droneracing.core.track import get_track, make_track
 
 
 def test_level_zero_is_a_straight_line():

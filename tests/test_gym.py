@@ -9,9 +9,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-from droneracing.dynamics import paper_quad
-from droneracing.env import thrust_to_action
-from droneracing.gym import DroneRacingEnv, DroneRacingVectorEnv
+from droneracing.core.dynamics import paper_quad
+from droneracing.core.env import thrust_to_action
+from droneracing.interfaces.gymnasium_env import DroneRacingEnv, DroneRacingVectorEnv
 
 FALL = -np.ones(4, np.float32)  # zero thrust
 DISTRIBUTED = dict(init="distributed", max_episode_steps=30)  # few settings: each one compiles its step

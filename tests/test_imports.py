@@ -18,7 +18,7 @@ def _loaded_after(statement: str) -> dict[str, bool]:
 
 
 def _core() -> dict[str, bool]:
-    return _loaded_after("import droneracing, droneracing.env, droneracing.ppo.train")
+    return _loaded_after("import droneracing, droneracing.core.env, droneracing.learning.train")
 
 
 def test_env_and_trainer_do_not_import_casadi_or_tensorboardx():

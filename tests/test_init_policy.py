@@ -6,11 +6,11 @@ import jax
 import numpy as np
 import pytest
 
-from droneracing.ppo import checkpoint as ckpt
-from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.loop import run_training
-from droneracing.ppo.train import make_train
-from droneracing.validation import InputError
+from droneracing.core.validation import InputError
+from droneracing.learning import checkpoint as ckpt
+from droneracing.learning.config import PPOConfig
+from droneracing.learning.loop import run_training
+from droneracing.learning.train import make_train
 
 TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=2, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 4,
                  num_devices=2, eval_every=1, eval_laps=1, eval_max_lap_s=1.0)

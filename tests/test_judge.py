@@ -4,11 +4,11 @@ give the same passages and splits."""
 import jax.numpy as jnp
 import numpy as np
 
-from droneracing.dynamics import paper_quad
-from droneracing.env import EnvConfig, make_params
-from droneracing.evaluate import evaluate, group_laps, path_passages, split_times
-from droneracing.gates import frame_clearance
-from droneracing.replay import gate_passages
+from droneracing.core.dynamics import paper_quad
+from droneracing.core.env import EnvConfig, make_params
+from droneracing.core.gates import frame_clearance
+from droneracing.evaluation.rollout import evaluate, group_laps, path_passages, split_times
+from droneracing.interfaces.replay import gate_passages
 
 QUAD = paper_quad(3.3)
 
@@ -38,7 +38,7 @@ def test_a_path_that_grazes_a_frame_stops_the_passages_there(climb_course):
 
 
 def test_a_time_optimal_plan_under_the_judges_rule_is_accepted_by_the_judge(five_gates):
-    from droneracing.planning.timeopt import TimeOptConfig, plan_time_optimal
+    from droneracing.baselines.timeopt import TimeOptConfig, plan_time_optimal
     plan = plan_time_optimal(five_gates, QUAD, TimeOptConfig())
     assert plan.extras["success"]
     # The periodic lap starts on gate 1's plane: judge it from after the last gate, then twice round.

@@ -14,9 +14,9 @@ import jax
 import numpy as np
 import pytest
 
-from droneracing.ppo import checkpoint as ckpt
-from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.train import make_train
+from droneracing.learning import checkpoint as ckpt
+from droneracing.learning.config import PPOConfig
+from droneracing.learning.train import make_train
 
 OPTIONS = {"num_envs": 16, "num_steps": 8, "num_minibatches": 2, "num_epochs": 1, "hidden": (16, 16),
            "eval_every": 1, "eval_laps": 1, "eval_max_lap_s": 1.0, "num_devices": 1}
@@ -26,7 +26,7 @@ TOTAL = 16 * 8 * 30  # 30 updates, a checkpoint after each
 def _argv(out: Path) -> list[str]:
     opts = [x for k, v in OPTIONS.items() for x in (f"--{k.replace('_', '-')}", ",".join(map(str, v))
                                                       if isinstance(v, tuple) else str(v))]
-    return [sys.executable, "-m", "droneracing.cli", "train", "--track", "split_s", "--out", str(out), "--quiet",
+    return [sys.executable, "-m", "droneracing", "train", "--track", "split_s", "--out", str(out), "--quiet",
             "--no-evaluate", "--total-steps", str(TOTAL), "--resume", *opts]
 
 
@@ -96,7 +96,7 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
 def test_an_interrupted_run_waits_for_its_tensorboard_writer_only_so_long():
     import threading
 
-    from droneracing.ppo.loop import _close_writer
+    from droneracing.learning.loop import _close_writer
 
     release, closed = threading.Event(), []
 
@@ -117,7 +117,7 @@ def test_an_interrupted_run_waits_for_its_tensorboard_writer_only_so_long():
 
 
 def test_a_resumed_runs_progress_bar_counts_from_where_it_stands(tmp_path, capsys):
-    from droneracing.ppo.loop import run_training
+    from droneracing.learning.loop import run_training
     cfg = PPOConfig(**OPTIONS, total_steps=4 * 16 * 8)
     run_training(cfg, tmp_path, steps=2 * cfg.batch_size, quiet=True)
     capsys.readouterr()
@@ -134,7 +134,7 @@ HALF = 2 * SNAPSHOT_CFG.batch_size
 @pytest.fixture(scope="module")
 def snapshotted(tmp_path_factory):
     """A run of 4 updates that kept a snapshot at the first checkpoint past 2 updates less one step."""
-    from droneracing.ppo.loop import run_training
+    from droneracing.learning.loop import run_training
     run = tmp_path_factory.mktemp("snapshotted") / "run"
     run_training(SNAPSHOT_CFG, run, quiet=True, snapshots=(HALF - 1,))
     return run
@@ -143,14 +143,14 @@ def snapshotted(tmp_path_factory):
 def _branch(snapshotted: Path, to: Path, cfg: PPOConfig) -> Path:
     import shutil
 
-    from droneracing.ppo.loop import SNAPSHOTS, run_training
+    from droneracing.learning.loop import SNAPSHOTS, run_training
     shutil.copytree(snapshotted / SNAPSHOTS / str(HALF), to)
     run_training(cfg, to, resume=True, quiet=True)
     return to
 
 
 def test_a_snapshot_is_a_run_directory_whose_resume_ends_where_the_run_ends(snapshotted, tmp_path):
-    from droneracing.ppo.loop import SNAPSHOTS
+    from droneracing.learning.loop import SNAPSHOTS
     snapshot = snapshotted / SNAPSHOTS / str(HALF)
     assert sorted(p.name for p in (snapshotted / SNAPSHOTS).iterdir()) == [snapshot.name]  # no partial copy left
     assert _checkpointed(snapshot) == HALF and not (snapshot / "tb").exists()
@@ -164,7 +164,7 @@ def test_a_snapshot_is_a_run_directory_whose_resume_ends_where_the_run_ends(snap
 
 
 def test_a_run_resumed_past_a_snapshots_step_without_it_keeps_the_checkpoint_it_resumes_from(tmp_path):
-    from droneracing.ppo.loop import SNAPSHOTS, run_training
+    from droneracing.learning.loop import SNAPSHOTS, run_training
     run_training(SNAPSHOT_CFG, tmp_path, steps=HALF, quiet=True)  # as if killed before it copied
     run_training(SNAPSHOT_CFG, tmp_path, resume=True, quiet=True, snapshots=(HALF - 1, HALF + 1))
     kept = {int(p.name): _checkpointed(p) for p in (tmp_path / SNAPSHOTS).iterdir()}
@@ -174,8 +174,8 @@ def test_a_run_resumed_past_a_snapshots_step_without_it_keeps_the_checkpoint_it_
 def test_a_branch_with_a_schedule_moving_at_its_snapshot_is_a_run_with_it_from_the_start(snapshotted, tmp_path):
     import dataclasses
 
-    from droneracing.ppo.loop import run_training
-    from droneracing.ppo.schedule import Schedule
+    from droneracing.learning.loop import run_training
+    from droneracing.learning.schedule import Schedule
     moved = dataclasses.replace(SNAPSHOT_CFG, gamma=Schedule(SNAPSHOT_CFG.gamma.start, 0.9, HALF, HALF))
     run_training(moved, tmp_path / "scratch", quiet=True)
     branch = _branch(snapshotted, tmp_path / "branch", moved)

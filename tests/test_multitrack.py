@@ -10,13 +10,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from droneracing.dynamics import paper_quad
-from droneracing.env import EnvConfig, make_env, make_params
-from droneracing.evaluate import evaluate, make_rollout
-from droneracing.generate import PrimitiveBounds, course_is_valid, random_track
-from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.schedule import Schedule
-from droneracing.ppo.tracks import (
+from droneracing.core.dynamics import paper_quad
+from droneracing.core.env import EnvConfig, make_env, make_params
+from droneracing.core.generate import PrimitiveBounds, course_is_valid, random_track
+from droneracing.core.track import TrackError, get_track, make_track, pad_track, stack_tracks, track_length, unpad_track
+from droneracing.evaluation.rollout import evaluate, make_rollout
+from droneracing.learning.config import PPOConfig
+from droneracing.learning.schedule import Schedule
+from droneracing.learning.tracks import (
     at_full_level,
     next_level,
     no_crashes,
@@ -26,8 +27,7 @@ from droneracing.ppo.tracks import (
     replay_slots,
     with_replayed,
 )
-from droneracing.ppo.train import make_train, schedule_steps
-from droneracing.track import TrackError, get_track, make_track, pad_track, stack_tracks, track_length, unpad_track
+from droneracing.learning.train import make_train, schedule_steps
 
 QUAD = paper_quad(6.4)
 
@@ -256,8 +256,8 @@ def test_training_replays_the_courses_its_envs_crashed_on():
 
 
 def test_training_displaces_gates_within_the_scaled_bounds_and_validation_within_the_bounds():
-    from droneracing.ppo.report import evaluation_tracks
-    from droneracing.ppo.tracks import draw_bank, make_sampler
+    from droneracing.learning.report import evaluation_tracks
+    from droneracing.learning.tracks import draw_bank, make_sampler
     track, _ = get_track("alphapilot")
     cfg = PPOConfig(track="alphapilot", track_sampler="perturbed", train_bounds_scale=1.5)
     bounds = np.array(cfg.perturb_bounds[:3])
@@ -299,7 +299,7 @@ def test_the_full_level_clock_holds_the_schedules_until_the_curriculum_reaches_f
 
 
 def test_a_resumed_run_with_another_ceiling_restarts_the_full_level_clock():
-    from droneracing.ppo.train import full_steps_for
+    from droneracing.learning.train import full_steps_for
     cfg = PPOConfig(track_sampler="perturbed", track_level=1.0, curriculum=True)
     trainer = make_train(dataclasses.replace(cfg, num_envs=4, num_steps=8, hidden=(8, 8)))
     ts = jax.jit(trainer.init)(jax.random.PRNGKey(0))
@@ -311,8 +311,8 @@ def test_a_resumed_run_with_another_ceiling_restarts_the_full_level_clock():
 
 @pytest.mark.slow
 def test_resuming_with_a_higher_ceiling_resets_the_clock(tmp_path):
-    from droneracing.ppo import checkpoint as ckpt
-    from droneracing.ppo.loop import run_training
+    from droneracing.learning import checkpoint as ckpt
+    from droneracing.learning.loop import run_training
     cfg = PPOConfig(track="split_s", track_sampler="perturbed", track_level=0.5, num_envs=8, num_steps=16,
                     num_minibatches=2, num_epochs=1, hidden=(8, 8), eval_every=1, validation_tracks=2,
                     schedule_clock="full_level", total_steps=128)

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from droneracing.cli import main
-from droneracing.track import TRACK_DIR as DATA
+from droneracing.core.track import TRACK_DIR as DATA
+from droneracing.interfaces.cli import main
 
 TINY = ["--num-envs", "16", "--num-steps", "8", "--num-minibatches", "2", "--num-epochs", "1", "--hidden", "16,16",
         "--eval-every", "2", "--eval-laps", "1", "--eval-max-lap-s", "3", "--validation-tracks", "4",
@@ -74,7 +74,7 @@ def test_random_tracks_train_validate_and_race_many(tmp_path, capsys, monkeypatc
 
     # Table III from these runs (no training): the table and its JSON, each run with its command. The
     # time-optimal plan of its course with a node per metre, not 3.3 (a tenth of the time; the planner is tested apart).
-    from droneracing.planning import timeopt
+    from droneracing.baselines import timeopt
     plan = timeopt.plan_time_optimal
     monkeypatch.setattr(timeopt, "plan_time_optimal", lambda track, quad: plan(track, quad, timeopt.TimeOptConfig(
         nodes_per_m=1.0)))
@@ -185,26 +185,23 @@ def test_tables_4_and_5_from_a_randomized_run_and_the_runs_they_train(tmp_path):
     assert "| 3 |" in (runs / "table4.md").read_text()
     assert shared.stat().st_mtime_ns == before  # raced once for both tables: same checkpoint, same tracks
     assert (runs / "eval_gates1_seed0_level_1" / "summary.json").is_file()
-    from droneracing.table_runs import raced_many
+    from droneracing.experiments.table_runs import raced_many
     other = raced_many(runs / "randomized" / "seed0", shared.parent, randomize_gates=1.0, samples=4, seed=1)
     assert other["tracks"] == 4 and shared.stat().st_mtime_ns != before
 
 
 def test_the_ablation_runs_train_with_their_rows_setting():
-    import argparse
 
-    from droneracing.ablations import TABLE4_RUNS, TABLE5_RUNS
-    from droneracing.ppo.commands import add_train_parser
-    from droneracing.ppo.settings import resolve
-    from droneracing.table_runs import resolved
-    parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
+    from droneracing.experiments.ablations import TABLE4_RUNS, TABLE5_RUNS
+    from droneracing.experiments.table_runs import resolved, train_request
+    from droneracing.learning.request import resolve
     for gates, (_, options) in TABLE4_RUNS.items():
-        cfg = resolve(parser.parse_args(["--out", "x", *resolved(options, Path("runs"), 0)]))
+        cfg = resolve(train_request(Path("x"), resolved(options, Path("runs"), 0)))
         assert cfg.num_gates_observed == gates and cfg.track_sampler == "perturbed" and cfg.curriculum
         assert cfg.track_replay == 0.25 and cfg.schedule_clock == "full_level"  # --randomize-gates' settings
         assert cfg.policy_average == 0.995 and cfg.train_bounds_scale == 1.25
         assert cfg.init_policy == f"runs/{'nominal' if gates == 2 else f'nominal_gates{gates}'}/seed0/last.msgpack"
     for d_max, (_, options) in TABLE5_RUNS.items():
-        cfg = resolve(parser.parse_args(["--out", "x", *resolved(options, Path("runs"), 0)]))
+        cfg = resolve(train_request(Path("x"), resolved(options, Path("runs"), 0)))
         assert cfg.init_policy == "runs/nominal/seed0/last.msgpack"
         assert (cfg.safety > 0) == (d_max > 0) and (not d_max or cfg.d_max == d_max) and cfg.track_level == 1.0

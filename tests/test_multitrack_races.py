@@ -6,11 +6,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from droneracing.dynamics import paper_quad
-from droneracing.env import EnvConfig, make_params
-from droneracing.evaluate import evaluate
-from droneracing.generate import perturb_track
-from droneracing.multitrack import (
+from droneracing.core.dynamics import paper_quad
+from droneracing.core.env import EnvConfig, make_params
+from droneracing.core.generate import perturb_track
+from droneracing.core.track import get_track, make_track, stack_tracks
+from droneracing.evaluation.races import (
     _race_program,
     aggregate,
     batched_race,
@@ -21,9 +21,9 @@ from droneracing.multitrack import (
     race_steps,
     rows,
 )
-from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.train import make_train
-from droneracing.track import get_track, make_track, stack_tracks
+from droneracing.evaluation.rollout import evaluate
+from droneracing.learning.config import PPOConfig
+from droneracing.learning.train import make_train
 
 QUAD = paper_quad(6.4)
 
@@ -137,7 +137,7 @@ def test_crash_places_name_the_gate_heading_for_and_the_first_lap():
 
 
 def test_course_time_ratio_counts_only_courses_both_finished():
-    from droneracing.reproduce import _ratio_to_optimal
+    from droneracing.experiments.tables import _ratio_to_optimal
     races = [{"success": True, "lap_time_s": 6.0}, {"success": False, "lap_time_s": None},
              {"success": True, "lap_time_s": 10.0}, {"success": True, "lap_time_s": 9.0}]
     r = _ratio_to_optimal(races, [4.0, 4.0, 5.0, None])  # the planner failed on course 3
@@ -148,7 +148,7 @@ def test_course_time_ratio_counts_only_courses_both_finished():
 
 
 def test_table2_first_lap_crashes_from_the_summary_or_its_races():
-    from droneracing.table_runs import first_lap_per_1000
+    from droneracing.experiments.table_runs import first_lap_per_1000
     races = [{"crashed": True, "gates_passed": 3, "gates": 11}, {"crashed": True, "gates_passed": 11, "gates": 11},
              {"crashed": True, "gates_passed": 12, "gates": 11}, {"crashed": False, "gates_passed": 44, "gates": 11}]
     assert first_lap_per_1000({"tracks": 4, "races": races}) == 500.0  # crashed heading for G1..G11 of lap 1
@@ -158,7 +158,7 @@ def test_table2_first_lap_crashes_from_the_summary_or_its_races():
 def test_the_evaluation_of_a_run_on_perturbed_tracks_flies_its_nominal_track():
     import dataclasses
 
-    from droneracing.ppo.report import make_evaluator
+    from droneracing.learning.report import make_evaluator
     cfg = PPOConfig(track="alphapilot", track_sampler="perturbed", track_level=1.0, num_envs=16, num_steps=8,
                     hidden=(16, 16), eval_max_lap_s=2.0)
     perturbed = make_train(cfg)
@@ -170,8 +170,9 @@ def test_the_evaluation_of_a_run_on_perturbed_tracks_flies_its_nominal_track():
 
 
 def test_sampled_track_files_are_the_courses_evaluate_draws(tmp_path):
-    from droneracing.multitrack import perturbed_tracks, random_tracks, sample_track_files
-    from droneracing.ppo.evaluation import load_track_dir
+    from droneracing.evaluation.races import perturbed_tracks, random_tracks
+    from droneracing.interfaces.track_files import sample_track_files
+    from droneracing.runs.evaluation import load_track_dir
     paths = sample_track_files(tmp_path / "r", random_tracks=3, level=0.7, seed=4, gates=9, gate_size=1.2, twr=5.0)
     assert [p.name for p in paths] == ["random_0000.yaml", "random_0001.yaml", "random_0002.yaml"]
     drawn = random_tracks(jax.random.PRNGKey(4), 3, 9, 0.7, 1.2)  # what `evaluate --random-tracks 3 --seed 4` races

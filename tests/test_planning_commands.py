@@ -6,10 +6,11 @@ import json
 import numpy as np
 import pytest
 
-from droneracing.cli import main
-from droneracing.io import TRAJECTORY_COLUMNS, read_trajectory_csv, write_json, write_trajectory_csv
-from droneracing.planning.commands import add_compare_parser, add_plan_parser, compare_runs, plan_and_fly
-from droneracing.track import TrackError, make_track, track_to_yaml
+from droneracing.baselines.flown import PlanRequest, plan_and_fly
+from droneracing.core.files import TRAJECTORY_COLUMNS, read_trajectory_csv, write_json, write_trajectory_csv
+from droneracing.core.track import TrackError, make_track, track_to_yaml
+from droneracing.interfaces.cli import main
+from droneracing.interfaces.plan_commands import add_compare_parser, add_plan_parser, compare_runs
 
 
 def _parser():
@@ -23,11 +24,13 @@ def _parser():
 def _run(*argv):
     """The command's result (summary or table); the CLI itself returns exit codes."""
     args = _parser().parse_args(list(argv))
-    return (plan_and_fly if argv[0] == "plan" else compare_runs)(args)
+    if argv[0] == "plan":
+        return plan_and_fly(PlanRequest(**{k: v for k, v in vars(args).items() if k != "func"}))
+    return compare_runs(args)
 
 
 def _fake_ppo_run(path, lap, crashed):
-    """A run directory as droneracing.ppo writes it (summary fields of droneracing.evaluate.summarize)."""
+    """A run directory as droneracing.learning writes it (summary fields of rollout.summarize)."""
     write_json(path / "summary.json", {"track": "tiny.yaml", "method": "ppo", "lap_time_s": lap,
                                        "lap_times_s": [] if lap is None else [lap], "laps_requested": 4,
                                        "laps_completed": 0 if lap is None else 4, "crashed": crashed,

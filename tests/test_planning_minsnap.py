@@ -2,10 +2,10 @@
 
 import numpy as np
 
-from droneracing.dynamics import allocation_matrix, paper_quad
-from droneracing.planning import minsnap as ms
-from droneracing.planning.flatness import flat_to_state, rot_to_quat
-from droneracing.track import make_track
+from droneracing.baselines import minsnap as ms
+from droneracing.baselines.flatness import flat_to_state, rot_to_quat
+from droneracing.core.dynamics import allocation_matrix, paper_quad
+from droneracing.core.track import make_track
 
 POINTS = np.array([[0.0, 0, 2], [6, 2, 3], [8, 9, 2], [1, 10, 4], [-4, 5, 2.5]])
 DUR = np.array([1.2, 1.5, 1.0, 1.4, 1.3])

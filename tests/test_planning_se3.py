@@ -6,9 +6,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from droneracing.control.se3 import make_tracking_policy, reference_from_plan, sample
-from droneracing.dynamics import QuadState, SimConfig, make_step, paper_quad
-from droneracing.planning.minsnap import MinSnapConfig, plan_min_snap
+from droneracing.baselines.minsnap import MinSnapConfig, plan_min_snap
+from droneracing.baselines.se3 import make_tracking_policy, reference_from_plan, sample
+from droneracing.core.dynamics import QuadState, SimConfig, make_step, paper_quad
 
 
 class FakeEnvState(NamedTuple):
@@ -41,8 +41,8 @@ def test_se3_tracks_min_snap_lap(five_gates):
 
 
 def test_allocation_gives_up_yaw_before_thrust():
-    from droneracing.control.se3 import allocate
-    from droneracing.dynamics import allocation_matrix
+    from droneracing.baselines.se3 import allocate
+    from droneracing.core.dynamics import allocation_matrix
     params = paper_quad(3.3)
     a = np.asarray(allocation_matrix(params))
     hover = float(params.mass) * 9.81
@@ -56,7 +56,7 @@ def test_allocation_gives_up_yaw_before_thrust():
 
 
 def test_lead_in_starts_at_rest_and_reference_repeats_the_lap(five_gates):
-    from droneracing.planning.tracking import lead_in
+    from droneracing.baselines.tracking import lead_in
     params = paper_quad(3.3)
     track = five_gates
     plan = plan_min_snap(track, params, MinSnapConfig(opt_iters=10, refine_iters=0))

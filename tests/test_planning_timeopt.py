@@ -6,12 +6,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from droneracing.dynamics import make_derivative, paper_quad, rk4
-from droneracing.planning.casadi_model import rk4_step_sx
-from droneracing.planning.minsnap import MinSnapConfig, plan_min_snap
-from droneracing.planning.timeopt import TimeOptConfig, plan_time_optimal
-from droneracing.planning.trajectory import attach_resim
-from droneracing.track import make_track
+from droneracing.baselines.casadi_model import rk4_step_sx
+from droneracing.baselines.minsnap import MinSnapConfig, plan_min_snap
+from droneracing.baselines.timeopt import TimeOptConfig, plan_time_optimal
+from droneracing.baselines.trajectory import attach_resim
+from droneracing.core.dynamics import make_derivative, paper_quad, rk4
+from droneracing.core.track import make_track
 
 
 def test_casadi_step_equals_jax_rk4():

@@ -6,12 +6,14 @@ import sys
 
 import pytest
 
+from droneracing.interfaces.train_options import request_of
+
 TINY = ["--num-envs", "16", "--num-steps", "8", "--num-minibatches", "2", "--num-epochs", "1", "--hidden", "16,16",
         "--eval-every", "2", "--eval-laps", "1", "--eval-max-lap-s", "2"]
 
 
 def _cli(*args, timeout=240):
-    return subprocess.run([sys.executable, "-m", "droneracing.ppo.commands", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "droneracing", *args], capture_output=True,
                           text=True, timeout=timeout)
 
 
@@ -24,7 +26,7 @@ def test_train_and_evaluate_write_every_file(tmp_path):
                  "trajectory.csv", "summary.json", "trajectory.png", "learning_curve.png"):
         assert (run / name).is_file(), name
     assert list((run / "tb").iterdir()), "no TensorBoard events"
-    from droneracing.track import get_track, load_track
+    from droneracing.core.track import get_track, load_track
     copy, meta = load_track(run / "track.yaml")  # the track as trained on, loadable
     assert meta["thrust_to_weight"] == 3.3 and abs(copy.pos - get_track("split_s")[0].pos).max() < 1e-3
     header = (run / "metrics.csv").read_text().splitlines()[0].split(",")
@@ -75,15 +77,15 @@ def test_bad_input_gives_one_line_error(tmp_path, args, needle):
 def test_track_settings_apply_under_the_options():
     import argparse
 
-    from droneracing.ppo.commands import add_train_parser
-    from droneracing.ppo.config import PPOConfig, Schedule
-    from droneracing.ppo.recipe import settings_of_track
-    from droneracing.ppo.settings import preset_applied, resolve
+    from droneracing.interfaces.train_commands import add_train_parser
+    from droneracing.learning.config import PPOConfig, Schedule
+    from droneracing.learning.recipe import settings_of_track
+    from droneracing.learning.request import preset_applied, resolve
 
     sub = argparse.ArgumentParser().add_subparsers()
     parser = add_train_parser(sub)
     def parse(*a):
-        return parser.parse_args(["--out", "x", "--quiet", *a])
+        return request_of(parser.parse_args(["--out", "x", "--quiet", *a]))
     alphapilot = settings_of_track("alphapilot")
     assert alphapilot["gamma"] != PPOConfig.gamma
     assert resolve(parse("--track", "alphapilot")).gamma == alphapilot["gamma"]
@@ -126,18 +128,18 @@ def test_track_settings_apply_under_the_options():
 def test_the_tracks_noise_floor_follows_a_lower_initial_noise(tmp_path):
     import argparse
 
-    from droneracing.ppo.commands import add_train_parser
-    from droneracing.ppo.config import Schedule
-    from droneracing.ppo.recipe import TRACK_LOG_STD, floor_at_init, track_config
-    from droneracing.ppo.settings import check_train_args, preset_applied, resolve
-    from droneracing.validation import InputError
+    from droneracing.core.validation import InputError
+    from droneracing.interfaces.train_commands import add_train_parser
+    from droneracing.learning.config import Schedule
+    from droneracing.learning.recipe import TRACK_LOG_STD, floor_at_init, track_config
+    from droneracing.learning.request import check_request, preset_applied, resolve
 
     sub = argparse.ArgumentParser().add_subparsers()
     parser = add_train_parser(sub)
     def parse(*a):
-        return parser.parse_args(["--out", str(tmp_path / "run"), "--quiet", *a])
+        return request_of(parser.parse_args(["--out", str(tmp_path / "run"), "--quiet", *a]))
     low = TRACK_LOG_STD - 0.5
-    cfg = check_train_args(parse("--init-log-std", str(low)))  # was: "--min-log-std must be <= --init-log-std"
+    cfg = check_request(parse("--init-log-std", str(low)))  # was: "--min-log-std must be <= --init-log-std"
     assert cfg.init_log_std == cfg.min_log_std.start == low and cfg.min_log_std.constant
     assert preset_applied(parse("--init-log-std", str(low)))["min_log_std"] == low
     high = resolve(parse("--track", "alphapilot", "--init-log-std", str(TRACK_LOG_STD + 0.5)))
@@ -153,21 +155,21 @@ def test_the_tracks_noise_floor_follows_a_lower_initial_noise(tmp_path):
         "min_log_std": Schedule(-1.5, -2.0, 5, 5)}  # lowered where above the initial noise, start and end alike
     with pytest.raises(InputError, match=r"--min-log-std \(-1.5,-1.0,5,5\) must be <= .*init_log_std' \(-1.5\) "
                                          "from start to end"):
-        check_train_args(parse("--min-log-std=-1.5,-1.0,5,5"))
+        check_request(parse("--min-log-std=-1.5,-1.0,5,5"))
 
 
 def test_anneal_lr_false_means_a_constant_rate_on_every_track(tmp_path):
     import argparse
 
-    from droneracing.ppo.commands import add_train_parser
-    from droneracing.ppo.config import Schedule
-    from droneracing.ppo.recipe import track_config
-    from droneracing.ppo.settings import resolve
-    from droneracing.ppo.train import learning_rate
+    from droneracing.interfaces.train_commands import add_train_parser
+    from droneracing.learning.config import Schedule
+    from droneracing.learning.recipe import track_config
+    from droneracing.learning.request import resolve
+    from droneracing.learning.train import learning_rate
 
     parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
     def parse(*a):
-        return parser.parse_args(["--out", str(tmp_path / "run"), "--quiet", *a])
+        return request_of(parser.parse_args(["--out", str(tmp_path / "run"), "--quiet", *a]))
     assert not track_config("airsim").lr.constant  # the long-leg rule's schedule
     for cfg in (resolve(parse("--track", "airsim", "--anneal-lr", "false")), track_config("airsim", anneal_lr=False),
                 resolve(parse("--random-tracks", "--anneal-lr", "false"))):
@@ -182,16 +184,16 @@ def test_the_library_and_the_command_line_resolve_a_run_alike(tmp_path, capsys, 
 
     import yaml
 
-    from droneracing.ppo import checkpoint as ckpt
-    from droneracing.ppo.commands import add_train_parser
-    from droneracing.ppo.config import Schedule
-    from droneracing.ppo.recipe import track_config
-    from droneracing.ppo.settings import check_train_args, field_namer, preset_applied, resolve
-    from droneracing.validation import InputError
+    from droneracing.core.validation import InputError
+    from droneracing.interfaces.train_commands import add_train_parser
+    from droneracing.learning import checkpoint as ckpt
+    from droneracing.learning.config import Schedule
+    from droneracing.learning.recipe import track_config
+    from droneracing.learning.request import check_request, field_namer, preset_applied, resolve
 
     parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
     def parse(*a, out=tmp_path / "run"):
-        return parser.parse_args(["--out", str(out), "--quiet", *a])
+        return request_of(parser.parse_args(["--out", str(out), "--quiet", *a]))
     assert resolve(parse("--random-tracks")) == resolve(parse("--track-sampler", "random"))  # the shortcut is that
     assert resolve(parse("--random-tracks")) == track_config("split_s", track_sampler="random")
     assert (resolve(parse("--track", "alphapilot", "--randomize-gates", "0.5"))
@@ -209,23 +211,24 @@ def test_the_library_and_the_command_line_resolve_a_run_alike(tmp_path, capsys, 
     assert resolve(parse("--track", "alphapilot", "--config", str(file))).approach_funnel == 4.0  # 1.5: a long leg
     assert resolve(parse("--config", str(file), "--steps", "1000000")).total_steps == 5_000_000  # the file's
     steps = parse("--track", "airsim", "--steps", "100000000")
-    assert check_train_args(steps).total_steps == 100_000_000 and "total_steps" not in preset_applied(steps)
+    assert check_request(steps).total_steps == 100_000_000 and "total_steps" not in preset_applied(steps)
     assert field_namer(parse("--track", "airsim", "--steps", "64"), None)("total_steps") == "option --steps"
     named = field_namer(parse("--random-tracks"), None)
     assert named("track_replay") == "the setting 'track_replay' of --random-tracks"
     perturbed = field_namer(parse("--track-sampler", "perturbed"), None)  # the option, not a shortcut not given
     assert perturbed("track_replay") == "the setting 'track_replay' of track_sampler 'perturbed'"
     assert field_namer(parse("--track", "airsim"), None)("gamma") == "the track's setting 'gamma'"
-    low = check_train_args(parse("--random-tracks", "--init-log-std", "-3.5"))  # PPOConfig's floor -3 follows it
+    low = check_request(parse("--random-tracks", "--init-log-std", "-3.5"))  # PPOConfig's floor -3 follows it
     assert low.init_log_std == low.min_log_std.start == -3.5
     run = tmp_path / "resumed"
-    ckpt.save_config(run, check_train_args(parse("--track", "airsim", out=run)), {"seed": 0})
-    assert check_train_args(parse("--resume", "--anneal-lr", "false", out=run)).lr == Schedule(1e-3)
-    assert check_train_args(parse("--resume", out=run)).lr == track_config("airsim").lr
-    import droneracing.ppo.loop
-    from droneracing.ppo.commands import cmd_train
-    monkeypatch.setattr(droneracing.ppo.loop, "run_training", lambda *a, **k: {})  # the resolution, not the run
-    cmd_train(parse("--track", "airsim", "--steps", "64", "--no-evaluate"))
+    ckpt.save_config(run, check_request(parse("--track", "airsim", out=run)), {"seed": 0})
+    assert check_request(parse("--resume", "--anneal-lr", "false", out=run)).lr == Schedule(1e-3)
+    assert check_request(parse("--resume", out=run)).lr == track_config("airsim").lr
+    import droneracing.learning.request
+    from droneracing.interfaces.train_commands import cmd_train
+    monkeypatch.setattr(droneracing.learning.request, "run_training", lambda *a, **k: {})  # the resolution, not the run
+    cmd_train(parser.parse_args(["--out", str(tmp_path / "run"), "--quiet", "--track", "airsim", "--steps", "64",
+                                 "--no-evaluate"]))
     assert ("the schedules min_log_std=-1.0,-2.0,310640640,310640640, gamma=0.995,0.99,310640640,310640640, "
             "lr=0.001,0.0001,0,310640640") in capsys.readouterr().err
 
@@ -246,11 +249,12 @@ def _recipe_moved(tmp_path, record: dict, argv: list[str]) -> dict:
     """The fields of ``record``'s config that the train options ``argv`` now resolve to otherwise."""
     import argparse
 
-    from droneracing.ppo.commands import add_train_parser
-    from droneracing.ppo.config_file import config_to_dict
-    from droneracing.ppo.settings import check_train_args
+    from droneracing.interfaces.train_commands import add_train_parser
+    from droneracing.learning.config_file import config_to_dict
+    from droneracing.learning.request import check_request
     parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
-    resolved = config_to_dict(check_train_args(parser.parse_args([*argv, "--out", str(tmp_path / "run"), "--quiet"])))
+    args = parser.parse_args([*argv, "--out", str(tmp_path / "run"), "--quiet"])
+    resolved = config_to_dict(check_request(request_of(args)))
     return {(section, k): (v, resolved[section].get(k)) for section, fields in record["config"].items()
             for k, v in fields.items() if k != "num_devices" and resolved[section].get(k) != v}
 
@@ -289,17 +293,17 @@ def test_a_config_file_in_sections_with_schedules(tmp_path):
 
     import yaml
 
-    from droneracing.ppo.commands import add_train_parser
-    from droneracing.ppo.config import PPOConfig, Schedule
-    from droneracing.ppo.config_file import config_from_dict, config_to_dict
-    from droneracing.ppo.settings import resolve
-    from droneracing.validation import InputError
+    from droneracing.core.validation import InputError
+    from droneracing.interfaces.train_commands import add_train_parser
+    from droneracing.learning.config import PPOConfig, Schedule
+    from droneracing.learning.config_file import config_from_dict, config_to_dict
+    from droneracing.learning.request import resolve
     exp = tmp_path / "exp.yaml"
     exp.write_text(yaml.safe_dump({"ppo": {"gamma": {"start": 0.98, "end": 0.99, "start_steps": 1000,
                                                      "end_steps": 3000}, "num_envs": 256},
                                    "reward": {"crash_penalty": [10, 5, 0, 2000]}, "evaluation": {"eval_laps": 2}}))
     parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
-    cfg = resolve(parser.parse_args(["--out", "x", "--config", str(exp), "--num-envs", "128"]))
+    cfg = resolve(request_of(parser.parse_args(["--out", "x", "--config", str(exp), "--num-envs", "128"])))
     assert cfg.num_envs == 128 and cfg.eval_laps == 2  # the option over the file
     assert cfg.gamma == Schedule(0.98, 0.99, 1000, 3000) and float(cfg.gamma.at(2000)) == pytest.approx(0.985)
     assert float(cfg.crash_penalty.at(500)) == pytest.approx(8.75)
@@ -323,7 +327,7 @@ def test_a_config_file_in_sections_with_schedules(tmp_path):
 def test_every_config_field_is_in_exactly_one_section():
     import dataclasses
 
-    from droneracing.ppo.config import SECTIONS, PPOConfig
+    from droneracing.learning.config import SECTIONS, PPOConfig
     placed = [name for names in SECTIONS.values() for name in names]
     assert sorted(placed) == sorted(f.name for f in dataclasses.fields(PPOConfig))
 
@@ -331,7 +335,7 @@ def test_every_config_field_is_in_exactly_one_section():
 def test_the_settings_tables_in_the_docs_are_those_of_the_code():
     from pathlib import Path
 
-    from droneracing.ppo.settings import settings_markdown
+    from droneracing.interfaces.train_options import settings_markdown
     doc = (Path(__file__).resolve().parents[1] / "docs" / "training.md").read_text()
     assert settings_markdown() in doc, "run python scripts/settings_doc.py"
 
@@ -341,9 +345,9 @@ def test_the_track_settings_come_from_the_tracks_data_not_its_name(tmp_path):
 
     import yaml
 
-    from droneracing.ppo.config import Schedule
-    from droneracing.ppo.recipe import settings_of_track, track_config, track_facts
-    from droneracing.track import TRACK_DIR, get_track
+    from droneracing.core.track import TRACK_DIR, get_track
+    from droneracing.learning.config import Schedule
+    from droneracing.learning.recipe import settings_of_track, track_config, track_facts
     data = yaml.safe_load((TRACK_DIR / "alphapilot.yaml").read_text())
     (tmp_path / "mine.yaml").write_text(yaml.safe_dump(data))
     assert settings_of_track(str(tmp_path / "mine.yaml")) == settings_of_track("alphapilot")  # a copy: the same

@@ -4,9 +4,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from droneracing.dynamics import mix, paper_quad
-from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.networks import (
+from droneracing.core.dynamics import mix, paper_quad
+from droneracing.learning.config import PPOConfig
+from droneracing.learning.networks import (
     ROTOR_MODES,
     ActorCritic,
     gaussian_log_prob,
@@ -17,7 +17,7 @@ from droneracing.ppo.networks import (
     sample_action,
     update_stats,
 )
-from droneracing.ppo.ppo import Batch, Transition, gae, ppo_loss
+from droneracing.learning.ppo import Batch, Transition, gae, ppo_loss
 
 
 def _tr(reward, value, terminated, truncated, final_value):

@@ -9,13 +9,13 @@ import optax
 import pytest
 from jax.sharding import PartitionSpec as P
 
-from droneracing.ppo import checkpoint as ckpt
-from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.loop import run_training
-from droneracing.ppo.networks import ActorCritic, gaussian_log_prob, noise_basis
-from droneracing.ppo.parallel import AXIS, _mesh, _state_specs, make_chunk, place, resolve_devices
-from droneracing.ppo.ppo import Batch, update_minibatch
-from droneracing.ppo.train import average_params, make_train
+from droneracing.learning import checkpoint as ckpt
+from droneracing.learning.config import PPOConfig
+from droneracing.learning.loop import run_training
+from droneracing.learning.networks import ActorCritic, gaussian_log_prob, noise_basis
+from droneracing.learning.parallel import AXIS, _mesh, _state_specs, make_chunk, place, resolve_devices
+from droneracing.learning.ppo import Batch, update_minibatch
+from droneracing.learning.train import average_params, make_train
 
 TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=2, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 4,
                  num_devices=2, eval_every=1, eval_laps=1, eval_max_lap_s=1.0)

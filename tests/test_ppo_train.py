@@ -7,13 +7,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from droneracing.ppo import checkpoint as ckpt
-from droneracing.ppo.config import PPOConfig, Schedule
-from droneracing.ppo.networks import make_policy
-from droneracing.ppo.parallel import make_chunk
-from droneracing.ppo.pool import per_gate_pool
-from droneracing.ppo.train import learning_rate, make_train
-from droneracing.track import make_track
+from droneracing.core.track import make_track
+from droneracing.learning import checkpoint as ckpt
+from droneracing.learning.config import PPOConfig, Schedule
+from droneracing.learning.networks import make_policy
+from droneracing.learning.parallel import make_chunk
+from droneracing.learning.pool import per_gate_pool
+from droneracing.learning.train import learning_rate, make_train
 
 TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=1, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 2)
 
@@ -128,7 +128,7 @@ def test_gate_size_curriculum_shrinks_training_gates_to_their_true_size():
 
 
 def test_exploration_noise_is_the_same_in_newtons_for_every_thrust_to_weight():
-    from droneracing.dynamics import paper_quad
+    from droneracing.core.dynamics import paper_quad
     stds = []
     for twr in (3.3, 6.4):
         trainer = make_train(TINY, track=make_track([[0.0, 0.0, 2.0], [5.0, 0.0, 2.0]], [0.0, 0.0]),
@@ -155,7 +155,7 @@ def test_pool_switches_on_by_gate_success_or_rare_crashes():
 
 
 def test_the_pool_stays_on_within_its_hysteresis():
-    from droneracing.ppo.pool import refresh_pool
+    from droneracing.learning.pool import refresh_pool
     cfg = dataclasses.replace(TINY, pool_hysteresis=0.2)
     params = make_train(cfg).env_params
     pooled = (_marked(np.zeros((TINY.num_steps, TINY.num_envs))), jnp.zeros((TINY.num_steps, TINY.num_envs), jnp.int32))
@@ -172,15 +172,15 @@ def test_the_pool_stays_on_within_its_hysteresis():
 
 def _marked(values):
     """QuadStates whose x position is ``values`` (T, E): a state's identity, to follow it into the pool."""
-    from droneracing.dynamics import hover_state, paper_quad
+    from droneracing.core.dynamics import hover_state, paper_quad
     pos = jnp.stack([jnp.asarray(values, jnp.float32), jnp.zeros(np.shape(values)), jnp.zeros(np.shape(values))], -1)
     one = hover_state(paper_quad(), jnp.zeros(3), jnp.asarray([1.0, 0.0, 0.0, 0.0]))
     return jax.tree.map(lambda x: jnp.broadcast_to(x, np.shape(values) + x.shape), one).replace(pos=pos)
 
 
 def test_the_per_gate_pool_gives_each_gate_its_share_and_keeps_gates_not_reached():
-    from droneracing.dynamics import paper_quad
-    from droneracing.env import empty_pool
+    from droneracing.core.dynamics import paper_quad
+    from droneracing.core.env import empty_pool
     # A rollout (T=4, E=6) that reached gates 0 and 1 of 3, gate 1 only once; x marks each state (= its index).
     gates = jnp.asarray([[0, 0, 0, 0, 0, 1], [0] * 6, [0] * 6, [0] * 6], jnp.int32)
     quads = _marked(np.arange(24, dtype=np.float32))  # flattened as the rollout's (T * E) states
@@ -230,8 +230,8 @@ def test_checkpoint_round_trip_gives_identical_actions(trained, tmp_path):
 @pytest.mark.slow
 def test_learns_to_fly_through_two_gates():
     """On an open 2-gate course, PPO learns to pass gates: in training, and from the start at rest (< 1 min)."""
-    from droneracing.dynamics import paper_quad
-    from droneracing.evaluate import evaluate, summarize
+    from droneracing.core.dynamics import paper_quad
+    from droneracing.evaluation.rollout import evaluate, summarize
     track = make_track([[0.0, 0.0, 2.0], [5.0, 0.0, 2.0]], [0.0, 0.0], closed=False, start_pos=[-3.0, 0.0, 2.0])
     cfg = PPOConfig(num_envs=256, num_steps=32, num_minibatches=8, init="distributed", max_episode_steps=200,
                     crash=0.1, total_steps=256 * 32 * 120, body_rate=0.0, gamma=0.99, min_log_std=-20.0,
@@ -264,7 +264,7 @@ def test_checkpoint_without_a_newer_field_resumes_with_the_configs_value(trained
 def test_checkpoint_with_the_old_trajectory_flag_resumes_with_start_kinds(trained, tmp_path):
     from flax import serialization
 
-    from droneracing.env import HOVER, TRAJECTORY
+    from droneracing.core.env import HOVER, TRAJECTORY
     trainer, ts, _ = trained
     old = serialization.to_state_dict(ts)
     flags = np.arange(TINY.num_envs) % 3 == 0
@@ -276,9 +276,9 @@ def test_checkpoint_with_the_old_trajectory_flag_resumes_with_start_kinds(traine
 
 
 def test_the_pool_switch_counts_hover_starts_only():
-    from droneracing.env import HOVER, POOL, TRAJECTORY
-    from droneracing.ppo.train import rollout_metrics
-    from droneracing.rewards import RewardTerms
+    from droneracing.core.env import HOVER, POOL, TRAJECTORY
+    from droneracing.core.rewards import RewardTerms
+    from droneracing.learning.train import rollout_metrics
     params = make_train(TINY).env_params
     # 6 episode ends: hover (crash, crash, done), pool (crash, crash), trajectory (crash); 2 passes by hover.
     start = jnp.asarray([HOVER, HOVER, HOVER, POOL, POOL, TRAJECTORY])
@@ -306,7 +306,7 @@ def test_an_update_takes_the_weights_of_its_own_config(trained):
 
 
 def test_a_chunk_row_averages_rates_and_keeps_the_last_full_level_step():
-    from droneracing.ppo.loop import _chunk_means
+    from droneracing.learning.loop import _chunk_means
     row = _chunk_means({"episode/crash_ratio": np.array([0.2, 0.4, float("nan")]),
                         "tracks/full_level_steps": np.array([-1.0, -1.0, 126_500_000.0])})
     assert row["episode/crash_ratio"] == pytest.approx(0.3)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from droneracing.io import atomic_write_text, git_state, provenance, remove_stale_temporaries, write_json
+from droneracing.core.files import atomic_write_text, git_state, provenance, remove_stale_temporaries, write_json
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from droneracing.track import TRACK_DIR
+from droneracing.core.track import TRACK_DIR
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
@@ -54,7 +54,7 @@ def readme_blocks() -> list[list[list[str]]]:
 
 
 def test_every_readme_command_names_a_real_subcommand_and_its_options(capsys):
-    from droneracing.cli import build_parser
+    from droneracing.interfaces.cli import build_parser
     cmds = [c for block in readme_blocks() for c in block]
     assert {c[0] for c in cmds} >= {"demo", "tracks", "show-track", "plan", "train", "evaluate", "compare"}
     for argv in cmds:
@@ -105,7 +105,7 @@ def _tiny(argv: list[str], track: Path) -> list[str]:
 
 @pytest.mark.slow
 def test_quick_start_commands_run_with_tiny_budgets(tmp_path, monkeypatch):
-    from droneracing.cli import main
+    from droneracing.interfaces.cli import main
     quick = next(b for b in readme_blocks() if any(c[0] == "train" for c in b))
     assert [c[0] for c in quick] == ["tracks", "show-track", "plan", "plan", "train", "evaluate", "compare"]
     track = tmp_path / "tiny.yaml"

@@ -10,10 +10,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from droneracing.cli import main
-from droneracing.io import write_json, write_trajectory_csv
-from droneracing.replay import build_figure, gate_corners, gate_passages, load_runs, marker_positions, write_replay
-from droneracing.track import get_track
+from droneracing.core.files import write_json, write_trajectory_csv
+from droneracing.core.track import get_track
+from droneracing.interfaces.cli import main
+from droneracing.interfaces.replay import (
+    build_figure,
+    gate_corners,
+    gate_passages,
+    load_runs,
+    marker_positions,
+    write_replay,
+)
 
 SEGMENT_S = 3.0  # synthetic laps: each gate's entry point is 3 s after the previous one's
 CHROMIUM, CHROMEDRIVER = Path("/usr/bin/chromium"), Path("/usr/bin/chromedriver")
@@ -84,7 +91,7 @@ def test_splits_from_summary_and_from_a_planned_lap(runs):
 
 
 def test_open_track_splits_end_at_the_last_gate(five_gates, tmp_path):
-    from droneracing.track import make_track, track_to_yaml
+    from droneracing.core.track import make_track, track_to_yaml
     track = make_track(np.asarray(five_gates.pos), rot=np.asarray(five_gates.rot), size=1.6, closed=False)
     (tmp_path / "open.yaml").write_text(track_to_yaml(track, "open"))
     t, pos = lap_path(track)

@@ -1,12 +1,13 @@
 """``droneracing reproduce table1``: both planners and the PPO seeds of a track, tabulated."""
 
 import json
+from pathlib import Path
 
 import pytest
 
-from droneracing.cli import main
-from droneracing.table1 import seed_stats
-from droneracing.table_runs import over_seeds, seeds_cell, spread
+from droneracing.experiments.table1 import seed_stats
+from droneracing.experiments.table_runs import over_seeds, seeds_cell, spread
+from droneracing.interfaces.cli import main
 
 TINY = ["--num-envs", "16", "--num-steps", "8", "--num-minibatches", "2", "--num-epochs", "1", "--hidden", "16,16",
         "--eval-every", "2", "--eval-laps", "1", "--eval-max-lap-s", "3", "--quiet", "--no-evaluate"]
@@ -74,13 +75,13 @@ def test_a_plan_that_did_not_converge_is_named_not_tabulated(tmp_path, capsys):
 
 
 def test_ctrl_c_in_training_stops_the_table(tmp_path, monkeypatch, capsys):
-    import droneracing.ppo.loop as loop
+    import droneracing.learning.request as request
     calls = []
 
     def interrupted(*a, **k):
         calls.append(a)
         raise KeyboardInterrupt  # what run_training does on Ctrl-C, after keeping its checkpoint
-    monkeypatch.setattr(loop, "run_training", interrupted)
+    monkeypatch.setattr(request, "run_training", interrupted)
     assert main(["reproduce", "table3", "--train", "--runs", str(tmp_path), "--minutes", "1", "--quiet"]) == 130
     assert len(calls) == 1 and "interrupted" in capsys.readouterr().err  # not the other runs, and no evaluation
 
@@ -102,17 +103,17 @@ def test_a_run_killed_before_its_first_checkpoint_is_not_trained(tmp_path):
 
 
 def test_table2_trains_each_run_to_its_step_budget_unless_given_minutes(tmp_path, monkeypatch):
-    import droneracing.ppo.loop as loop
-    import droneracing.reproduce as reproduce
-    import droneracing.table_runs as table_runs
-    from droneracing.ppo import checkpoint as ckpt
+    import droneracing.experiments.table_runs as table_runs
+    import droneracing.experiments.tables as reproduce
+    import droneracing.learning.request as request
+    from droneracing.learning import checkpoint as ckpt
     calls, where = [], []
 
     def stopped(cfg, out, **kw):
         calls.append((cfg, kw))
         where.append(str(out))
         raise KeyboardInterrupt  # stop the table after its first run is started
-    monkeypatch.setattr(loop, "run_training", stopped)
+    monkeypatch.setattr(request, "run_training", stopped)
     assert main(["reproduce", "table2", "--train", "--runs", str(tmp_path), "--quiet"]) == 130
     (cfg, kw), = calls
     assert where == [str(tmp_path / "nominal" / "seed0")] and kw["seed"] == 0  # the run the randomized one starts from
@@ -134,29 +135,25 @@ def test_table2_trains_each_run_to_its_step_budget_unless_given_minutes(tmp_path
         except KeyboardInterrupt:
             pass
         assert bool(calls) == trained and (not calls or calls[0][1]["resume"])
-    assert "--minutes" not in table_runs.run_command(tmp_path / "new", ["--track", "alphapilot"], None, 0)
+    assert "--minutes" not in table_runs.run_command(tmp_path / "new", {"track": "alphapilot"}, None, 0)
 
 
 def test_a_randomized_run_fine_tunes_the_last_policy_of_its_seeds_nominal_run_trained_first(tmp_path, monkeypatch):
-    import argparse
-
-    import droneracing.table_runs as table_runs
-    from droneracing.ablations import TABLE4_RUNS, TABLE5_RUNS
-    from droneracing.ppo.commands import add_train_parser
-    from droneracing.ppo.settings import resolve
-    from droneracing.reproduce import FINE_TUNE_STEPS, TABLE2_RUNS
+    import droneracing.experiments.table_runs as table_runs
+    from droneracing.experiments.ablations import TABLE4_RUNS, TABLE5_RUNS
+    from droneracing.experiments.tables import FINE_TUNE_STEPS, TABLE2_RUNS
+    from droneracing.learning.request import resolve
     trained = []
 
     def train_run(run, options, minutes, seed, quiet, config):
-        assert all(isinstance(o, str) for o in options) and seed == 2
+        assert not any(isinstance(v, table_runs.PolicyOf) for v in options.values()) and seed == 2
         trained.append((run, options))
     monkeypatch.setattr(table_runs, "train_run", train_run)
     monkeypatch.setattr(table_runs, "has_policy", lambda run: any(r == run for r, _ in trained))
     spec = table_runs.TableSpec(runs=tmp_path, out=tmp_path, train=True, seed=2)
     spec.run("gates1", 2, TABLE4_RUNS[1][1])
     assert [r for r, _ in trained] == [tmp_path / "nominal_gates1" / "seed2", tmp_path / "gates1" / "seed2"]
-    parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
-    nominal, tuned = (resolve(parser.parse_args(["--out", "x", *o])) for _, o in trained)
+    nominal, tuned = (resolve(table_runs.train_request(Path("x"), o)) for _, o in trained)
     assert nominal.num_gates_observed == tuned.num_gates_observed == 1 and nominal.track_sampler == "fixed"
     assert tuned.init_policy == str(tmp_path / "nominal_gates1" / "seed2" / "last.msgpack")
     assert tuned.track_sampler == "perturbed" and tuned.total_steps == FINE_TUNE_STEPS

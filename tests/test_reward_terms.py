@@ -5,12 +5,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from droneracing.dynamics import paper_quad
-from droneracing.env import EnvConfig, make_env, make_params
-from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.train import make_train, rollout_metrics
-from droneracing.rewards import reward_params, split_extra_terms
-from droneracing.track import get_track
+from droneracing.core.dynamics import paper_quad
+from droneracing.core.env import EnvConfig, make_env, make_params
+from droneracing.core.rewards import reward_params, split_extra_terms
+from droneracing.core.track import get_track
+from droneracing.learning.config import PPOConfig
+from droneracing.learning.train import make_train, rollout_metrics
 
 QUAD = paper_quad(3.3)
 TRACK = get_track("split_s")[0]
@@ -125,7 +125,7 @@ def test_make_train_takes_the_terms_and_their_weights():
 
 
 def test_a_run_records_its_terms_functions_and_weights():
-    from droneracing.ppo.loop import extra_terms_record
+    from droneracing.learning.loop import extra_terms_record
     record = extra_terms_record({"low_altitude": (low_altitude, -5)})
     assert record == {"low_altitude": {"function": f"{__name__}.low_altitude", "weight": -5.0}}
 

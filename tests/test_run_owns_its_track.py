@@ -4,10 +4,10 @@ or deleting the track file it was trained on changes nothing."""
 import dataclasses
 import json
 
-from droneracing.ppo.config import PPOConfig
-from droneracing.ppo.evaluation import evaluate_run
-from droneracing.ppo.loop import run_training
-from droneracing.track import TRACK_DIR
+from droneracing.core.track import TRACK_DIR
+from droneracing.learning.config import PPOConfig
+from droneracing.learning.loop import run_training
+from droneracing.runs.evaluation import evaluate_run
 
 TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=1, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 2,
                  num_devices=2, eval_every=1, eval_laps=2, eval_max_lap_s=2.0)
@@ -39,8 +39,8 @@ def test_a_run_directory_another_process_writes_is_refused(tmp_path):
     import pytest
     from filelock import FileLock
 
-    from droneracing.ppo.loop import LOCK
-    from droneracing.validation import InputError
+    from droneracing.core.validation import InputError
+    from droneracing.learning.loop import LOCK
     run = tmp_path / "run"
     run.mkdir()
     with FileLock(run / LOCK):  # as a training process holds it
@@ -54,7 +54,7 @@ def test_a_run_directory_another_process_writes_is_refused(tmp_path):
 def test_a_csv_log_keeps_every_column_a_later_row_adds(tmp_path):
     import csv
 
-    from droneracing.ppo.loop import CsvLog
+    from droneracing.learning.loop import CsvLog
     log = CsvLog(tmp_path / "metrics.csv")
     log.write({"steps": 1, "a": 1.0})
     resumed = CsvLog(tmp_path / "metrics.csv")  # a resumed run whose code logs one more column

@@ -7,12 +7,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from droneracing import starts
-from droneracing.dynamics import paper_quad
-from droneracing.env import EnvConfig, demo_pool, make_env, make_params
-from droneracing.io import write_trajectory_csv
-from droneracing.math import quat_from_yaw
-from droneracing.track import make_track
+from droneracing.core.dynamics import paper_quad
+from droneracing.core.env import EnvConfig, demo_pool, make_env, make_params
+from droneracing.core.files import write_trajectory_csv
+from droneracing.core.track import make_track
+from droneracing.core.vecmath import quat_from_yaw
+from droneracing.learning import starts
 
 QUAD = paper_quad(3.3)
 # A square circuit of four gates, 10 m a side, flown anticlockwise at 2 m height.
@@ -89,8 +89,8 @@ def test_prepare_copies_once_and_names_a_missing_file(tmp_path):
 
 
 def test_trajectory_starts_come_with_the_pool_and_are_counted_apart(tmp_path):
-    from droneracing.ppo.config import PPOConfig
-    from droneracing.ppo.train import make_train
+    from droneracing.learning.config import PPOConfig
+    from droneracing.learning.train import make_train
 
     _write_lap(tmp_path / "lap.csv")
     base = PPOConfig(num_envs=16, num_steps=32, num_epochs=1, num_minibatches=2, hidden=(16, 16),

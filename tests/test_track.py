@@ -6,7 +6,15 @@ import numpy as np
 import pytest
 import yaml
 
-from droneracing.track import TrackError, builtin_tracks, get_track, load_track, make_track, track_length, track_to_yaml
+from droneracing.core.track import (
+    TrackError,
+    builtin_tracks,
+    get_track,
+    load_track,
+    make_track,
+    track_length,
+    track_to_yaml,
+)
 
 
 def test_builtin_tracks_match_the_paper():

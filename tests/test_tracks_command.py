@@ -9,18 +9,19 @@ def test_the_track_rule_table_is_the_codes_and_its_options_train_the_rule(tmp_pa
 
     import yaml
 
-    from droneracing.cli import main
-    from droneracing.ppo.commands import add_train_parser
-    from droneracing.ppo.config import Schedule
-    from droneracing.ppo.recipe import rule_markdown, settings_of_track, settings_options, track_config
-    from droneracing.ppo.settings import check_train_args
-    from droneracing.track import TRACK_DIR, builtin_tracks
+    from droneracing.core.track import TRACK_DIR, builtin_tracks
+    from droneracing.interfaces.cli import main
+    from droneracing.interfaces.train_commands import add_train_parser
+    from droneracing.interfaces.train_options import request_of
+    from droneracing.learning.config import Schedule
+    from droneracing.learning.recipe import rule_markdown, settings_of_track, settings_options, track_config
+    from droneracing.learning.request import check_request
     doc = (Path(__file__).resolve().parents[1] / "docs" / "training.md").read_text()
     assert rule_markdown(builtin_tracks()) in doc, "run droneracing tracks --settings"
     parser = add_train_parser(argparse.ArgumentParser().add_subparsers())
     for name in builtin_tracks():  # on Split-S, whose rule sets the noise alone, a track's options train its rule
         options = shlex.split(settings_options(settings_of_track(name)))
-        given = check_train_args(parser.parse_args(["--track", "split_s", *options, "--out", "x", "--quiet"]))
+        given = check_request(request_of(parser.parse_args(["--track", "split_s", *options, "--out", "x", "--quiet"])))
         assert dataclasses.replace(given, track=name) == track_config(name), name
     assert settings_options({"gamma": Schedule(0.99), "min_log_std": Schedule(-1.0, -2.0, 5, 5)}) == (
         "--gamma 0.99 --min-log-std=-1.0,-2.0,5,5")  # '=' where the value starts with a minus

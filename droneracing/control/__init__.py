@@ -1,1 +1,0 @@
-"""Tracking controllers that fly planned references in the simulator."""

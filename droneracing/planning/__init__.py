@@ -1,1 +1,0 @@
-"""Baselines of the paper: time-optimal (CPC-like) and minimum-snap planners."""
