@@ -47,7 +47,8 @@ def test_train_own_track_writes_the_track_trains_and_evaluates(tmp_path):
     for name in ("own_track.yaml", "metrics.csv", "evals.csv", "summary.json", "trajectory.csv", "last.msgpack"):
         assert (out / name).exists(), name
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["method"] == "ppo" and summary["track"].endswith("own_track.yaml")
+    assert summary["method"] == "ppo" and summary["track_arg"].endswith("own_track.yaml")
+    assert summary["track"] == "own_track"  # results key a track by the name its file gives
 
 
 @pytest.mark.slow

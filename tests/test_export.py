@@ -16,6 +16,7 @@ from droneracing.learning.config import PPOConfig
 from droneracing.learning.networks import RunningStats, init_stats, make_policy
 from droneracing.learning.train import make_train
 from droneracing.runs import export
+from droneracing.runs.run import export_run
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "fly_exported_policy.py"
 CFG = PPOConfig(num_envs=16, num_steps=16, eval_every=1, total_steps=512, eval_max_lap_s=2.0)
@@ -37,7 +38,7 @@ def _run(tmp_path_factory, cfg):
     ckpt.save_config(run_dir, cfg, {"seed": 0})
     ckpt.save_policy(run_dir / ckpt.BEST, net_params, stats)
     return {"dir": run_dir, "trainer": trainer, "net_params": net_params, "stats": stats,
-            "onnx": export.export_run(run_dir, "onnx"), "npz": export.export_run(run_dir, "npz")}
+            "onnx": export_run(run_dir, "onnx"), "npz": export_run(run_dir, "npz")}
 
 
 @pytest.fixture(scope="module")

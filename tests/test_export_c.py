@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from test_export import CFG, _jax_actions, _observations, _run  # noqa: F401 (the fixture's run)
 
-from droneracing.runs import export
 from droneracing.runs.export_c import HEADER, SOURCE
+from droneracing.runs.run import export_run
 
 HARNESS = r"""
 #include <stdio.h>
@@ -46,7 +46,7 @@ def runs(tmp_path_factory):
 @pytest.mark.parametrize("kind", ["tanh", "linear"])
 def test_the_compiled_policy_matches_the_jax_policy(runs, kind, tmp_path):
     run = runs[kind]
-    out = export.export_run(run["dir"], "c")
+    out = export_run(run["dir"], "c")
     header = (out / HEADER).read_text()
     obs_dim = run["trainer"].env.cfg.obs_size
     assert f"#define DRONERACING_OBS_DIM {obs_dim}\n" in header

@@ -40,6 +40,11 @@ def test_random_tracks_train_validate_and_race_many(tmp_path, capsys, monkeypatc
     header = _rows(run / "metrics.csv")[0]
     assert float(header["tracks/length_m"]) > 50.0
     assert json.loads((run / "checkpoint.json").read_text())["best_crash_ratio"] is not None
+    from droneracing.runs import export
+    from droneracing.runs.run import export_run
+    meta = export.read_metadata(export_run(run, "npz"))  # the course and quadrotor it trained on, not split_s's
+    assert meta["track"]["sampler"] == "random" and meta["track"]["name"].startswith("random courses (12 gates")
+    assert meta["thrust_to_weight"] == pytest.approx(6.4) and "Split" not in meta["track"]["yaml"]
 
     assert main(["evaluate", str(run), "--random-tracks", "6", "--seed", "3"]) == 0
     out = run / "eval_random_6_seed3"

@@ -93,3 +93,19 @@ def test_bad_inputs_exit_with_message(tmp_path):
     with pytest.raises(ValueError, match="no summary.json"):
         _run("compare", str(tmp_path / "missing"))
     assert main(["compare", str(tmp_path / "missing")]) == 2  # the CLI reports it and exits 2
+
+
+def test_compare_keys_a_track_by_its_files_name_and_names_each_cells_seed(tmp_path):
+    """A plan records the name its track file gives; a run that recorded the file's path (as older runs
+    did) lands in the same column, and a trained policy's cell says which seed it is."""
+    track = tmp_path / "bar.yaml"
+    track.write_text(track_to_yaml(make_track([[0.0, 0, 2], [6, 2, 3]], yaw=[0.0, 0.3], closed=False), "foo"))
+    write_json(tmp_path / "plan" / "summary.json", {"track": "foo", "method": "time-optimal", "lap_time_s": 2.0,
+                                                    "crashed": False, "seed": 0})
+    for seed, lap in ((1, 2.4), (2, 2.2)):
+        write_json(tmp_path / f"ppo{seed}" / "summary.json", {"track": str(track), "method": "ppo",
+                                                               "lap_time_s": lap, "crashed": False, "seed": seed})
+    table = _run("compare", *(str(tmp_path / d) for d in ("plan", "ppo1", "ppo2")))
+    assert list(table) == ["foo"] and table["foo"]["ppo"]["lap_time_s"] == 2.2 and table["foo"]["ppo"]["seed"] == 2
+    from droneracing.interfaces.plan_commands import to_markdown
+    assert "2.20 (1.100), seed 2" in to_markdown(table) and "seed 0" not in to_markdown(table)

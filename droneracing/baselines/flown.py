@@ -17,7 +17,7 @@ from droneracing.core.build import FILE_TWR
 from droneracing.core.dynamics import paper_quad
 from droneracing.core.env import EnvConfig
 from droneracing.core.files import write_json, write_trajectory_csv
-from droneracing.core.track import get_track
+from droneracing.core.track import get_track, track_name
 from droneracing.core.validation import SEED, InputError, Rule, at_least, check, documented, option, positive
 from droneracing.evaluation.plots import plot_trajectory
 from droneracing.evaluation.rollout import summarize
@@ -100,7 +100,7 @@ def plan_and_fly(args: PlanRequest) -> dict[str, Any]:
                                                                            like=plan)
     env_cfg = EnvConfig(bounds_margin=args.bounds_margin)
     rollout = fly(ref_plan, track, params, args.laps, env_cfg, reference_params=ref_params)
-    name = str(meta.get("name", Path(args.track).stem))
+    name = track_name(args.track, meta)
     config = {"planner": dataclasses.asdict(cfg), "thrust_to_weight": twr, "mass_kg": float(params.mass),
               "track_arg": args.track, "track_margin": args.track_margin, "laps": args.laps,
               "track_clearance": args.track_clearance, "body_radius_m": float(params.radius),

@@ -324,6 +324,17 @@ def get_track(name_or_path: str, traversal_axis: str = "-x") -> tuple[Track, dic
                      "or give the path of a .yaml track file")
 
 
+def track_name(name_or_path: str, meta: dict | None = None) -> str:
+    """The name results are keyed by: the ``name`` a track's file gives (``meta``, or read from it),
+    else the file's stem; a built-in track's name is its own."""
+    if meta is None:
+        try:
+            meta = get_track(name_or_path)[1]
+        except InputError:  # a file since moved or removed: its stem
+            meta = {}
+    return str(meta.get("name", Path(name_or_path).stem))
+
+
 def track_length(track: Track) -> float:
     """Length (m) of the polyline through the gate centres (closing segment included if closed)."""
     pos = np.asarray(track.pos)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from droneracing.runs.export import export_run
+from droneracing.runs.run import export_run
 
 
 def cmd_export(args: argparse.Namespace) -> int:

@@ -16,7 +16,7 @@ from droneracing.core.files import (
     read_trajectory_csv,
     write_json,
 )
-from droneracing.core.track import TrackError, get_track
+from droneracing.core.track import TrackError, get_track, track_name
 from droneracing.core.validation import check, field_help, flag, positive
 from droneracing.evaluation.plots import save_figure
 from droneracing.experiments.table1 import PAPER_TABLE1
@@ -75,8 +75,9 @@ def load_summaries(dirs: list[Path]) -> list[dict[str, Any]]:
 
 
 def _track_name(track: str) -> str:
-    """A track given as a file path (RL runs record the argument) is named by its file's stem."""
-    return Path(track).stem if track.endswith((".yaml", ".yml")) else track
+    """The key of a summary's track: the name it records (:func:`~droneracing.core.track.track_name`,
+    plans and runs alike); a file path, as older runs recorded, by the same rule."""
+    return track_name(track) if track.endswith((".yaml", ".yml")) else track
 
 
 def _entries(s: dict[str, Any]) -> list[tuple[str, float | None, bool]]:
@@ -99,7 +100,8 @@ def comparison_table(summaries: list[dict[str, Any]]) -> dict[str, Any]:
             lap = None if crashed or lap is None else float(lap)
             cell = table.setdefault(s["track"], {}).get(row)
             if cell is None or (lap is not None and (cell["lap_time_s"] is None or lap < cell["lap_time_s"])):
-                table[s["track"]][row] = {"lap_time_s": lap, "dir": s["dir"], "crashed": crashed}
+                table[s["track"]][row] = {"lap_time_s": lap, "dir": s["dir"], "crashed": crashed,
+                                          "seed": s.get("seed") if s["method"] == "ppo" else None}
     for track, cells in table.items():
         ref = cells.get("time-optimal", {}).get("lap_time_s")
         paper_ref = PAPER_TABLE1["time-optimal"].get(track)
@@ -124,13 +126,15 @@ def to_markdown(table: dict[str, Any]) -> str:
         cells = []
         for t in tracks:
             c = table[t].get(m)
-            cells.append("-" if c is None else "crashed" if c["crashed"] else "no lap" if c["lap_time_s"] is None
-                         else fmt(c["lap_time_s"], c["ratio"]))
+            seed = "" if c is None or c.get("seed") is None else f", seed {c['seed']}"
+            cells.append("-" if c is None else ("crashed" if c["crashed"] else "no lap" if c["lap_time_s"] is None
+                                                else fmt(c["lap_time_s"], c["ratio"])) + seed)
             paper = PAPER_TABLE1.get(m, {}).get(t)
             pr = paper / PAPER_TABLE1["time-optimal"][t] if paper and t in PAPER_TABLE1["time-optimal"] else None
             cells.append(fmt(paper, pr))
         lines.append(f"| {m} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n\nLap time in s; in brackets the ratio to time-optimal on the same track.\n"
+    return "\n".join(lines) + ("\n\nLap time in s; in brackets the ratio to time-optimal on the same track; a "
+                               "trained policy's cell names its seed (the best of the runs given).\n")
 
 
 def plot_overlay(path: Path, summaries: list[dict[str, Any]]) -> None:

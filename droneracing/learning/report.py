@@ -14,7 +14,7 @@ import numpy as np
 from jax import Array
 
 from droneracing.core.files import provenance, write_json, write_trajectory_csv
-from droneracing.core.track import Track
+from droneracing.core.track import Track, track_name
 from droneracing.evaluation.plots import save_figure
 from droneracing.evaluation.races import (
     VALIDATION_SEED,
@@ -145,8 +145,9 @@ def write_results(out: str | Path, trainer: Trainer, rollout: Rollout, summary: 
     from droneracing.evaluation.plots import plot_trajectory  # matplotlib only when a result is written
     out = Path(out)
     write_trajectory_csv(out / "trajectory.csv", rollout.t, rollout.states, rollout.thrusts)
-    full = {"track": trainer.cfg.track, "method": "ppo", **summary, **provenance(seed, config_to_dict(trainer.cfg)),
-            "observation_normalization": "running mean/var (training)", **(extra or {})}
+    full = {"track": track_name(trainer.cfg.track), "track_arg": trainer.cfg.track, "method": "ppo", **summary,
+            **provenance(seed, config_to_dict(trainer.cfg)), "observation_normalization": "running mean/var (training)",
+            **(extra or {})}
     write_json(out / "summary.json", full)
     lap = f"{summary['lap_time_s']:.2f} s" if summary["lap_time_s"] else "no lap"
     plot_trajectory(trainer.env_params.track, rollout.states[:, :3], rollout.states[:, 7:10], out / "trajectory.png",

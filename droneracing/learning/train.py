@@ -221,6 +221,15 @@ def _optimizer(cfg: PPOConfig, lr) -> optax.GradientTransformation:
     return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(rate, eps=1e-5))
 
 
+def policy_model(cfg: PPOConfig, quad: QuadParams) -> ActorCritic:
+    """The actor-critic of a config for a quadrotor: its action offset is the hover thrust and its
+    noise is scaled to the quadrotor (:func:`noise_shift`)."""
+    hover = thrust_to_action(quad, quad.mass * quad.gravity / 4.0)
+    shift = noise_shift(quad)
+    return ActorCritic(hidden=tuple(cfg.hidden), init_log_std=cfg.init_log_std + shift,
+                       min_log_std=cfg.min_log_std.lowest + shift, action_bias=float(hover), tanh_mean=cfg.tanh_mean)
+
+
 def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | None = None,
                starts: tuple | None = None, extra_terms: dict[str, tuple[ExtraTerm, float]] | None = None) -> Trainer:
     """Build the trainer for a config (the track by name from cfg unless given); ``starts``: the
@@ -232,10 +241,8 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
     quad = quad or paper_quad()
     term_fns, term_weights = split_extra_terms(extra_terms)
     env = environment(cfg, extra_terms=term_fns)
-    hover = thrust_to_action(quad, quad.mass * quad.gravity / 4.0)
+    model = policy_model(cfg, quad)
     shift = noise_shift(quad)
-    model = ActorCritic(hidden=tuple(cfg.hidden), init_log_std=cfg.init_log_std + shift,
-                         min_log_std=cfg.min_log_std.lowest + shift, action_bias=float(hover), tanh_mean=cfg.tanh_mean)
     sampler = make_sampler(cfg, track)
     n_replay = replay_slots(cfg)
     env_params0 = build_env_params(cfg, track, quad, starts)

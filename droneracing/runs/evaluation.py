@@ -12,6 +12,7 @@ from droneracing.learning.config_file import config_to_dict
 from droneracing.learning.report import make_evaluator, plot_learning_curve, write_results
 from droneracing.learning.run_files import run_track_and_quad
 from droneracing.learning.train import make_train
+from droneracing.runs.run import POLICIES, policy_source
 from droneracing.core.validation import InputError, at_least, check, unit
 from droneracing.core.track import load_track
 from droneracing.evaluation import races as mt
@@ -20,24 +21,12 @@ from droneracing.evaluation.plots import plot_perturbed, plot_track_grid
 from droneracing.learning.report import policy_from
 from droneracing.core.track import stack_tracks, track_length, unpad_track
 
-POLICIES = ("best", "last")
-"""Which of a run's policies to evaluate: the best of its evaluations in training (the fastest
-crash-free nominal race, or the lowest validation crash ratio on many tracks), or the latest."""
-
-
 def load_run_policy(run_dir: str | Path, policy: str = "best"):
     """(trainer, net_params, stats, config.json dict, policy file name) of a run's ``policy``: "best"
     (best.msgpack; the last where no evaluation has been best yet) or "last" (last.msgpack)."""
     run_dir = Path(run_dir)
-    if policy not in POLICIES:
-        raise InputError(f"option --policy: {policy!r} is not one of {', '.join(POLICIES)}")
-    if not run_dir.is_dir():
-        raise ValueError(f"{run_dir}: no such run directory")
+    source = policy_source(run_dir, policy)
     cfg, data = ckpt.load_config(run_dir)
-    source = ckpt.BEST if policy == "best" and (run_dir / ckpt.BEST).exists() else ckpt.LAST
-    if not (run_dir / source).exists():
-        raise ValueError(f"{run_dir}: no trained policy yet (neither {ckpt.BEST} nor {ckpt.LAST})" if policy == "best"
-                         else f"{run_dir}: no {ckpt.LAST} yet (option --policy last)")
     trainer = make_train(cfg, *run_track_and_quad(cfg, run_dir))
     template = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
     net_params, stats = ckpt.load_policy(run_dir / source, template.net_params, template.stats)

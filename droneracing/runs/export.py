@@ -22,13 +22,14 @@ import numpy as np
 
 from droneracing.core.files import atomic_write_bytes
 from droneracing.core.observation import GATE_FRAME_OBS_SIZE, GATE_OBS_SIZE, QUAD_OBS_SIZE
-from droneracing.core.track import get_track, track_to_yaml
+from droneracing.core.track import get_track, load_track, track_to_yaml
+from droneracing.core.validation import InputError
 from droneracing.core.version import __version__
+from droneracing.learning.run_files import RUN_TRACK
 from droneracing.runs.export_c import HEADER, SOURCE, c_header, c_source
 from droneracing.runs.folded import NORM_EPS, ExportedPolicy, fold_policy
 from droneracing.learning.config_file import config_to_dict
 from droneracing.learning.networks import normalize
-from droneracing.runs.evaluation import load_run_policy
 
 FORMATS = ("onnx", "npz", "c")
 FORMAT_VERSION = 2
@@ -53,30 +54,57 @@ def obs_layout(env_cfg) -> list[dict]:
     return [{"name": n, "start": int(s), "size": k, "description": d} for (n, k, d), s in zip(parts, starts)]
 
 
-def policy_metadata(trainer, data: dict, source: str) -> dict:
-    """What a user of the exported file needs: observation layout, action mapping, track, config."""
+def track_metadata(run) -> dict:
+    """The course a run's policy was trained on, named as it is: its track (name, title, file) or, on
+    random or perturbed tracks, what the sampler draws, with the nominal course as YAML."""
+    cfg, quad = run.config, run.quad
+    twr = float(4 * quad.thrust_max / (quad.mass * quad.gravity))
+    if cfg.track_sampler == "random":
+        name = f"random courses ({cfg.random_gates} gates, level {cfg.track_level:g})"
+        return {"name": name, "sampler": "random", "nominal": "one random course of full complexity (seed 0)",
+                "yaml": track_to_yaml(run.track, "random_0", title=name, thrust_to_weight=round(twr, 6))}
+    meta = _run_track_meta(run)
+    title = meta.get("title", Path(cfg.track).stem)
+    out = {"name": str(meta.get("name", Path(cfg.track).stem)), "title": title, "argument": cfg.track,
+           "sampler": cfg.track_sampler}
+    if cfg.track_sampler == "perturbed":
+        out["perturbation"] = {"level": cfg.track_level, "bounds": list(cfg.perturb_bounds)}
+    out["yaml"] = track_to_yaml(run.track, out["name"], title=title, thrust_to_weight=round(twr, 6))
+    return out
 
-    cfg, env_cfg, quad = trainer.cfg, trainer.env.cfg, trainer.env_params.quad
-    _, track_meta = get_track(cfg.track)
-    extra = {k: track_meta[k] for k in ("title", "thrust_to_weight") if k in track_meta}
+
+def _run_track_meta(run) -> dict:
+    """The metadata (name, title) of the track a run names, else of its own copy (RUN/track.yaml), else {}."""
+    try:
+        return get_track(run.config.track)[1]
+    except InputError:
+        path = run.directory / RUN_TRACK
+        return load_track(path)[1] if path.exists() else {}
+
+
+def policy_metadata(run) -> dict:
+    """What a user of the exported file needs: observation layout, action mapping, the course and the
+    quadrotor it was trained on, config."""
+    cfg, env_cfg, quad = run.config, run.env_config, run.quad
     return {
         "format_version": FORMAT_VERSION,
         "droneracing_version": __version__,
         "obs_size": env_cfg.obs_size,
         "obs_layout": obs_layout(env_cfg),
-        "action_size": trainer.model.action_dim,
+        "action_size": run.model.action_dim,
         "action_to_thrust": {
             "thrust_min_N": float(quad.thrust_min), "thrust_max_N": float(quad.thrust_max),
             "formula": "thrust_i = thrust_min + 0.5 * (action_i + 1) * (thrust_max - thrust_min)",
             "rotors": "f1..f4: roll torque l(f1 - f2 - f3 + f4), pitch l(-f1 - f2 + f3 + f4), "
                       "yaw kappa(f1 - f2 + f3 - f4), l = arm_length / sqrt(2)"},
         "ctrl_dt_s": env_cfg.sim.ctrl_dt,
-        "track": {"name": cfg.track, "yaml": track_to_yaml(trainer.env_params.track, Path(cfg.track).stem, **extra)},
+        "track": track_metadata(run),
         "quad": {f.name: np.asarray(getattr(quad, f.name)).tolist() for f in dataclasses.fields(quad)},
+        "thrust_to_weight": float(4 * quad.thrust_max / (quad.mass * quad.gravity)),
         "env": _plain_settings(dataclasses.asdict(env_cfg)),
         "config": config_to_dict(cfg),
-        "seed": data.get("seed"),
-        "policy_file": source,
+        "seed": run.seed,
+        "policy_file": run.policy_file,
         "normalization": f"z = clip((obs - obs_mean) / obs_std, -c, c), obs_std = sqrt(var + {NORM_EPS:g})",
     }
 
@@ -140,28 +168,26 @@ def npz_bytes(policy: ExportedPolicy, metadata: dict) -> bytes:
     return buf.getvalue()
 
 
-def export_run(run_dir: str | Path, fmt: str = "onnx", out: str | Path | None = None) -> Path:
-    """Write the run's deterministic policy as ``fmt`` to ``out`` (default RUN/policy.<fmt>; for "c" a
-    directory, default RUN/policy_c, with droneracing_policy.h and .c); returns the path."""
+def export_policy(run, fmt: str = "onnx", out: str | Path | None = None) -> Path:
+    """Write a :class:`~droneracing.runs.run.Run`'s policy as ``fmt`` to ``out`` (default RUN/policy.<fmt>;
+    for "c" a directory, default RUN/policy_c, with droneracing_policy.h and .c); returns the path."""
     if fmt not in FORMATS:
         raise ValueError(f"--format: unknown format {fmt!r} (choose {' or '.join(FORMATS)})")
     if fmt == "onnx":
         try:
-            import onnx  # noqa: F401
+            import onnx  # noqa: F401 -- an optional extra, imported only to export ONNX
         except ImportError:
             raise ValueError("--format onnx needs the onnx package: pip install 'droneracing[export]'") from None
-    trainer, net_params, stats, data, source = load_run_policy(run_dir)
-    policy = fold_policy(trainer.model, net_params, stats)
-    metadata = policy_metadata(trainer, data, source)
+    policy = fold_policy(run.model, run.net_params, run.stats)
+    metadata = policy_metadata(run)
     if fmt == "c":  # a directory: droneracing_policy.h and .c (droneracing.runs.export_c)
-        quad = trainer.env_params.quad
-        out = Path(out) if out is not None else Path(run_dir) / "policy_c"
+        out = Path(out) if out is not None else run.directory / "policy_c"
         out.mkdir(parents=True, exist_ok=True)
-        atomic_write_bytes(out / HEADER, c_header(policy, float(quad.thrust_min), float(quad.thrust_max),
+        atomic_write_bytes(out / HEADER, c_header(policy, float(run.quad.thrust_min), float(run.quad.thrust_max),
                                                   metadata).encode())
         atomic_write_bytes(out / SOURCE, c_source(policy).encode())
         return out
-    out = Path(out) if out is not None else Path(run_dir) / f"policy.{fmt}"
+    out = Path(out) if out is not None else run.directory / f"policy.{fmt}"
     blob = onnx_model(policy, metadata).SerializeToString() if fmt == "onnx" else npz_bytes(policy, metadata)
     atomic_write_bytes(out, blob)
     return out
