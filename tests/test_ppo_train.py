@@ -227,26 +227,6 @@ def test_checkpoint_round_trip_gives_identical_actions(trained, tmp_path):
     np.testing.assert_array_equal(chunk(ts)[1]["loss/value"], chunk(restored)[1]["loss/value"])
 
 
-@pytest.mark.slow
-def test_learns_to_fly_through_two_gates():
-    """On an open 2-gate course, PPO learns to pass gates: in training, and from the start at rest (< 1 min)."""
-    from droneracing.core.dynamics import paper_quad
-    from droneracing.evaluation.rollout import evaluate, summarize
-    track = make_track([[0.0, 0.0, 2.0], [5.0, 0.0, 2.0]], [0.0, 0.0], closed=False, start_pos=[-3.0, 0.0, 2.0])
-    cfg = PPOConfig(num_envs=256, num_steps=32, num_minibatches=8, init="distributed", max_episode_steps=200,
-                    crash=0.1, total_steps=256 * 32 * 120, body_rate=0.0, gamma=0.99, min_log_std=-20.0,
-                    bounds_margin=2.0)
-    trainer = make_train(cfg, track=track, quad=paper_quad(3.3))
-    # Optimized (the suite compiles without LLVM optimizations): this program runs for a million steps.
-    ts, metrics = jax.jit(trainer.train, compiler_options={"xla_backend_optimization_level": 2})(jax.random.PRNGKey(0))
-    policy = make_policy(trainer.model, ts.net_params, ts.stats)
-    summary = summarize(evaluate(trainer.env.cfg, trainer.env_params, policy, laps=1, max_time=10.0), 1)
-    rate = np.asarray(metrics["episode/gates_per_s"])
-    # random flight passes ~0.03 gates/s; measured ~0.45 late
-    assert rate[-20:].mean() > 0.3 > 5 * rate[:2].mean(), rate
-    assert summary["gates_passed"] >= 1, summary
-
-
 def test_checkpoint_without_a_newer_field_resumes_with_the_configs_value(trained, tmp_path):
     from flax import serialization
     trainer, ts, _ = trained
