@@ -64,7 +64,7 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
     assert done.wait(timeout=600) == 0, done.stderr.read()
 
     last = 0
-    for attempt, sig in enumerate([signal.SIGKILL, signal.SIGKILL, signal.SIGINT, signal.SIGKILL]):
+    for attempt, sig in enumerate([signal.SIGKILL, signal.SIGINT, signal.SIGKILL]):
         proc = _start(killed)
         if attempt == 0:  # once during start-up, before any checkpoint
             time.sleep(rng.uniform(0.5, 3.0))

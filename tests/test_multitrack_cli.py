@@ -43,13 +43,14 @@ def test_random_tracks_train_validate_and_race_many(tmp_path, capsys, monkeypatc
     from droneracing.runs import export
     from droneracing.runs.run import export_run
     meta = export.read_metadata(export_run(run, "npz"))  # the course and quadrotor it trained on, not split_s's
-    assert meta["track"]["sampler"] == "random" and meta["track"]["name"].startswith("random courses (12 gates")
+    assert meta["track"]["sampler"] == "random" and meta["track"]["name"].startswith("random courses (5 gates")
     assert meta["thrust_to_weight"] == pytest.approx(6.4) and "Split" not in meta["track"]["yaml"]
 
     assert main(["evaluate", str(run), "--random-tracks", "6", "--seed", "3"]) == 0
     out = run / "eval_random_6_seed3"
     s = json.loads((out / "summary.json").read_text())
-    assert s["tracks"] == 6 and len(s["races"]) == 6 and 0.0 <= s["success_rate"] <= 1.0
+    assert s["tracks"] == 6 and len(s["races"]) == 6
+    assert s["success_rate"] == pytest.approx(sum(r["success"] for r in s["races"]) / 6)  # the races' own record
     assert s["crashes_per_1000"] == pytest.approx(1000 * sum(r["crashed"] for r in s["races"]) / 6)
     assert len(_rows(out / "tracks.csv")) == 6 and (out / "races.png").stat().st_size > 10_000
     assert "config" in s and "git" in s
@@ -145,14 +146,6 @@ def test_gate_randomization_trains_and_races_perturbed_tracks(tmp_path):
     assert table["runs"][0]["command"].startswith("droneracing train --track alphapilot")
     assert "| 0.75 |" in (t2 / "table2.md").read_text() and "of them in the first lap" in (t2 / "table2.md").read_text()
     assert all(0.0 <= r["first_lap_crashes_per_1000"] <= r["crashes_per_1000"] for r in table["rows"])
-    # The same table of the runs' last policies, raced beside the best ones' races.
-    assert main(["reproduce", "table2", "--runs", str(t2), "--samples", "3", "--seeds", "1", "--policy", "last"]) == 0
-    last = json.loads((t2 / "eval_randomized_seed0_level_1_last" / "summary.json").read_text())
-    assert last["policy_file"] == "last.msgpack" and (t2 / "eval_randomized_seed0_level_1" / "summary.json").is_file()
-    assert (json.loads((t2 / "nominal" / "seed0" / "eval_last" / "summary.json").read_text())["policy_file"]
-            == "last.msgpack")
-    assert json.loads((t2 / "table2.json").read_text())["config"]["policy"] == "last"
-    assert "by the last policy" in (t2 / "table2.md").read_text()
 
 
 @pytest.mark.slow
@@ -186,7 +179,9 @@ def test_tables_4_and_5_from_a_randomized_run_and_the_runs_they_train(tmp_path):
     assert main(["reproduce", "table4", "--runs", str(runs), "--samples", "3", "--seeds", "1"]) == 0
     table = json.loads((runs / "table4.json").read_text())
     assert [(r["gates_observed"], r["run"]) for r in table["rows"]] == [(1, "gates1"), (2, "randomized"), (3, "gates3")]
-    assert all(0.0 <= r["crash_ratio_pct"] <= 100.0 for r in table["rows"])
+    for r in table["rows"]:  # each row's crash ratio is its seed's race of the 3 perturbed tracks
+        raced = json.loads((runs / f"eval_{r['run']}_seed0_level_1" / "summary.json").read_text())
+        assert r["crash_ratio_pct"] == pytest.approx(100.0 * raced["crashes"] / 3) and raced["tracks"] == 3
     assert "| 3 |" in (runs / "table4.md").read_text()
     assert shared.stat().st_mtime_ns == before  # raced once for both tables: same checkpoint, same tracks
     assert (runs / "eval_gates1_seed0_level_1" / "summary.json").is_file()

@@ -5,6 +5,7 @@ from pathlib import Path
 
 import pytest
 
+from droneracing.core.files import write_json
 from droneracing.experiments.table1 import seed_stats
 from droneracing.experiments.table_runs import over_seeds, seeds_cell, spread
 from droneracing.interfaces.cli import main
@@ -32,15 +33,27 @@ def test_figures_over_seeds_give_the_median_the_worst_and_each_seed():
     assert seeds_cell([9.73, None, 11.88], ".2f") == "11.88 (9.73 / - / 11.88)"
 
 
-@pytest.mark.slow
-def test_table1_plans_both_baselines_and_tabulates_the_seeds(tmp_path, capsys):
+# The plans of Split-S as `droneracing plan` writes them (benchmarks/results/planners_builtin.json's figures):
+# the table reads plans already on disk, so its test does not solve them again (test_judge and
+# test_planning_commands plan and fly under the judge's rule).
+PLANS = {"time-optimal": {"lap_time_s": 5.755, "from_rest_s": 6.036, "tracked_lap_time_s": 6.380,
+                          "tracked_from_rest_s": 6.62, "tracked_crashed": False},
+         "min-snap": {"lap_time_s": 8.39, "tracked_lap_time_s": 8.62, "tracked_crashed": False}}
+
+
+def test_table1_tabulates_the_plans_and_the_seeds(tmp_path, capsys):
     runs = tmp_path / "t1"
+    for method, figures in PLANS.items():
+        write_json(runs / "plans" / f"split_s_{method}" / "summary.json",
+                   {"track": "split_s", "method": method, "solver_status": "Solve_Succeeded", "crashed": False,
+                    **figures})
     assert main(["train", "--track", "split_s", "--out", str(runs / "split_s" / "seed0"), "--steps", "256",
                  *TINY]) == 0
     assert main(["reproduce", "table1", "--runs", str(runs), "--tracks", "split_s", "--seeds", "2"]) == 0
     data = json.loads((runs / "table1.json").read_text())
     split = data["tracks"]["split_s"]
-    assert 5.0 < split["time_optimal_s"] < split["min_snap_s"] and split["paper"]["ppo"] == 6.50
+    assert (split["time_optimal_s"], split["min_snap_s"], split["time_optimal_from_rest_s"]) == (5.755, 8.39, 6.036)
+    assert split["time_optimal_tracked_s"] == 6.380 and split["paper"]["ppo"] == 6.50
     assert [r["trained"] for r in data["runs"]] == [True, False] and data["runs"][1]["seed"] == 1
     made = json.loads((runs / "split_s" / "seed0" / "config.json").read_text())["commands"]
     assert len(made) == 1 and made[0].startswith("droneracing train --track split_s --out") and "--steps 256" in made[0]
