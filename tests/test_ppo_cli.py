@@ -1,20 +1,29 @@
-"""The train / evaluate commands in a subprocess with a tiny budget, and their errors on bad input."""
+"""The train / evaluate commands with a tiny budget, and their errors on bad input (the command's main in
+this process: its start as a program is tests/test_cli.py's)."""
 
+import contextlib
+import io
 import json
-import subprocess
-import sys
+from types import SimpleNamespace
 
 import pytest
 
+from droneracing.interfaces.cli import main
 from droneracing.interfaces.train_options import request_of
 
 TINY = ["--num-envs", "16", "--num-steps", "8", "--num-minibatches", "2", "--num-epochs", "1", "--hidden", "16,16",
         "--eval-every", "2", "--eval-laps", "1", "--eval-max-lap-s", "2"]
 
 
-def _cli(*args, timeout=240):
-    return subprocess.run([sys.executable, "-m", "droneracing", *args], capture_output=True,
-                          text=True, timeout=timeout)
+def _cli(*args):
+    """``droneracing ARGS``: its exit status, stdout and stderr."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as exit_:  # argparse
+            code = exit_.code
+    return SimpleNamespace(returncode=int(code or 0), stdout=out.getvalue(), stderr=err.getvalue())
 
 
 def test_train_and_evaluate_write_every_file(tmp_path):
@@ -68,7 +77,7 @@ def test_train_and_evaluate_write_every_file(tmp_path):
      "option --init-policy ({tmp}/nope.msgpack): no such policy file or run directory"),
 ])
 def test_bad_input_gives_one_line_error(tmp_path, args, needle):
-    r = _cli(*[a.format(tmp=tmp_path) for a in args], timeout=120)
+    r = _cli(*[a.format(tmp=tmp_path) for a in args])
     assert r.returncode != 0
     assert "Traceback" not in r.stderr and needle.format(tmp=tmp_path) in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 
+import jax
+
 
 def cpu_cores() -> int:
     """Cores this process may run on (its affinity mask, e.g. under ``taskset``)."""
@@ -20,7 +22,6 @@ def split_cpu(count: int | None = None) -> bool:
     XLA_FLAGS already fixes the host device count, it changes nothing. GPUs are not affected.
     Returns whether the setting was applied.
     """
-    import jax
     if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
         return False
     try:

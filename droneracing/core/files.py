@@ -17,6 +17,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+import jax
 import numpy as np
 import yaml
 
@@ -100,7 +101,6 @@ def provenance(seed: int | None = None, config: Any = None) -> dict[str, Any]:
     command line, JAX backend and device count, the seed and the resolved config (a dataclass or a
     mapping; left out when None)."""
 
-    import jax
     if dataclasses.is_dataclass(config):
         config = dataclasses.asdict(config)
     out = {"versions": versions(), "git": git_state(), "command": shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]]),

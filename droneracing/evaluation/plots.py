@@ -1,19 +1,28 @@
-"""Figures a person would rather look at than read: tracks, trajectories coloured by speed."""
+"""Figures a person would rather look at than read: tracks, trajectories coloured by speed.
+
+matplotlib (Agg, no display) loads when the first figure is drawn, not when this module is imported:
+training, evaluation and planning import it, and most of their work draws nothing.
+"""
 
 from __future__ import annotations
 
+import functools
+import io
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import io
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import numpy as np
 
 from droneracing.core.files import atomic_write_bytes
-from droneracing.core.track import Track  # noqa: E402
+from droneracing.core.track import Track
+
+
+@functools.cache
+def pyplot():
+    """matplotlib.pyplot on the Agg backend, imported on the first call."""
+    import matplotlib  # noqa: I001 -- import time: only where a figure is drawn
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
 
 
 def _gate_corners(track: Track, i: int) -> np.ndarray:
@@ -37,6 +46,7 @@ def draw_track(ax3d, ax2d, track: Track) -> None:
 
 
 def _axes(title: str):
+    plt = pyplot()
     fig = plt.figure(figsize=(13, 5.5))
     ax3d = fig.add_subplot(1, 2, 1, projection="3d")
     ax2d = fig.add_subplot(1, 2, 2)
@@ -61,6 +71,7 @@ def plot_track(track: Track, out: str | Path, title: str = "") -> None:
 
 def plot_trajectory(track: Track, pos: np.ndarray, vel: np.ndarray, out: str | Path, title: str = "") -> None:
     """Trajectory coloured by speed over the track, 3D and top view (like the paper's Fig. 4)."""
+    plt = pyplot()
     fig, ax3d, ax2d = _axes(title)
     draw_track(ax3d, ax2d, track)
     speed = np.linalg.norm(vel, axis=1)
@@ -73,6 +84,7 @@ def plot_trajectory(track: Track, pos: np.ndarray, vel: np.ndarray, out: str | P
 
 def _equal_3d(fig) -> None:
     """Equal scale on all 3D axes, so climbs look as steep as they are."""
+    plt = pyplot()
     for ax in fig.axes:
         if hasattr(ax, "get_zlim"):
             lims = np.array([ax.get_xlim(), ax.get_ylim(), ax.get_zlim()])
@@ -84,6 +96,7 @@ def _equal_3d(fig) -> None:
 
 def save_figure(fig, out: str | Path) -> None:
     """Write a figure atomically (format from the suffix of ``out``) and close it."""
+    plt = pyplot()
 
     _equal_3d(fig)
     buf = io.BytesIO()
@@ -104,6 +117,7 @@ def _top_gates(ax, track: Track, color: str = "k", lw: float = 2.0, alpha: float
 def plot_perturbed(nominal: Track, tracks: list[Track], traces: list[tuple], out: str | Path, title: str = "") -> None:
     """Top view of many races on perturbed versions of one track over its nominal gates (the paper's
     perturbation figure): each race's path coloured by speed, each perturbed gate in grey."""
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 7))
     speeds = np.concatenate([s[live] for _, s, live in traces]) if traces else np.zeros(1)
     norm = plt.Normalize(float(speeds.min()), max(float(speeds.max()), float(speeds.min()) + 1e-6))
@@ -122,6 +136,7 @@ def plot_perturbed(nominal: Track, tracks: list[Track], traces: list[tuple], out
 def plot_track_grid(tracks: list[Track], traces: list[tuple], labels: list[str], out: str | Path,
                     title: str = "", cols: int = 4) -> None:
     """A grid of top views: one race per panel, its path coloured by speed over its track's gates."""
+    plt = pyplot()
     n = max(len(traces), 1)
     rows = int(np.ceil(n / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.3 * rows), squeeze=False)

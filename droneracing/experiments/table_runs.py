@@ -11,6 +11,8 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, Mapping
 
+import numpy as np
+
 from droneracing.core.files import atomic_write_text, provenance, read_summary, write_json
 from droneracing.core.validation import InputError
 from droneracing.evaluation.races import crash_places
@@ -300,7 +302,6 @@ def first_lap_per_1000(summary: dict) -> float:
     n = summary.get("first_lap_crashes")
     if n is None:
 
-        import numpy as np
 
         races = summary["races"]
         result = SimpleNamespace(crashed=np.array([r["crashed"] for r in races], bool),

@@ -27,6 +27,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import jax
+import numpy as np
+
 from droneracing.baselines.timeopt import TimeOptConfig, plan_time_optimal
 from droneracing.core.dynamics import BODY_RADIUS, paper_quad
 from droneracing.core.files import provenance, write_json
@@ -99,8 +102,6 @@ def optimal_course_times(out: Path, seed: int, samples: int, n: int, twr: float,
     """Time-optimal times (s, from rest through every gate) of the first ``n`` of the ``samples`` random
     test courses of ``seed`` (those of ``evaluate --random-tracks samples --seed seed``), planned once
     and kept in out/time_optimal_courses.json (None where the planner did not converge)."""
-    import jax
-    import numpy as np
 
     path = out / "time_optimal_courses.json"
     key = {"seed": seed, "samples": samples, "thrust_to_weight": round(twr, 4), "gates": gates, "gate_size": size,

@@ -210,7 +210,7 @@ class TopView:
     """Top view of the gates, the next one highlighted, and the drone's recent path (matplotlib Agg)."""
 
     def __init__(self, track: Track, margin: float, pixels: int = 480):
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: I001 -- import time: only when rendered
         from matplotlib.figure import Figure
         self.fig = Figure(figsize=(pixels / 100, pixels / 100), dpi=100)
         FigureCanvasAgg(self.fig)

@@ -18,7 +18,7 @@ from droneracing.core.files import (
 )
 from droneracing.core.track import TrackError, get_track, track_name
 from droneracing.core.validation import check, field_help, flag, positive
-from droneracing.evaluation.plots import save_figure
+from droneracing.evaluation.plots import pyplot, save_figure
 from droneracing.experiments.table1 import PAPER_TABLE1
 
 METHOD_ORDER = ["min-snap", "min-snap (tracked)", "time-optimal", "time-optimal (tracked)", "ppo"]
@@ -139,10 +139,7 @@ def to_markdown(table: dict[str, Any]) -> str:
 
 def plot_overlay(path: Path, summaries: list[dict[str, Any]]) -> None:
     """Top views, one panel per track, every run's trajectory.csv overlaid."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     tracks = sorted({s["track"] for s in summaries})
     fig, axes = plt.subplots(1, len(tracks), figsize=(6 * len(tracks), 5.5), squeeze=False)
     for ax, track in zip(axes[0], tracks):

@@ -191,7 +191,7 @@ def marker_positions(run: Run, times: np.ndarray) -> np.ndarray:
 
 def _gate_traces(track: Track) -> list[Any]:
     """One closed square line per gate opening, plus a trace of gate labels above them."""
-    import plotly.graph_objects as go
+    import plotly.graph_objects as go  # the replay extra: imported only where a page is drawn
     traces = []
     for i in range(track.num_gates):
         c = gate_corners(track, i)
@@ -213,7 +213,7 @@ def _lap_text(run: Run) -> str:
 
 def _run_traces(runs: list[Run], vmax: float, right: float) -> tuple[list[Any], list[Any]]:
     """Per run: its path coloured by speed (one scale, one colour bar at ``right``) and its drone marker at t = 0."""
-    import plotly.graph_objects as go
+    import plotly.graph_objects as go  # the replay extra: imported only where a page is drawn
     lines, markers = [], []
     for k, r in enumerate(runs):
         colorbar = dict(title=dict(text="speed (m/s)", side="right"), x=right, xanchor="right", y=0.08,
@@ -239,7 +239,7 @@ def _seconds(v: float) -> str:
 
 def _split_table(runs: list[Run], track: Track) -> Any:
     """Gate-to-gate split times, one column per run."""
-    import plotly.graph_objects as go
+    import plotly.graph_objects as go  # the replay extra: imported only where a page is drawn
     g = track.num_gates
     rows = [f"G{i + 1} → G{(i + 1) % g + 1}" for i in range(num_splits(track))] + ["lap (sum)"]
     cols = [[_seconds(v) for v in r.splits] + [_seconds(float(np.sum(r.splits)))] for r in runs]
@@ -264,8 +264,8 @@ def _scene(track: Track, runs: list[Run]) -> dict:
 
 def build_figure(runs: list[Run], track: Track, title: str, num_frames: int = 200) -> Any:
     """The replay figure: gates, speed-coloured paths, split table, and frames moving one marker per run."""
-    import plotly.graph_objects as go
-    from plotly.subplots import make_subplots
+    import plotly.graph_objects as go  # the replay extra: imported only where a page is drawn
+    from plotly.subplots import make_subplots  # the replay extra
     table = min(0.45, 0.1 + 0.08 * len(runs))  # share of the width: a column per run
     right = 1.0 - table - 0.01
     fig = make_subplots(rows=1, cols=2, column_widths=[1.0 - table, table], horizontal_spacing=0.01,

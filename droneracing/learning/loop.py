@@ -13,6 +13,7 @@ from pathlib import Path
 import jax
 import numpy as np
 from filelock import FileLock, Timeout
+from tqdm import tqdm
 
 from droneracing.core.files import atomic_write_text, git_state, remove_stale_temporaries, write_json
 from droneracing.core.track import track_to_yaml
@@ -121,7 +122,6 @@ def _chunk_means(metrics: dict) -> dict[str, float]:
 
 
 def _progress(total: float, initial: float, unit: str, quiet: bool):
-    from tqdm import tqdm
     return tqdm(total=total, initial=initial, unit=unit, disable=quiet, dynamic_ncols=True,
                 bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} {unit} [{elapsed}<{remaining}{postfix}]")
 
@@ -212,7 +212,7 @@ def _train(cfg: PPOConfig, out: Path, seed: int, minutes: float | None, steps: i
                                                                  VALIDATION_FIELDS if multi else EVAL_FIELDS)
     metrics_log.keep_until(start_steps)
     evals_log.keep_until(start_steps)
-    from tensorboardX import SummaryWriter
+    from tensorboardX import SummaryWriter  # import time (protobuf): only when a run logs
     tb = SummaryWriter(str(out / "tb"), purge_step=start_steps + 1)  # events after the checkpoint are redone
     budget_steps = start_steps + steps if steps else None
     if (budget_steps or 0) + cfg.batch_size * cfg.eval_every > MAX_STEPS:

@@ -8,6 +8,7 @@ import dataclasses
 from typing import Callable
 
 import jax
+from jax.sharding import PartitionSpec as P
 
 from droneracing.learning.config import PPOConfig
 from droneracing.learning.train import Trainer, TrainState
@@ -35,7 +36,6 @@ def resolve_devices(cfg: PPOConfig) -> PPOConfig:
 
 def _state_specs() -> TrainState:
     """PartitionSpecs (a prefix of the TrainState tree): the envs are split, the rest replicated."""
-    from jax.sharding import PartitionSpec as P
     rep = P()
     return TrainState(net_params=rep, opt_state=rep, stats=rep, env_params=rep, env_state=P(AXIS), obs=P(AXIS),
                       key=rep, update=rep, steps=rep, crash_ema=rep, level=rep, full_steps=rep,
@@ -67,7 +67,6 @@ def make_chunk(trainer: Trainer, num_updates: int) -> Callable[[TrainState], tup
         return jax.lax.scan(lambda s, _: trainer.update(s, axis), ts, None, length=num_updates)
     if axis is None:
         return chunk
-    from jax.sharding import PartitionSpec as P
     # check_vma off: all_gather's results count as device-varying, but what the update computes from
     # them (stats, pool, crash_ema, metrics) is the same on every device, as are the pmean'd params.
     return jax.shard_map(chunk, mesh=_mesh(trainer.cfg), in_specs=(_state_specs(),), out_specs=(_state_specs(), P()),

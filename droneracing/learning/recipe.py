@@ -7,6 +7,8 @@ import dataclasses
 import math
 from typing import Any
 
+import numpy as np
+
 from droneracing.core.build import FILE_TWR
 from droneracing.core.track import get_track, track_length
 from droneracing.core.validation import flag
@@ -74,7 +76,6 @@ def track_facts(track, thrust_to_weight: float) -> dict[str, float]:
     top speed of that leg (m/s), sqrt(a l) with a = g sqrt(TWR^2 - 1), the speed reached at half
     the leg by full-thrust acceleration, braking over the other half, and the leg's flight time
     that way (s), 2 sqrt(l / a) (infinite where the quadrotor cannot accelerate sideways)."""
-    import numpy as np
 
     pos = np.asarray(track.pos)
     pts = np.concatenate([pos, pos[:1]]) if track.closed else np.concatenate([np.asarray(track.start_pos)[None], pos])

@@ -15,7 +15,11 @@ from jax import Array
 
 from droneracing.core.files import provenance, write_json, write_trajectory_csv
 from droneracing.core.track import Track, track_name
-from droneracing.evaluation.plots import save_figure
+from droneracing.evaluation.plots import (
+    plot_trajectory,  # matplotlib only when a result is written
+    pyplot,
+    save_figure,
+)
 from droneracing.evaluation.races import (
     VALIDATION_SEED,
     aggregate,
@@ -142,7 +146,6 @@ def better_validation(summary: dict, best: dict | None) -> bool:
 def write_results(out: str | Path, trainer: Trainer, rollout: Rollout, summary: dict, seed: int,
                   extra: dict | None = None) -> dict:
     """trajectory.csv, summary.json and trajectory.png in ``out``; returns the summary written."""
-    from droneracing.evaluation.plots import plot_trajectory  # matplotlib only when a result is written
     out = Path(out)
     write_trajectory_csv(out / "trajectory.csv", rollout.t, rollout.states, rollout.thrusts)
     full = {"track": track_name(trainer.cfg.track), "track_arg": trainer.cfg.track, "method": "ppo", **summary,
@@ -166,10 +169,7 @@ def read_csv(path: str | Path) -> dict[str, np.ndarray]:
 
 def plot_learning_curve(run_dir: str | Path, out: str | Path) -> None:
     """Evaluation lap time, training crash ratio and gate rate vs wall-clock time and environment steps."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
 
     run_dir = Path(run_dir)
     metrics = read_csv(run_dir / "metrics.csv") if (run_dir / "metrics.csv").exists() else {}

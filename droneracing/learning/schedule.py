@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+import jax.numpy as jnp
+
 from droneracing.core.validation import InputError, Rule, check, short, steps
 
 
@@ -43,7 +45,6 @@ class Schedule:
 
     def at(self, steps):
         """The value after ``steps`` environment steps (a float32 JAX scalar; ``steps`` may be traced)."""
-        import jax.numpy as jnp
         if self.end is None:
             return jnp.float32(self.start)
         s = jnp.asarray(steps).astype(jnp.float32)

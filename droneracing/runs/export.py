@@ -125,7 +125,7 @@ def _plain_settings(settings: dict) -> dict:
 
 def onnx_model(policy: ExportedPolicy, metadata: dict):
     """ONNX graph obs (batch, obs) float32 -> action (batch, 4) in [-1, 1], metadata as JSON props."""
-    import onnx
+    import onnx  # the export extra: imported only to build an ONNX model
     from onnx import TensorProto, helper, numpy_helper
 
     def f32(name, v):
@@ -214,7 +214,7 @@ def read_metadata(path: str | Path) -> dict:
     """The metadata dict of an exported .npz or .onnx file."""
     path = Path(path)
     if path.suffix == ".onnx":
-        import onnx
+        import onnx  # the export extra: imported only to read an ONNX file
         return {p.key: json.loads(p.value) for p in onnx.load(str(path)).metadata_props}
     with np.load(path, allow_pickle=False) as f:
         return json.loads(str(f["metadata"]))
