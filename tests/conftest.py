@@ -42,3 +42,15 @@ def climb_course():
     up = np.array([[0.0, 0, -1], [0, 1, 0], [1, 0, 0]])  # gate x axis (traversal) = world z
     return make_track([[0, 0, 4.0], [0, 0, 9.0]], rot=np.stack([up, up]), start_pos=[0, 0, 1.0], start_yaw=0.0,
                       closed=False)
+
+
+def pytest_collection_modifyitems(config, items):
+    """The slow tests first and split between the two halves of the list (pytest-xdist's worksteal gives
+    each worker one contiguous half to start with, and steals from the ends): each worker starts on half
+    of the long tests, and the short ones fill in at the end, so that no worker is left with a long test
+    while the other idles. The order is the same on every worker (the collection is)."""
+    slow = [i for i in items if i.get_closest_marker("slow")]
+    rest = [i for i in items if not i.get_closest_marker("slow")]
+    first, second = slow[0::2], slow[1::2]
+    half = len(items) // 2
+    items[:] = first + rest[:half - len(first)] + second + rest[half - len(first):]

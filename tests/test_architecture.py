@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -29,6 +31,7 @@ def test_the_default_environment_is_the_trained_one():
     assert env_config(PPOConfig(track_sampler="random")).track_bank
 
 
+@pytest.mark.slow
 def test_trained_evaluated_exported_and_gymnasium_environments_are_one(tmp_path):
     """The trainer, a loaded run, the export's observation layout and the Gymnasium adapter build their
     environment from the same settings by core.build, differing only where each says why."""

@@ -21,6 +21,7 @@ def _largest_difference(a, b) -> float:
                                                                                    jax.tree.leaves(b)))
 
 
+@pytest.mark.slow
 def test_a_run_starts_from_the_policy_it_names_keeps_a_copy_and_resumes_without_it(tmp_path):
     run_training(TINY, tmp_path / "first", steps=2 * TINY.batch_size, quiet=True)
     source = tmp_path / "first" / ckpt.LAST

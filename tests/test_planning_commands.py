@@ -40,6 +40,7 @@ def _fake_ppo_run(path, lap, crashed):
                          np.zeros((3, 4)))
 
 
+@pytest.mark.slow
 def test_plan_flies_closed_loop_and_compare_reads_plans_and_ppo(tmp_path):
     track = make_track([[0.0, 0, 2], [6, 2, 3], [8, 9, 2], [1, 10, 4]], yaw=[0.3, 1.2, 2.5, -2.6],
                        start_pos=[-3.0, -1.0, 2.0])

@@ -26,6 +26,7 @@ def _cli(*args):
     return SimpleNamespace(returncode=int(code or 0), stdout=out.getvalue(), stderr=err.getvalue())
 
 
+@pytest.mark.slow
 def test_train_and_evaluate_write_every_file(tmp_path):
     run = tmp_path / "run"
     r = _cli("train", "--track", "split_s", "--out", str(run), "--steps", "512", "--quiet", *TINY)

@@ -85,6 +85,7 @@ def test_replicated_state_stays_identical_on_every_device(cfg):
         assert float(metrics["tracks/crashed_envs"].max()) > 0
 
 
+@pytest.mark.slow
 def test_two_device_run_resumes_exactly(tmp_path):
     run_training(TINY, tmp_path / "straight", steps=2 * TINY.batch_size, quiet=True)
     run_training(TINY, tmp_path / "resumed", steps=TINY.batch_size, quiet=True)

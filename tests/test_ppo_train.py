@@ -52,6 +52,7 @@ def test_metrics_finite_and_steps_counted(trained):
     assert float(ts.stats.count) == pytest.approx(TINY.num_updates * TINY.batch_size, rel=1e-3)
 
 
+@pytest.mark.slow
 def test_a_moving_noise_floor_trains_as_the_constant_floor_in_force():
     """A floor of -1 that falls to -3 only after the run trains exactly like a constant -1, though the
     model's own floor is then -3 (the floor acts in the rollout and in the loss), and not like a

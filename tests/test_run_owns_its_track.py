@@ -4,6 +4,8 @@ or deleting the track file it was trained on changes nothing."""
 import dataclasses
 import json
 
+import pytest
+
 from droneracing.core.track import TRACK_DIR
 from droneracing.learning.config import PPOConfig
 from droneracing.learning.loop import run_training
@@ -13,6 +15,7 @@ TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=1, num_minibatches=2, hidd
                  num_devices=2, eval_every=1, eval_laps=2, eval_max_lap_s=2.0)
 
 
+@pytest.mark.slow
 def test_an_edited_or_deleted_track_file_does_not_change_evaluate_run(tmp_path):
     track_file = tmp_path / "mine.yaml"
     track_file.write_text((TRACK_DIR / "split_s.yaml").read_text())
