@@ -7,19 +7,19 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from droneracing.core.env import make_params
+from droneracing.core.files import provenance, write_csv_rows, write_json
+from droneracing.core.track import load_track, stack_tracks, track_length, unpad_track
+from droneracing.core.validation import InputError, at_least, check, unit
+from droneracing.evaluation import races as mt
+from droneracing.evaluation.plots import plot_perturbed, plot_track_grid
 from droneracing.learning import checkpoint as ckpt
 from droneracing.learning.config_file import config_to_dict
-from droneracing.learning.report import make_evaluator, plot_learning_curve, write_results
+from droneracing.learning.report import DeterministicPolicy, make_evaluator, plot_learning_curve, write_results
 from droneracing.learning.run_files import run_track_and_quad
 from droneracing.learning.train import make_train
-from droneracing.runs.run import POLICIES, policy_source
-from droneracing.core.validation import InputError, at_least, check, unit
-from droneracing.core.track import load_track
-from droneracing.evaluation import races as mt
-from droneracing.core.files import provenance, write_csv_rows, write_json
-from droneracing.evaluation.plots import plot_perturbed, plot_track_grid
-from droneracing.learning.report import policy_from
-from droneracing.core.track import stack_tracks, track_length, unpad_track
+from droneracing.runs.run import POLICIES, Run, policy_source
+
 
 def load_run_policy(run_dir: str | Path, policy: str = "best"):
     """(trainer, net_params, stats, config.json dict, policy file name) of a run's ``policy``: "best"
@@ -97,8 +97,9 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
     if policy not in POLICIES:
         raise InputError(f"option --policy: {policy!r} is not one of {', '.join(POLICIES)}")
     loaded = load_track_dir(tracks_dir) if tracks_dir is not None else None
-    trainer, net_params, stats, data, source = load_run_policy(run_dir, policy)
-    cfg, quad = trainer.cfg, trainer.env_params.quad
+    run = Run.load(run_dir, policy)  # a race needs the policy, the quadrotor and the track: nothing to train
+    cfg, quad, source = run.config, run.quad, run.policy_file
+    env_cfg, params, racer = run.env_config, make_params(run.quad, run.track), DeterministicPolicy(run.model)
     twr = float(4 * quad.thrust_max / (quad.mass * quad.gravity))
     groups, kind = [], ""  # (names, batched tracks, extra columns)
     if tracks_dir is not None:
@@ -120,7 +121,7 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
             raise InputError("option --randomize-gates: the run was trained on random tracks; it has no track to "
                              "perturb (use --random-tracks N or --tracks DIR)")
         kind = f"gates_{randomize_gates:g}_{samples}_seed{seed}"
-        batch = mt.perturbed_tracks(jax.random.PRNGKey(seed), samples, trainer.env_params.track, randomize_gates,
+        batch = mt.perturbed_tracks(jax.random.PRNGKey(seed), samples, run.track, randomize_gates,
                                     cfg.perturb_bounds)
         groups.append(([f"perturbed_{i:04d}" for i in range(samples)], batch, {}))
     kind += "" if policy == "best" else f"_{policy}"
@@ -130,19 +131,19 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
         record = min(record, GRID)  # only the grid's races are drawn
     all_rows, results, shown = [], [], []
     for names, tracks, extra in groups:
-        steps = mt.race_steps(tracks, laps, cfg.eval_max_lap_s, trainer.env.cfg.sim.ctrl_dt)
-        args = (net_params, stats)
+        steps = mt.race_steps(tracks, laps, cfg.eval_max_lap_s, env_cfg.sim.ctrl_dt)
+        args = (run.net_params, run.stats)
         recorded = None
         if len(shown) < record:  # the races drawn, recorded (when they are all, their results are the group's)
             part = jax.tree.map(lambda x: x[:record - len(shown)], tracks)
-            rec = mt.batched_race(trainer.env.cfg, trainer.env_params, steps, laps, policy_from(trainer), record=True)
+            rec = mt.batched_race(env_cfg, params, steps, laps, racer, record=True)
             recorded, (pos, speed, live) = jax.device_get(rec(args, part))
             shown += [(unpad_track(jax.tree.map(lambda x, i=i: x[i], part)), (pos[i], speed[i], live[i]), names[i],
                        bool(recorded.success[i])) for i in range(part.pos.shape[0])]
         if recorded is not None and len(recorded.success) == len(names):
             result = jax.tree.map(np.asarray, recorded)
         else:
-            fn = mt.batched_race(trainer.env.cfg, trainer.env_params, steps, laps, policy_from(trainer))
+            fn = mt.batched_race(env_cfg, params, steps, laps, racer)
             result = mt.race_many(fn, args, tracks)
         results.append(result)
         lengths = [round(track_length(unpad_track(jax.tree.map(lambda x: x[i], tracks))), 2) for i in range(len(names))]
@@ -163,7 +164,7 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
     write_csv_rows(out / "tracks.csv", all_rows)
     agg = f"{summary['success_rate'] * 100:.1f}% success, {summary['crashes_per_1000']:.0f} crashes/1000"
     if randomize_gates is not None:
-        plot_perturbed(unpad_track(trainer.env_params.track), [t for t, *_ in shown], [tr for _, tr, *_ in shown],
+        plot_perturbed(unpad_track(run.track), [t for t, *_ in shown], [tr for _, tr, *_ in shown],
                        out / "races.png", title=f"{len(shown)} races, gate randomization {randomize_gates:g}: {agg}")
     else:
         grid = shown[:GRID]

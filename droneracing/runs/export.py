@@ -12,7 +12,6 @@ contract.
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import io
 import json
 from pathlib import Path
@@ -25,11 +24,10 @@ from droneracing.core.observation import GATE_FRAME_OBS_SIZE, GATE_OBS_SIZE, QUA
 from droneracing.core.track import get_track, load_track, track_to_yaml
 from droneracing.core.validation import InputError
 from droneracing.core.version import __version__
+from droneracing.learning.config_file import config_to_dict
 from droneracing.learning.run_files import RUN_TRACK
 from droneracing.runs.export_c import HEADER, SOURCE, c_header, c_source
 from droneracing.runs.folded import NORM_EPS, ExportedPolicy, fold_policy
-from droneracing.learning.config_file import config_to_dict
-from droneracing.learning.networks import normalize
 
 FORMATS = ("onnx", "npz", "c")
 FORMAT_VERSION = 2
