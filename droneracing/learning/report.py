@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from droneracing.core.env import EnvConfig, EnvParams
 from droneracing.core.files import provenance, write_json, write_trajectory_csv
 from droneracing.core.track import Track, track_name
 from droneracing.evaluation.plots import (
@@ -36,20 +37,26 @@ from droneracing.learning.train import Trainer
 
 
 def make_evaluator(trainer: Trainer, laps: int) -> Callable:
-    """``evaluate_policy(net_params, stats) -> (Rollout, summary)`` on the run's nominal track (also for
-    runs trained on perturbed tracks: the bank they drew from is left out); compiled once."""
-    cfg, env_cfg = trainer.cfg, dataclasses.replace(trainer.env.cfg, track_bank=False)
+    """``evaluate_policy(net_params, stats) -> (Rollout, summary)`` on the trainer's nominal track
+    (:func:`track_evaluator` of its config, environment, parameters and network)."""
+    return track_evaluator(trainer.cfg, trainer.env.cfg, trainer.env_params, trainer.model, laps)
+
+
+def track_evaluator(cfg, env_cfg: EnvConfig, params: EnvParams, model: ActorCritic, laps: int) -> Callable:
+    """``evaluate_policy(net_params, stats) -> (Rollout, summary)``: ``laps`` laps from the start at rest on
+    ``params.track`` (also for runs trained on perturbed or random tracks: a bank is left out), within
+    cfg.eval_max_lap_s a lap (and one lap more); compiled once."""
+    env_cfg = dataclasses.replace(env_cfg, track_bank=False)
     max_time = cfg.eval_max_lap_s * (laps + 1)
     num_steps = int(math.ceil(max_time / env_cfg.sim.ctrl_dt))
 
     @jax.jit
     def run(net_params, stats, env_params, key):
-        policy = make_policy(trainer.model, net_params, stats, deterministic=True)
+        policy = make_policy(model, net_params, stats, deterministic=True)
         return make_rollout(env_cfg, policy, num_steps)(env_params, key)
 
     def evaluate_policy(net_params, stats) -> tuple[Rollout, dict]:
-        params = trainer.env_params.replace(bank=None)
-        ro = evaluate(env_cfg, params, None, laps=laps, max_time=max_time,
+        ro = evaluate(env_cfg, params.replace(bank=None), None, laps=laps, max_time=max_time,
                       rollout_fn=lambda p, k: run(net_params, stats, p, k))
         return ro, summarize(ro, laps)
 
@@ -143,18 +150,18 @@ def better_validation(summary: dict, best: dict | None) -> bool:
     return lap is not None and (best_lap is None or lap < best_lap)
 
 
-def write_results(out: str | Path, trainer: Trainer, rollout: Rollout, summary: dict, seed: int,
+def write_results(out: str | Path, cfg, track: Track, rollout: Rollout, summary: dict, seed: int,
                   extra: dict | None = None) -> dict:
     """trajectory.csv, summary.json and trajectory.png in ``out``; returns the summary written."""
     out = Path(out)
     write_trajectory_csv(out / "trajectory.csv", rollout.t, rollout.states, rollout.thrusts)
-    full = {"track": track_name(trainer.cfg.track), "track_arg": trainer.cfg.track, "method": "ppo", **summary,
-            **provenance(seed, config_to_dict(trainer.cfg)), "observation_normalization": "running mean/var (training)",
+    full = {"track": track_name(cfg.track), "track_arg": cfg.track, "method": "ppo", **summary,
+            **provenance(seed, config_to_dict(cfg)), "observation_normalization": "running mean/var (training)",
             **(extra or {})}
     write_json(out / "summary.json", full)
     lap = f"{summary['lap_time_s']:.2f} s" if summary["lap_time_s"] else "no lap"
-    plot_trajectory(trainer.env_params.track, rollout.states[:, :3], rollout.states[:, 7:10], out / "trajectory.png",
-                    title=f"PPO on {trainer.cfg.track}: {lap}{' (crashed)' if summary['crashed'] else ''}")
+    plot_trajectory(track, rollout.states[:, :3], rollout.states[:, 7:10], out / "trajectory.png",
+                    title=f"PPO on {cfg.track}: {lap}{' (crashed)' if summary['crashed'] else ''}")
     return full
 
 

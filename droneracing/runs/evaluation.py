@@ -15,36 +15,23 @@ from droneracing.evaluation import races as mt
 from droneracing.evaluation.plots import plot_perturbed, plot_track_grid
 from droneracing.learning import checkpoint as ckpt
 from droneracing.learning.config_file import config_to_dict
-from droneracing.learning.report import DeterministicPolicy, make_evaluator, plot_learning_curve, write_results
-from droneracing.learning.run_files import run_track_and_quad
-from droneracing.learning.train import make_train
-from droneracing.runs.run import POLICIES, Run, policy_source
-
-
-def load_run_policy(run_dir: str | Path, policy: str = "best"):
-    """(trainer, net_params, stats, config.json dict, policy file name) of a run's ``policy``: "best"
-    (best.msgpack; the last where no evaluation has been best yet) or "last" (last.msgpack)."""
-    run_dir = Path(run_dir)
-    source = policy_source(run_dir, policy)
-    cfg, data = ckpt.load_config(run_dir)
-    trainer = make_train(cfg, *run_track_and_quad(cfg, run_dir))
-    template = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
-    net_params, stats = ckpt.load_policy(run_dir / source, template.net_params, template.stats)
-    return trainer, net_params, stats, data, source
+from droneracing.learning.report import DeterministicPolicy, plot_learning_curve, track_evaluator, write_results
+from droneracing.runs.run import POLICIES, Run
 
 
 def evaluate_run(run_dir: str | Path, laps: int = 4, policy: str = "best") -> dict:
     """Fly the run's ``policy`` (best or last) for ``laps``; write summary.json, trajectory.csv and the
     plots, into the run directory for the best policy and into its ``eval_last/`` for the last."""
     run_dir = Path(run_dir)
-    trainer, net_params, stats, data, source = load_run_policy(run_dir, policy)
+    run = Run.load(run_dir, policy)
     out = run_dir if policy == "best" else run_dir / "eval_last"
     out.mkdir(exist_ok=True)
-    rollout, summary = make_evaluator(trainer, laps)(net_params, stats)
+    params = make_params(run.quad, run.track)
+    rollout, summary = track_evaluator(run.config, run.env_config, params, run.model, laps)(run.net_params, run.stats)
     meta = ckpt.load_meta(run_dir) if (run_dir / ckpt.CHECKPOINT).exists() else {}
-    extra = {"policy_file": source, "train_steps": meta.get("steps"), "train_wall_s": meta.get("wall_s"),
+    extra = {"policy_file": run.policy_file, "train_steps": meta.get("steps"), "train_wall_s": meta.get("wall_s"),
              "best_found_at_steps": meta.get("best_steps"), "best_found_at_wall_s": meta.get("best_wall_s")}
-    full = write_results(out, trainer, rollout, summary, seed=int(data.get("seed", 0)), extra=extra)
+    full = write_results(out, run.config, run.track, rollout, summary, seed=run.seed, extra=extra)
     plot_learning_curve(run_dir, run_dir / "learning_curve.png")
     return full
 
