@@ -33,7 +33,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         print(f"note: the schedules {', '.join(late)} change beyond this run's total_steps {cfg.total_steps} "
               "(their step counts are absolute, not shares of the run)", file=sys.stderr)
     argv = getattr(args, "argv", None)
-    cfg, meta = train(req, command=shlex.join(["droneracing", *argv]) if argv is not None else None)
+    cfg, meta = train(req, command=shlex.join(["droneracing", *argv]) if argv is not None else None, cfg=cfg)
     best = meta.get("best_lap_time_s")
     if cfg.track_sampler != "fixed":
         v = meta.get("best_validation") or {}

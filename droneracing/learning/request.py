@@ -211,11 +211,13 @@ def request_command(req: TrainRequest) -> str:
     return shlex.join(words)
 
 
-def train(req: TrainRequest, command: str | None = None, **training) -> tuple[PPOConfig, dict]:
+def train(req: TrainRequest, command: str | None = None, cfg: PPOConfig | None = None,
+          **training) -> tuple[PPOConfig, dict]:
     """Check, resolve and carry out a request (:func:`~droneracing.learning.loop.run_training`; ``training``:
     its other arguments, e.g. a user's reward terms); ``command``: the command line recorded in the
-    run's config.json (default :func:`request_command`). Returns the config and the best evaluation."""
-    cfg = check_request(req)
+    run's config.json (default :func:`request_command`); ``cfg``: the request's config where the caller
+    has checked it already (:func:`check_request`). Returns the config and the best evaluation."""
+    cfg = cfg or check_request(req)
     meta = run_training(cfg, req.out, seed=req.seed, minutes=req.minutes, steps=req.steps, resume=req.resume,
                         quiet=req.quiet, snapshots=req.snapshots, command=command or request_command(req), **training)
     return cfg, meta
