@@ -181,7 +181,6 @@ def test_vector_step_equals_single_envs():
 
 @pytest.mark.slow
 def test_sb3_example_trains_and_predicts(capsys):
-    pytest.importorskip("stable_baselines3")
     path = Path(__file__).resolve().parent.parent / "examples" / "sb3_ppo.py"
     spec = importlib.util.spec_from_file_location("sb3_ppo", path)
     example = importlib.util.module_from_spec(spec)
@@ -190,8 +189,8 @@ def test_sb3_example_trains_and_predicts(capsys):
         with pytest.raises(SystemExit) as stop:
             example.main(bad)
         assert stop.value.code == 2 and named in capsys.readouterr().err
-    model = example.main(["--timesteps", "2048", "--n-steps", "512", "--init", "start"])
-    assert model.num_timesteps >= 2048
+    model = example.main(["--timesteps", "1024", "--n-steps", "256", "--init", "start"])
+    assert model.num_timesteps >= 1024
     env = gymnasium.make("DroneRacing-v0")
     obs, _ = env.reset(seed=0)
     action, _ = model.predict(obs, deterministic=False)

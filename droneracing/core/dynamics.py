@@ -12,6 +12,7 @@ import dataclasses
 import math
 from typing import Callable
 
+import jax
 import jax.numpy as jnp
 from flax import struct
 from jax import Array
@@ -148,6 +149,10 @@ def from_vector(x: Array, thrust: Array) -> QuadState:
     return QuadState(pos=x[0:3], quat=x[3:7], vel=x[7:10], ang_vel=x[10:13], thrust=thrust)
 
 
+MAX_UNROLLED_SUBSTEPS = 8
+"""Sub-steps per control period up to which the compiled step is unrolled (the default has 4)."""
+
+
 def make_step(cfg: SimConfig) -> Callable[[QuadParams, QuadState, Array], QuadState]:
     """Build step(params, state, thrust_cmd) advancing one control period ``cfg.ctrl_dt``.
 
@@ -168,11 +173,17 @@ def make_step(cfg: SimConfig) -> Callable[[QuadParams, QuadState, Array], QuadSt
 
     def step(params: QuadParams, state: QuadState, cmd: Array) -> QuadState:
         cmd = jnp.clip(cmd, params.thrust_min, params.thrust_max)
-        x, thrust = to_vector(state), state.thrust
-        for _ in range(n):
+
+        def substep(carry, _):
+            x, thrust = carry
             mean, thrust = motor(params, thrust, cmd)
             x = rk4(f, params, x, mean, dt)
-            x = x.at[3:7].set(x[3:7] / jnp.linalg.norm(x[3:7]))
+            return (x.at[3:7].set(x[3:7] / jnp.linalg.norm(x[3:7])), thrust), None
+
+        # Traced once and, for the few sub-steps of a control period, unrolled when compiled: the program of
+        # a Python loop at a fraction of the tracing. Many sub-steps (a convergence study) stay a loop.
+        (x, thrust), _ = jax.lax.scan(substep, (to_vector(state), state.thrust), None, length=n,
+                                      unroll=n <= MAX_UNROLLED_SUBSTEPS)
         return from_vector(x, thrust)
 
     return step

@@ -169,14 +169,14 @@ def _train(cfg: PPOConfig, out: Path, seed: int, minutes: float | None, steps: i
         extra["extra_reward_terms"] = extra_terms_record(extra_terms)
     if cfg.init_trajectory:
         path, prepare_s = starts.prepare(cfg.init_trajectory, out, track, quad, reuse=resuming)
-        trainer = make_train(cfg, track, quad, starts.trajectory_starts(path, track, quad), extra_terms=extra_terms)
+        trainer, init, chunk = _programs(cfg, track, quad, starts.trajectory_starts(path, track, quad), extra_terms)
         extra.update(init_trajectory_file=path.name, init_trajectory_states=int(trainer.env_params.demo.count))
         if not quiet:
             made = f", made in {prepare_s:.1f} s" if prepare_s else ""
             print(f"starts from {extra['init_trajectory_states']} states of {path}{made}")
     else:
-        trainer = make_train(cfg, track, quad, extra_terms=extra_terms)
-    ts: TrainState = jax.jit(trainer.init)(jax.random.PRNGKey(seed))
+        trainer, init, chunk = _programs(cfg, track, quad, None, extra_terms)
+    ts: TrainState = init(jax.random.PRNGKey(seed))
     if cfg.init_policy and not resuming:  # a resumed run's weights come from its checkpoint
         ts = ckpt.start_from_policy(ts, cfg.init_policy, out, tanh_mean=cfg.tanh_mean)
         extra["init_policy_file"] = ckpt.INIT_POLICY
@@ -203,7 +203,6 @@ def _train(cfg: PPOConfig, out: Path, seed: int, minutes: float | None, steps: i
         twr = 4 * float(quad.thrust_max) / (float(quad.mass) * float(quad.gravity))
         atomic_write_text(out / TRACK_COPY, track_to_yaml(track, name=Path(cfg.track).stem, exact=True,
                                                           thrust_to_weight=round(twr, 6)))  # quad.json: exact
-    chunk = jax.jit(make_chunk(trainer, cfg.eval_every))
     multi = cfg.track_sampler != "fixed"
     assess = _validation(trainer, meta) if multi else _nominal(trainer, meta)
     start_steps, wall0 = int(ts.steps), meta["wall_s"]
@@ -272,6 +271,38 @@ def _train(cfg: PPOConfig, out: Path, seed: int, minutes: float | None, steps: i
         bar.close()
         _close_writer(tb, timeout_s=10.0 if interrupted else None)
     return meta
+
+
+def _programs(cfg: PPOConfig, track, quad, starts_: tuple | None, extra_terms: dict | None):
+    """(trainer, jitted init, jitted chunk of cfg.eval_every updates) of a run: built once per process for
+    equal settings (the config, the track's and quadrotor's values, the trajectory starts' values and the
+    reward terms), so that a process that trains several runs of one config traces it once."""
+    key = (cfg, _digest((track, quad, starts_)), tuple(sorted((extra_terms or {}).items())))
+    try:
+        hit = _PROGRAMS.get(key)
+    except TypeError:  # a setting that cannot be hashed (a user's term weight): built for this run only
+        return _build_programs(cfg, track, quad, starts_, extra_terms)
+    if hit is None:
+        hit = _PROGRAMS[key] = _build_programs(cfg, track, quad, starts_, extra_terms)
+        while len(_PROGRAMS) > 8:
+            del _PROGRAMS[next(iter(_PROGRAMS))]
+    return hit
+
+
+def _build_programs(cfg, track, quad, starts_, extra_terms):
+    trainer = make_train(cfg, track, quad, starts_, extra_terms=extra_terms)
+    return trainer, jax.jit(trainer.init), jax.jit(make_chunk(trainer, cfg.eval_every))
+
+
+def _digest(tree) -> tuple:
+    """A pytree's structure (its static fields included) and its leaves' shapes, types and values, as one
+    hashable key."""
+    leaves, treedef = jax.tree.flatten(tree)
+    leaves = [np.asarray(x) for x in leaves]
+    return treedef, tuple((x.shape, x.dtype.str, x.tobytes()) for x in leaves)
+
+
+_PROGRAMS: dict = {}
 
 
 def _close_writer(tb, timeout_s: float | None) -> None:

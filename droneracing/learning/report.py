@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import math
 from pathlib import Path
 from typing import Callable
@@ -49,11 +50,10 @@ def track_evaluator(cfg, env_cfg: EnvConfig, params: EnvParams, model: ActorCrit
     env_cfg = dataclasses.replace(env_cfg, track_bank=False)
     max_time = cfg.eval_max_lap_s * (laps + 1)
     num_steps = int(math.ceil(max_time / env_cfg.sim.ctrl_dt))
-
-    @jax.jit
-    def run(net_params, stats, env_params, key):
-        policy = make_policy(model, net_params, stats, deterministic=True)
-        return make_rollout(env_cfg, policy, num_steps)(env_params, key)
+    try:
+        run = _track_program(env_cfg, model, num_steps)
+    except TypeError:  # a setting that cannot be hashed: compiled for this evaluator only
+        run = _track_program.__wrapped__(env_cfg, model, num_steps)
 
     def evaluate_policy(net_params, stats) -> tuple[Rollout, dict]:
         ro = evaluate(env_cfg, params.replace(bank=None), None, laps=laps, max_time=max_time,
@@ -61,6 +61,19 @@ def track_evaluator(cfg, env_cfg: EnvConfig, params: EnvParams, model: ActorCrit
         return ro, summarize(ro, laps)
 
     return evaluate_policy
+
+
+@functools.lru_cache(maxsize=16)
+def _track_program(env_cfg: EnvConfig, model: ActorCritic, num_steps: int) -> Callable:
+    """The jitted ``run(net_params, stats, env_params, key)`` of :func:`track_evaluator`: the deterministic
+    rollout of ``num_steps`` steps, one program per process for equal settings (the track is an argument)."""
+
+    @jax.jit
+    def run(net_params, stats, env_params, key):
+        policy = make_policy(model, net_params, stats, deterministic=True)
+        return make_rollout(env_cfg, policy, num_steps)(env_params, key)
+
+    return run
 
 
 def evaluation_tracks(cfg, track: Track, key: Array, n: int, level: float | None = None) -> Track:
