@@ -1,6 +1,7 @@
 """Test settings: XLA's CPU backend without LLVM optimizations and without its fusion emitters (each
 roughly halves compile time; the tests' programs are compiled far more than they are run), JAX's
-persistent compilation cache makes repeated test runs fast; two CPU devices."""
+persistent compilation cache (every program, however small: the test processes share them) makes
+repeated test runs fast; two CPU devices."""
 
 import os
 from pathlib import Path
@@ -17,10 +18,10 @@ import pytest  # noqa: E402
 
 CACHE = os.environ.get("DRONERACING_JAX_CACHE", str(Path(__file__).resolve().parent.parent / ".jax_cache"))
 jax.config.update("jax_compilation_cache_dir", CACHE)
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 # Subprocesses the tests start (the CLI, the examples) share the cache through the environment.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", CACHE)
-os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 # Two CPU devices on any machine, so that the data-parallel trainer is tested everywhere.
 jax.config.update("jax_num_cpu_devices", 2)
 
@@ -54,3 +55,28 @@ def pytest_collection_modifyitems(config, items):
     first, second = slow[0::2], slow[1::2]
     half = len(items) // 2
     items[:] = first + rest[:half - len(first)] + second + rest[half - len(first):]
+
+
+# DRONERACING_SPENT=PREFIX: each test process writes PREFIX.<pid>.json, the seconds JAX spent tracing,
+# lowering and compiling (in all and per compiled function) and the compiles per function, to find
+# where the suite's time goes.
+_SPENT: dict = {}
+
+
+def _spent(event: str, seconds: float, fun_name: str = "", **_) -> None:
+    _SPENT[event] = _SPENT.get(event, 0.0) + seconds
+    if event.endswith("backend_compile_duration"):
+        key = "compile " + fun_name
+        _SPENT[key] = _SPENT.get(key, 0.0) + seconds
+        _SPENT["count " + fun_name] = _SPENT.get("count " + fun_name, 0) + 1
+
+
+jax.monitoring.register_event_duration_secs_listener(_spent)
+
+
+def pytest_sessionfinish(session):
+    import json
+    out = os.environ.get("DRONERACING_SPENT")
+    if out:
+        with open(f"{out}.{os.getpid()}.json", "w") as f:
+            json.dump(_SPENT, f, indent=1)

@@ -5,15 +5,12 @@ import dataclasses
 import jax
 import numpy as np
 import pytest
+from tiny import TINY
 
 from droneracing.core.validation import InputError
 from droneracing.learning import checkpoint as ckpt
-from droneracing.learning.config import PPOConfig
 from droneracing.learning.loop import run_training
 from droneracing.learning.train import make_train
-
-TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=2, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 4,
-                 num_devices=2, eval_every=1, eval_laps=1, eval_max_lap_s=1.0)
 
 
 def _largest_difference(a, b) -> float:

@@ -81,9 +81,9 @@ def test_random_tracks_train_validate_and_race_many(tmp_path, capsys, monkeypatc
     # Table III from these runs (no training): the table and its JSON, each run with its command. The
     # time-optimal plan of its course with a node per metre, not 3.3 (a tenth of the time; the planner is tested apart).
     from droneracing.baselines import timeopt
-    plan = timeopt.plan_time_optimal
-    monkeypatch.setattr(timeopt, "plan_time_optimal", lambda track, quad: plan(track, quad, timeopt.TimeOptConfig(
-        nodes_per_m=1.0)))
+    from droneracing.experiments import tables
+    monkeypatch.setattr(tables, "plan_time_optimal", lambda track, quad: timeopt.plan_time_optimal(
+        track, quad, timeopt.TimeOptConfig(nodes_per_m=1.0)))
     for seed in (0, 1):  # the other rows' runs missing
         shutil.copytree(run, tmp_path / "t3" / "safety_curriculum" / f"seed{seed}",
                         ignore=shutil.ignore_patterns("eval_*"))

@@ -8,17 +8,14 @@ import numpy as np
 import optax
 import pytest
 from jax.sharding import PartitionSpec as P
+from tiny import TINY
 
 from droneracing.learning import checkpoint as ckpt
-from droneracing.learning.config import PPOConfig
 from droneracing.learning.loop import run_training
 from droneracing.learning.networks import ActorCritic, gaussian_log_prob, noise_basis
 from droneracing.learning.parallel import AXIS, _mesh, _state_specs, make_chunk, place, resolve_devices
 from droneracing.learning.ppo import Batch, update_minibatch
 from droneracing.learning.train import average_params, make_train
-
-TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=2, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 4,
-                 num_devices=2, eval_every=1, eval_laps=1, eval_max_lap_s=1.0)
 
 
 def test_resolve_devices_picks_a_divisor_and_explains_what_does_not_fit():

@@ -5,14 +5,11 @@ import dataclasses
 import json
 
 import pytest
+from tiny import TINY
 
 from droneracing.core.track import TRACK_DIR
-from droneracing.learning.config import PPOConfig
 from droneracing.learning.loop import run_training
 from droneracing.runs.evaluation import evaluate_run
-
-TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=1, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 2,
-                 num_devices=2, eval_every=1, eval_laps=2, eval_max_lap_s=2.0)
 
 
 @pytest.mark.slow

@@ -5,14 +5,11 @@ import csv
 import math
 
 import numpy as np
+from tiny import TINY
 
 from droneracing.core.track import get_track
-from droneracing.learning.config import PPOConfig
 from droneracing.learning.loop import run_training
 from droneracing.learning.report import START_NOISE_M, START_NOISE_YAW, validation_starts
-
-TINY = PPOConfig(num_envs=16, num_steps=8, num_epochs=1, num_minibatches=2, hidden=(16, 16), total_steps=16 * 8 * 3,
-                 num_devices=2, eval_every=1, eval_laps=2, eval_max_lap_s=2.0)
 
 
 def test_validation_starts_are_fixed_held_out_and_near_the_start():
