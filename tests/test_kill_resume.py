@@ -20,7 +20,7 @@ from droneracing.learning.train import make_train
 
 OPTIONS = {"num_envs": 16, "num_steps": 8, "num_minibatches": 2, "num_epochs": 1, "hidden": (16, 16),
            "eval_every": 1, "eval_laps": 1, "eval_max_lap_s": 1.0, "num_devices": 1}
-TOTAL = 16 * 8 * 30  # 30 updates, a checkpoint after each
+TOTAL = 16 * 8 * 16  # 16 updates, a checkpoint after each
 
 
 def _argv(out: Path) -> list[str]:

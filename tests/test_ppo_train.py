@@ -68,31 +68,25 @@ def test_a_moving_noise_floor_trains_as_the_constant_floor_in_force():
     np.testing.assert_allclose(metrics["weights/min_log_std"], [-1.0, -1.0, -1.0])
 
 
-def test_body_rate_penalty_only_in_initial_stage():
-    stage = Schedule(0.5, 0.0, TINY.batch_size, TINY.batch_size)
-    cfg = dataclasses.replace(TINY, body_rate=stage, total_steps=TINY.batch_size * 3)
+def test_weight_schedules_move_their_weights_between_their_steps():
+    """The body-rate penalty only in the initial stage; the discount and the crash costs moving linearly
+    between their steps (one trainer with all of them)."""
+    b = TINY.batch_size
+    cfg = dataclasses.replace(TINY, body_rate=Schedule(0.5, 0.0, b, b), gamma=Schedule(0.98, 0.99, b, 3 * b),
+                              crash_penalty=Schedule(10.0, 5.0, b, 3 * b), crash_speed=Schedule(0.4, 0.0, b, 3 * b),
+                              total_steps=5 * b)
     _, metrics = jax.jit(make_train(cfg).train)(jax.random.PRNGKey(0))
-    np.testing.assert_allclose(metrics["weights/body_rate"], [0.5, 0.0, 0.0])
-
-
-def test_discount_schedule_moves_gamma_between_its_steps():
-    cfg = dataclasses.replace(TINY, gamma=Schedule(0.98, 0.99, TINY.batch_size, 3 * TINY.batch_size),
-                              total_steps=TINY.batch_size * 5)
-    _, metrics = jax.jit(make_train(cfg).train)(jax.random.PRNGKey(0))
+    np.testing.assert_allclose(metrics["weights/body_rate"], [0.5, 0.0, 0.0, 0.0, 0.0])
     np.testing.assert_allclose(metrics["weights/gamma"], [0.98, 0.98, 0.985, 0.99, 0.99], rtol=1e-6)
-    constant = dataclasses.replace(TINY, gamma=0.97)  # a number: a constant schedule
-    assert constant.gamma == Schedule(0.97)
-    assert float(constant.gamma.at(jnp.int32(10 ** 9))) == pytest.approx(0.97)
-
-
-def test_crash_cost_schedules_move_the_penalty_and_the_speed_cost_between_their_steps():
-    cfg = dataclasses.replace(TINY, crash_penalty=Schedule(10.0, 5.0, TINY.batch_size, 3 * TINY.batch_size),
-                              crash_speed=Schedule(0.4, 0.0, TINY.batch_size, 3 * TINY.batch_size),
-                              total_steps=TINY.batch_size * 5)
-    _, metrics = jax.jit(make_train(cfg).train)(jax.random.PRNGKey(0))
     np.testing.assert_allclose(metrics["weights/crash_penalty"], [10.0, 10.0, 7.5, 5.0, 5.0], rtol=1e-6)
     np.testing.assert_allclose(metrics["weights/crash_speed"], [0.4, 0.4, 0.2, 0.0, 0.0], rtol=1e-6, atol=1e-7)
-    assert dataclasses.replace(TINY, crash_speed=0.3).crash_speed == Schedule(0.3)  # a number: a constant
+
+
+def test_a_number_is_a_constant_schedule():
+    constant = dataclasses.replace(TINY, gamma=0.97)
+    assert constant.gamma == Schedule(0.97)
+    assert float(constant.gamma.at(jnp.int32(10 ** 9))) == pytest.approx(0.97)
+    assert dataclasses.replace(TINY, crash_speed=0.3).crash_speed == Schedule(0.3)
     assert float(dataclasses.replace(TINY, crash_penalty=3.0).crash_penalty.at(jnp.int32(10 ** 9))) == 3.0
 
 
