@@ -22,10 +22,11 @@ from droneracing.core.dynamics import QuadParams
 from droneracing.core.env import EnvConfig, make_params
 from droneracing.core.track import Track, get_track
 from droneracing.core.validation import InputError
-from droneracing.evaluation.rollout import Policy, Rollout, evaluate, summarize
+from droneracing.evaluation.rollout import Policy, Rollout, summarize
 from droneracing.learning import checkpoint as ckpt
 from droneracing.learning.config import PPOConfig
 from droneracing.learning.networks import ActorCritic, RunningStats, init_stats, make_policy
+from droneracing.learning.report import track_evaluator
 from droneracing.learning.run_files import run_track_and_quad
 from droneracing.learning.train import policy_model
 from droneracing.runs.export import export_policy
@@ -94,9 +95,9 @@ class Run:
         if isinstance(track, (str, Path)):
             track = get_track(str(track))[0]
         track = self.track if track is None else track
-        max_time = self.config.eval_max_lap_s * (laps + 1)
-        return evaluate(self.env_config, make_params(self.quad, track), self.policy, laps=laps, max_time=max_time,
-                        key=jax.random.PRNGKey(0))
+        # The track evaluator's program: one per process for every run of this network and environment.
+        race = track_evaluator(self.config, self.env_config, make_params(self.quad, track), self.model, laps)
+        return race(self.net_params, self.stats)[0]
 
     def evaluate(self, track: Track | str | Path | None = None, laps: int = 4) -> dict:
         """The race's figures (:func:`droneracing.evaluation.rollout.summarize`): laps from rest and
