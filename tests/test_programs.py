@@ -7,6 +7,7 @@ import jax
 import numpy as np
 from tiny import TINY
 
+from droneracing.core.track import TRACK_DIR
 from droneracing.learning import checkpoint as ckpt
 from droneracing.learning import loop
 from droneracing.learning.loop import run_training
@@ -20,8 +21,15 @@ def test_runs_of_one_config_share_its_programs_and_train_as_with_their_own(tmp_p
     run_training(cfg, tmp_path / "a", steps=cfg.batch_size, quiet=True)
     run_training(cfg, tmp_path / "b", seed=1, steps=cfg.batch_size, quiet=True)
     assert len(built) == 1  # the second run took the first one's programs
-    run_training(dataclasses.replace(cfg, track="alphapilot"), tmp_path / "c", steps=cfg.batch_size, quiet=True)
+    moved = tmp_path / "moved.yaml"  # split_s with its first gate 1 m higher: the same shapes, other values
+    moved.write_text((TRACK_DIR / "split_s.yaml").read_text().replace("[-0.9, -1.27, 3.48]", "[-0.9, -1.27, 4.48]"))
+    run_training(dataclasses.replace(cfg, track=str(moved)), tmp_path / "c", steps=cfg.batch_size, quiet=True)
     assert len(built) == 2  # another track: programs of its own
+    copy = tmp_path / "copy.yaml"  # the same track under another name: the same programs
+    copy.write_text((TRACK_DIR / "split_s.yaml").read_text())
+    run_training(dataclasses.replace(cfg, track=str(copy), init_policy=str(tmp_path / "a" / ckpt.LAST)),
+                 tmp_path / "d", steps=cfg.batch_size, quiet=True)
+    assert len(built) == 2
 
     loop._PROGRAMS.clear()
     run_training(cfg, tmp_path / "own", seed=1, steps=cfg.batch_size, quiet=True)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 import shutil
@@ -276,8 +277,11 @@ def _train(cfg: PPOConfig, out: Path, seed: int, minutes: float | None, steps: i
 def _programs(cfg: PPOConfig, track, quad, starts_: tuple | None, extra_terms: dict | None):
     """(trainer, jitted init, jitted chunk of cfg.eval_every updates) of a run: built once per process for
     equal settings (the config, the track's and quadrotor's values, the trajectory starts' values and the
-    reward terms), so that a process that trains several runs of one config traces it once."""
-    key = (cfg, _digest((track, quad, starts_)), tuple(sorted((extra_terms or {}).items())))
+    reward terms), so that a process that trains several runs of one config traces it once. The track's name
+    and the policy a run starts from are not part of the key: the trainer reads neither (the track's values
+    are in the key, and the starting policy is loaded into the state after init)."""
+    same = dataclasses.replace(cfg, track="", init_policy="")
+    key = (same, _digest((track, quad, starts_)), tuple(sorted((extra_terms or {}).items())))
     try:
         hit = _PROGRAMS.get(key)
     except TypeError:  # a setting that cannot be hashed (a user's term weight): built for this run only
