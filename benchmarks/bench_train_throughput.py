@@ -35,6 +35,8 @@ def measure(cfg: PPOConfig, updates: int, repeats: int) -> dict:
         ts = jax.block_until_ready(chunk(ts)[0])
         rates.append(updates * cfg.batch_size / (time.perf_counter() - t))
     return {"track": cfg.track, "track_sampler": cfg.track_sampler, "num_devices": cfg.num_devices,
+            "action": cfg.action, "motor_lag": cfg.motor_lag, "drag": cfg.drag,
+            "randomized": cfg.randomization is not None, "obs_noise": list(cfg.obs_noise),
             "num_envs": cfg.num_envs, "num_steps": cfg.num_steps,
             "num_epochs": cfg.num_epochs, "num_minibatches": cfg.num_minibatches, "hidden": list(cfg.hidden),
             "steps_per_s": max(rates),
@@ -50,6 +52,9 @@ def main() -> None:
     parser.add_argument("--samplers", action="store_true",
                         help="time the track samplers instead: fixed Split-S and AlphaPilot, perturbed AlphaPilot, "
                              "random courses (12 gates)")
+    parser.add_argument("--dynamics", action="store_true",
+                        help="time the simulated dynamics instead: nominal, motor lag and drag, with dynamics "
+                             "randomization, with observation noise, the rate-command action (Split-S)")
     parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "train_throughput.json"))
     args = parser.parse_args()
     split_cpu()
@@ -60,6 +65,15 @@ def main() -> None:
                    PPOConfig(track_sampler="random")]
         if args.out == parser.get_default("out"):
             args.out = str(Path(args.out).with_name("train_throughput_samplers.json"))
+    if args.dynamics:  # the simulated dynamics of a real drone, and their randomization (docs/sim_to_real.md)
+        real = dataclasses.replace(base, motor_lag=True, drag=True)
+        configs = [base, real, dataclasses.replace(real, randomize_mass=0.3, randomize_inertia=0.3,
+                                                   randomize_thrust=0.3, randomize_drag=0.3, randomize_motor_tau=0.3,
+                                                   randomize_latency=2),
+                   dataclasses.replace(real, obs_noise=(0.02, 0.05, 0.02, 0.1)),
+                   dataclasses.replace(base, action="rate")]
+        if args.out == parser.get_default("out"):
+            args.out = str(Path(args.out).with_name("train_throughput_dynamics.json"))
     if args.sweep:
         configs += [dataclasses.replace(base, num_devices=1)]
         configs += [dataclasses.replace(base, num_envs=n) for n in (256, 1024, 2048)]
@@ -69,7 +83,8 @@ def main() -> None:
     for cfg in configs:
         row = measure(cfg, args.updates, args.repeats)
         rows.append(row)
-        print(f"{row['track']}/{row['track_sampler']} devices={row['num_devices']} "
+        print(f"{row['track']}/{row['track_sampler']} {row['action']} lag={row['motor_lag']} drag={row['drag']} "
+              f"randomized={row['randomized']} noise={any(row['obs_noise'])} devices={row['num_devices']} "
               f"num_envs={row['num_envs']:5d} hidden={row['hidden']} "
               f"epochs={row['num_epochs']}: {row['steps_per_s']:,.0f} env steps/s (incl. PPO updates)")
     write_json(args.out, {"default": rows[0], "runs": rows, "target_steps_per_s": 100_000,

@@ -21,6 +21,7 @@ import yaml
 
 from droneracing.core.dynamics import QuadParams, SimConfig
 from droneracing.core.env import EnvConfig, make_params
+from droneracing.core.randomization import Randomization
 from droneracing.core.track import parse_track
 from droneracing.evaluation.rollout import evaluate, summarize
 from droneracing.runs.export import load_npz_policy, read_metadata
@@ -38,8 +39,13 @@ def load_policy(path: Path):
 def simulator(meta: dict):
     """(EnvConfig, EnvParams) of the exported run: its track, quadrotor and environment settings."""
     known = {f.name for f in dataclasses.fields(EnvConfig)}
-    env = {k: tuple(v) if isinstance(v, list) else v for k, v in meta["env"].items() if k in known}
-    env_cfg = EnvConfig(**{**env, "sim": SimConfig(**env["sim"])})
+    def tuples(d: dict) -> dict:
+        return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+
+    env = {k: v for k, v in tuples(meta["env"]).items() if k in known}
+    randomize = env.get("randomize")  # the training's dynamics randomization (evaluations fly without it)
+    env_cfg = EnvConfig(**{**env, "sim": SimConfig(**tuples(env["sim"])),
+                           "randomize": Randomization(**tuples(randomize)) if randomize else None})
     track, _ = parse_track(yaml.safe_load(meta["track"]["yaml"]), meta["track"]["name"])
     quad = QuadParams(**{k: jnp.asarray(v, jnp.float32) for k, v in meta["quad"].items()})
     return env_cfg, make_params(quad, track)

@@ -51,7 +51,7 @@ def test_train_and_evaluate_write_every_file(tmp_path):
     for record in (s, config):  # provenance: versions, commit, devices, seed
         assert {"versions", "git", "device_count", "seed"} <= set(record) and "commit" in record["git"]
     assert config["config"]["ppo"]["num_devices"] >= 1 and s["config"] == config["config"]
-    assert set(config["config"]) == {"ppo", "env", "reward", "curriculum", "evaluation"}  # the config's sections
+    assert set(config["config"]) == {"ppo", "env", "dynamics", "reward", "curriculum", "evaluation"}  # its sections
     steps = json.loads((run / "checkpoint.json").read_text())["steps"]
     r = _cli("train", "--out", str(run), "--resume", "--steps", "256", "--quiet", "--no-evaluate")
     assert r.returncode == 0, r.stderr

@@ -14,9 +14,10 @@ from typing import Protocol
 import jax
 import jax.numpy as jnp
 
-from droneracing.core.dynamics import QuadParams, paper_quad
+from droneracing.core.dynamics import QuadParams, SimConfig, paper_quad
 from droneracing.core.env import Env, EnvConfig, make_env
 from droneracing.core.generate import random_track
+from droneracing.core.randomization import Randomization
 from droneracing.core.track import DEFAULT_GATE_SIZE, Track, get_track
 
 RANDOM_TWR = 6.4
@@ -40,6 +41,12 @@ class EnvSettings(Protocol):
     bounds_margin: float
     gate_frame_obs: bool
     num_gates_observed: int
+    action: str  # "rotor" or "rate"
+    motor_lag: bool
+    drag: bool
+    latency: int
+    obs_noise: tuple[float, ...]
+    randomization: Randomization | None  # the dynamics randomization, None: off
 
 
 _random_course = jax.jit(random_track, static_argnums=(1,))
@@ -63,9 +70,11 @@ def track_and_quad(s: EnvSettings) -> tuple[Track, QuadParams]:
 def env_config(s: EnvSettings, **extra) -> EnvConfig:
     """The environment's static config under the settings (``extra``: other EnvConfig fields, e.g. a
     user's reward terms); each environment draws its own track from a bank with a track sampler."""
-    return EnvConfig(max_steps=s.max_episode_steps, init=s.init, race_start_prob=s.race_start_prob,
+    sim = SimConfig(motor_lag=s.motor_lag, drag=s.drag, action=s.action)
+    return EnvConfig(sim=sim, max_steps=s.max_episode_steps, init=s.init, race_start_prob=s.race_start_prob,
                      bounds_margin=s.bounds_margin, gate_frame_obs=s.gate_frame_obs,
-                     num_gates_observed=s.num_gates_observed, track_bank=s.track_sampler != "fixed", **extra)
+                     num_gates_observed=s.num_gates_observed, track_bank=s.track_sampler != "fixed",
+                     latency=s.latency, randomize=s.randomization, obs_noise=tuple(map(float, s.obs_noise)), **extra)
 
 
 def environment(s: EnvSettings, **extra) -> Env:

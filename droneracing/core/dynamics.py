@@ -1,7 +1,9 @@
 """Quadrotor rigid-body dynamics with per-rotor thrust inputs (paper, section III-A).
 
 State ``x = [pos, quat, vel, ang_vel]`` (see :mod:`droneracing.core.vecmath` for frames), input the
-four rotor thrusts ``u = [f1, f2, f3, f4]`` in newtons. Integrated with RK4; the quaternion is
+four rotor thrusts ``u = [f1, f2, f3, f4]`` in newtons (the paper's), or, with ``SimConfig.action =
+"rate"``, a collective thrust and body rates that a rate controller turns into rotor thrusts at every
+RK4 sub-step (the interface of a flight controller). Integrated with RK4; the quaternion is
 renormalized after every RK4 step. Optional first-order motor lag and linear drag are chosen
 when the step function is built, never branched on inside it.
 """
@@ -66,6 +68,10 @@ class QuadState:
     thrust: Array  # (4,) N, rotor thrusts actually produced (differ from commands with motor lag)
 
 
+ACTIONS = ("rotor", "rate")
+"""The command interfaces of the simulator (SimConfig.action)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class SimConfig:
     """Static simulator settings; they decide which functions the step is built from."""
@@ -78,6 +84,19 @@ class SimConfig:
     """First-order lag from commanded to produced rotor thrust, time constant ``motor_tau``."""
     drag: bool = False
     """Linear aerodynamic drag ``-R diag(drag) R^T v``."""
+    action: str = "rotor"
+    """What a command is: 'rotor', the four rotor thrusts (N); 'rate', collective thrust (m/s^2) and body
+    rates (rad/s), tracked by :func:`rate_controller` at every sub-step."""
+    rate_gain: tuple[float, float, float] = (40.0, 40.0, 10.0)
+    """Rate controller's gains K (1/s) about the body x, y, z axes: unsaturated, a body rate follows
+    its command as d(omega)/dt = K (omega_cmd - omega), time constant 1 / K (25 ms in roll and pitch,
+    100 ms in yaw, whose torque is weak); the 10-90% rise time is ln(9) / K."""
+    max_rate: tuple[float, float, float] = (12.0, 12.0, 6.0)
+    """Body rates (rad/s) that actions of +-1 command in 'rate' mode."""
+
+    def __post_init__(self):
+        if self.action not in ACTIONS:
+            raise ValueError(f"SimConfig.action must be one of {ACTIONS}, got {self.action!r}")
 
     @property
     def num_substeps(self) -> int:
@@ -104,6 +123,21 @@ def allocation_matrix(params: QuadParams) -> Array:
     k = params.kappa
     one = jnp.ones_like(arm)
     return jnp.array([[one, one, one, one], [arm, -arm, -arm, arm], [-arm, -arm, arm, arm], [k, -k, k, -k]])
+
+
+ROTOR_SIGNS = jnp.array([[1.0, -1.0, -1.0, 1.0], [-1.0, -1.0, 1.0, 1.0], [1.0, -1.0, 1.0, -1.0]])
+"""Rows: the sign of each rotor's thrust in the x, y and z torque (the rows of :func:`allocation_matrix`)."""
+
+
+def rate_controller(params: QuadParams, gain: Array, ang_vel: Array, cmd: Array) -> Array:
+    """Rotor thrusts (4,) in newtons, unclipped, that give the collective thrust ``cmd[0]`` (m/s^2) and
+    the torque ``J K (omega_cmd - omega) + omega x J omega`` for body rates ``cmd[1:]`` (rad/s) on the
+    quadrotor ``params``: the inverse of :func:`mix` (its sign vectors are orthogonal)."""
+    j = params.inertia
+    torque = j * gain * (cmd[1:] - ang_vel) + jnp.cross(ang_vel, j * ang_vel)
+    arm = params.arm_length / SQRT2
+    scaled = torque / jnp.stack([arm, arm, params.kappa])
+    return 0.25 * (params.mass * cmd[0] + scaled @ ROTOR_SIGNS)
 
 
 def _linear_acc(params: QuadParams, quat: Array, vel: Array, thrust: Array, drag: bool) -> Array:
@@ -153,10 +187,27 @@ MAX_UNROLLED_SUBSTEPS = 8
 """Sub-steps per control period up to which the compiled step is unrolled (the default has 4)."""
 
 
-def make_step(cfg: SimConfig) -> Callable[[QuadParams, QuadState, Array], QuadState]:
-    """Build step(params, state, thrust_cmd) advancing one control period ``cfg.ctrl_dt``.
+def rotor_command(cfg: SimConfig, params: QuadParams, ang_vel: Array, cmd: Array,
+                  ctrl: QuadParams | None = None) -> Array:
+    """The rotor thrusts (4,) in newtons that a command asks of the rotors at body rates ``ang_vel``
+    (see :func:`make_step`): in 'rotor' mode the command clipped to the bounds."""
+    if cfg.action == "rotor":
+        return jnp.clip(cmd, params.thrust_min, params.thrust_max)
+    ctrl = params if ctrl is None else ctrl
+    gain = jnp.asarray(cfg.rate_gain, jnp.float32)
+    share = (rate_controller(ctrl, gain, ang_vel, cmd) - ctrl.thrust_min) / (ctrl.thrust_max - ctrl.thrust_min)
+    return jnp.clip(params.thrust_min + share * (params.thrust_max - params.thrust_min), params.thrust_min,
+                    params.thrust_max)
 
-    The command (4,) in newtons is clipped to [thrust_min, thrust_max].
+
+def make_step(cfg: SimConfig) -> Callable[..., QuadState]:
+    """Build step(params, state, cmd, ctrl=None) advancing one control period ``cfg.ctrl_dt``.
+
+    'rotor': ``cmd`` (4,) is the rotor thrusts in newtons, clipped to [thrust_min, thrust_max]. 'rate':
+    ``cmd`` is (collective thrust m/s^2, body rates rad/s); at every sub-step :func:`rate_controller`,
+    which knows the quadrotor ``ctrl`` (default ``params``: a controller tuned for a nominal drone that
+    flies another), computes rotor thrusts, which go to the rotors as the same share of ``ctrl``'s
+    thrust range and so give ``params``' thrust at that share, clipped to its bounds.
     """
     f = make_derivative(cfg.drag)
     n = cfg.num_substeps
@@ -171,12 +222,10 @@ def make_step(cfg: SimConfig) -> Callable[[QuadParams, QuadState, Array], QuadSt
         mean = cmd + (thrust - cmd) * params.motor_tau / dt * (1.0 - decay)
         return mean, cmd + (thrust - cmd) * decay
 
-    def step(params: QuadParams, state: QuadState, cmd: Array) -> QuadState:
-        cmd = jnp.clip(cmd, params.thrust_min, params.thrust_max)
-
+    def step(params: QuadParams, state: QuadState, cmd: Array, ctrl: QuadParams | None = None) -> QuadState:
         def substep(carry, _):
             x, thrust = carry
-            mean, thrust = motor(params, thrust, cmd)
+            mean, thrust = motor(params, thrust, rotor_command(cfg, params, x[10:13], cmd, ctrl))
             x = rk4(f, params, x, mean, dt)
             return (x.at[3:7].set(x[3:7] / jnp.linalg.norm(x[3:7])), thrust), None
 

@@ -15,9 +15,18 @@ import jax.numpy as jnp
 from flax import struct
 from jax import Array
 
-from droneracing.core.dynamics import QuadParams, QuadState, SimConfig, hover_state, linear_acceleration, make_step
+from droneracing.core.dynamics import (
+    QuadParams,
+    QuadState,
+    SimConfig,
+    hover_state,
+    linear_acceleration,
+    make_step,
+    rotor_command,
+)
 from droneracing.core.gates import GATE_CRASHES, gate_events
 from droneracing.core.observation import GATE_FRAME_OBS_SIZE, GATE_OBS_SIZE, QUAD_OBS_SIZE, observe
+from droneracing.core.randomization import Randomization, draw_latency, draw_quad
 from droneracing.core.rewards import (
     RewardParams,
     RewardTerms,
@@ -33,7 +42,7 @@ from droneracing.core.rewards import (
     total_reward,
 )
 from droneracing.core.track import Track
-from droneracing.core.vecmath import quat_from_yaw
+from droneracing.core.vecmath import quat_from_yaw, quat_mul
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,7 +50,17 @@ class EnvConfig:
     """Static settings of the racing environment."""
 
     sim: SimConfig = SimConfig()
-    """Simulator settings (control period, RK4 sub-step, motor lag, drag)."""
+    """Simulator settings (control period, RK4 sub-step, motor lag, drag, the command interface)."""
+    latency: int = 0
+    """Command latency in whole control periods: the action of step t acts in step t + latency (the
+    delay line starts full of the hover command)."""
+    randomize: Randomization | None = None
+    """Dynamics randomization: every episode flies a quadrotor drawn at its reset (and a latency of
+    up to ``randomize.latency`` more periods) around ``params.quad``, which the rate controller keeps
+    as its model; None: every episode flies ``params.quad`` itself."""
+    obs_noise: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    """Standard deviations of the noise on the state the policy observes (the estimator's error):
+    position (m), velocity (m/s), attitude (rad, a rotation about a random axis), body rates (rad/s)."""
     num_gates_observed: int = 2
     """N, the number of future gates in the observation (the paper's default is two)."""
     gate_frame_obs: bool = True
@@ -74,6 +93,11 @@ class EnvConfig:
     extra_terms: tuple[tuple[str, Callable], ...] = ()
     """A user's reward terms, (name, fn) with fn(params, state, new_state, action) -> () pure and for
     one drone; each enters the reward times params.reward.extra[name] (droneracing.core.rewards)."""
+
+    @property
+    def delay_line(self) -> int:
+        """Past actions the environment keeps: the largest latency an episode may have."""
+        return self.latency + (self.randomize.latency if self.randomize is not None else 0)
 
     @property
     def obs_size(self) -> int:
@@ -124,6 +148,9 @@ class EnvState:
     steps: Array  # () int, control steps taken
     start: Array  # () int, where the episode started: HOVER, POOL or TRAJECTORY (START_KINDS)
     track: Track | None = None  # the track this episode flies (EnvConfig.track_bank); None: params.track
+    world: QuadParams | None = None  # the quadrotor this episode flies (EnvConfig.randomize); None: params.quad
+    delay: Array | None = None  # () int, this episode's latency in periods (EnvConfig.delay_line > 0)
+    queue: Array | None = None  # (delay_line, A): queue[k] is the action of k + 1 steps ago
 
 
 @struct.dataclass
@@ -135,6 +162,7 @@ class StepInfo:
     gate_index: Array  # () int, the gate that was the target during this step
     gate_offset: Array  # (2,) m, (y, z) in that gate's frame where its plane was crossed
     clearance: Array  # () m, closest approach of the body's surface to any gate frame this step
+    command: Array  # (4,) N, the rotor thrusts commanded at the start of this step (after the latency)
     cross_time: Array  # () s, interpolated time at which that plane was crossed
     lap_completed: Array
     lap_time: Array
@@ -224,6 +252,55 @@ def _initial_state(params: EnvParams, quad: QuadState, next_gate: Array, start: 
                     start=jnp.asarray(start, jnp.int32), track=track)
 
 
+def world(params: EnvParams, state: EnvState) -> QuadParams:
+    """The quadrotor an episode flies: its drawn one (EnvConfig.randomize) or params.quad."""
+    return params.quad if state.world is None else state.world
+
+
+def hover_action(sim: SimConfig, quad: QuadParams) -> Array:
+    """(4,) the action that holds ``quad`` in hover: every rotor at hover thrust, or the collective
+    thrust of hover at zero body rates."""
+    hover = thrust_to_action(quad, quad.mass * quad.gravity / 4.0)
+    return jnp.full(4, hover) if sim.action == "rotor" else jnp.stack([hover, 0.0, 0.0, 0.0])
+
+
+def action_to_command(sim: SimConfig, model: QuadParams, flown: QuadParams, action: Array) -> Array:
+    """The simulator's command of an action in [-1, 1]: rotor thrusts in ``flown``'s range (a
+    rotor command is a share of the rotor's thrust), or, in 'rate' mode, the collective thrust of
+    four rotors at ``model``'s thrust for action[0] (the controller's model) and body rates
+    ``action[1:] * sim.max_rate``."""
+    a = jnp.clip(action, -1.0, 1.0)
+    if sim.action == "rotor":
+        return action_to_thrust(flown, a)
+    collective = 4.0 * action_to_thrust(model, a[0]) / model.mass
+    return jnp.concatenate([collective[None], a[1:] * jnp.asarray(sim.max_rate, jnp.float32)])
+
+
+def state_noise(key: Array, quad: QuadState, std: tuple[float, float, float, float]) -> QuadState:
+    """``quad`` with Gaussian noise of standard deviations ``std`` (position, velocity, attitude as a
+    rotation vector, body rates) added: what a state estimator reports."""
+    k_pos, k_vel, k_att, k_rate = jax.random.split(key, 4)
+    rotvec = std[2] * jax.random.normal(k_att, (3,))
+    angle = jnp.linalg.norm(rotvec)
+    axis = rotvec / jnp.maximum(angle, 1e-12)
+    dq = jnp.concatenate([jnp.cos(0.5 * angle)[None], jnp.sin(0.5 * angle) * axis])
+    return quad.replace(pos=quad.pos + std[0] * jax.random.normal(k_pos, (3,)),
+                        vel=quad.vel + std[1] * jax.random.normal(k_vel, (3,)),
+                        quat=quat_mul(quad.quat, dq), ang_vel=quad.ang_vel + std[3] * jax.random.normal(k_rate, (3,)))
+
+
+def episode_world(r: Randomization, key: Array, quad: QuadParams) -> tuple[QuadParams, Array]:
+    """(quadrotor, extra latency in periods) that a reset with ``key`` draws around ``quad``."""
+    k = jax.random.fold_in(key, WORLD_KEY)
+    return draw_quad(k, quad, r), draw_latency(jax.random.fold_in(k, 1), r)
+
+
+def nominal_config(cfg: EnvConfig) -> EnvConfig:
+    """``cfg`` without dynamics randomization and observation noise: the world every evaluation flies
+    (fixed latency, motor lag, drag and the command interface stay)."""
+    return dataclasses.replace(cfg, randomize=None, obs_noise=(0.0, 0.0, 0.0, 0.0))
+
+
 def _start_quad(key: Array, params: EnvParams, t: Track) -> tuple:
     hover = hover_state(params.quad, t.start_pos, quat_from_yaw(t.start_yaw))
     return hover, jnp.int32(0), jnp.int32(HOVER), t
@@ -281,6 +358,10 @@ def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams, t: Track) -
 
 RACE_START_KEY = 0x5747
 """Folded into a reset's key for the draw of EnvConfig.race_start_prob."""
+WORLD_KEY = 0x3D0
+"""Folded into a reset's key for the draw of the episode's quadrotor and latency (EnvConfig.randomize)."""
+NOISE_KEY = 0x0B5
+"""Folded into a reset's or step's key for the observation noise (EnvConfig.obs_noise)."""
 
 
 CRASHES = (*GATE_CRASHES, "ground", "out of bounds")
@@ -315,23 +396,66 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
             out = _distributed_quad(cfg, key, params, track)
         return out if cfg.track_bank else (*out[:3], None)
 
+    noisy = any(cfg.obs_noise)
+    if len(cfg.obs_noise) != 4 or min(cfg.obs_noise) < 0.0:
+        raise ValueError(f"EnvConfig.obs_noise must be four standard deviations >= 0, got {cfg.obs_noise}")
+    if cfg.latency < 0:
+        raise ValueError(f"EnvConfig.latency must be >= 0 control periods, got {cfg.latency}")
+
     def observe_state(params: EnvParams, state: EnvState) -> Array:
         return observe(course(params, state), state.quad, state.acc, state.next_gate, cfg.num_gates_observed,
                        cfg.gate_frame_obs)
 
+    def observed(key: Array, params: EnvParams, state: EnvState) -> Array:
+        """What the policy observes: the state, through the estimator's noise if there is any."""
+        if not noisy:
+            return observe_state(params, state)
+        quad = state_noise(jax.random.fold_in(key, NOISE_KEY), state.quad, cfg.obs_noise)
+        return observe_state(params, state.replace(quad=quad))
+
+    def draw_world(key: Array | None, params: EnvParams) -> tuple[QuadParams | None, Array | None]:
+        """(the episode's quadrotor, its latency): drawn from ``key``, or the nominal ones without a key."""
+        if cfg.randomize is None:
+            w, extra = None, jnp.int32(0)
+        elif key is None:
+            w, extra = params.quad, jnp.int32(0)
+        else:
+            w, extra = episode_world(cfg.randomize, key, params.quad)
+        return w, (cfg.latency + extra if cfg.delay_line else None)
+
+    def start_state(params: EnvParams, quad: QuadState, next_gate: Array, start: Array, track: Track | None,
+                    w: QuadParams | None, delay: Array | None) -> EnvState:
+        flown = params.quad if w is None else w
+        queue = None if delay is None else jnp.broadcast_to(hover_action(cfg.sim, params.quad),
+                                                            (cfg.delay_line, 4))
+        # Pooled starts are in flight: their observed acceleration is not zero.
+        return _initial_state(params, quad, next_gate, start, track).replace(
+            acc=linear_acceleration(flown, quad, cfg.sim.drag), world=w, delay=delay, queue=queue)
+
     def reset_to(params: EnvParams, quad: QuadState, next_gate: Array,
                  start: Array = HOVER, track: Track | None = None) -> tuple[EnvState, Array]:
-        # Pooled starts are in flight: their observed acceleration is not zero.
-        state = _initial_state(params, quad, next_gate, start, track).replace(
-            acc=linear_acceleration(params.quad, quad, cfg.sim.drag))
+        state = start_state(params, quad, next_gate, start, track, *draw_world(None, params))
         return state, observe_state(params, state)
 
     def reset(key: Array, params: EnvParams) -> tuple[EnvState, Array]:
-        return reset_to(params, *init_quad(key, params))
+        w, delay = draw_world(key, params)
+        quad, next_gate, start, track = init_quad(key, params if w is None else params.replace(quad=w))
+        state = start_state(params, quad, next_gate, start, track, w, delay)
+        return state, observed(key, params, state)
+
+    def delayed(state: EnvState, action: Array) -> tuple[Array, Array | None]:
+        """(the action that acts this step, the delay line after it)."""
+        if state.queue is None:
+            return action, None
+        line = jnp.concatenate([action[None], state.queue])  # line[k]: the action of k steps ago
+        return line[state.delay], line[:-1]
 
     def advance(params: EnvParams, state: EnvState, action: Array) -> tuple[EnvState, RewardTerms, tuple]:
         track, gate = course(params, state), state.next_gate
-        quad = sim_step(params.quad, state.quad, action_to_thrust(params.quad, action))
+        flown = world(params, state)
+        acting, queue = delayed(state, jnp.clip(action, -1.0, 1.0))
+        cmd = action_to_command(cfg.sim, params.quad, flown, acting)
+        quad = sim_step(flown, state.quad, cmd, params.quad)
         p0, p1 = state.quad.pos, quad.pos
         event = gate_events(track, gate, p0, p1, params.quad.radius, cfg.miss_is_crash)
         kind = jnp.where(event.crashed, event.kind, jnp.where(p1[2] < params.quad.radius, GROUND, jnp.where(
@@ -355,27 +479,28 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
         lap_time = jnp.where(lap_done, t_cross - state.lap_start, state.last_lap_time)
         finished = passed & (gate == track.num_gates - 1) & (not track.closed)
         new = EnvState(
-            quad=quad, acc=linear_acceleration(params.quad, quad, cfg.sim.drag),
+            quad=quad, acc=linear_acceleration(flown, quad, cfg.sim.drag),
             next_gate=jnp.where(passed, (gate + 1) % track.num_gates, gate),
             gates_passed=state.gates_passed + passed, laps=state.laps + lap_done,
             lap_start=jnp.where(passed & (gate == 0), t_cross, state.lap_start), last_lap_time=lap_time,
             time=(state.steps + 1) * dt, steps=state.steps + 1, start=state.start,
-            track=state.track)
+            track=state.track, world=state.world, delay=state.delay, queue=queue)
         terms = terms.replace(extra=extra_values(cfg.extra_terms, params, state, new, action))
-        return new, terms, (passed, lap_done, crashed, finished, event.replace(kind=kind))
+        command = rotor_command(cfg.sim, flown, state.quad.ang_vel, cmd, params.quad)
+        return new, terms, (passed, lap_done, crashed, finished, event.replace(kind=kind), command)
 
     def step(key: Array, params: EnvParams, state: EnvState, action: Array):
         """Returns (state, obs, reward, terminated, truncated, info); finished episodes restart."""
-        new, terms, (passed, lap_done, crashed, finished, event) = advance(params, state, action)
+        new, terms, (passed, lap_done, crashed, finished, event, command) = advance(params, state, action)
         terminated = crashed | finished
         truncated = (new.steps >= cfg.max_steps) & ~terminated
-        final_obs = observe_state(params, new)
+        final_obs = observed(jax.random.fold_in(key, 1), params, new)
         reset_state, reset_obs = reset(key, params)
         done = terminated | truncated
         next_state = jax.tree.map(lambda a, b: jnp.where(done, a, b), reset_state, new)
         obs = jnp.where(done, reset_obs, final_obs)
         info = StepInfo(terms=terms, gate_passed=passed, gate_index=state.next_gate, gate_offset=event.offset,
-                        clearance=event.clearance,
+                        clearance=event.clearance, command=command,
                         cross_time=(state.steps + event.frac) * dt,
                         lap_completed=lap_done, lap_time=new.last_lap_time,
                         crashed=crashed, crash_kind=event.kind, finished=finished, final_obs=final_obs,

@@ -20,8 +20,9 @@ import numpy as np
 from flax import struct
 from jax import Array
 
-from droneracing.core.env import CRASHES, EnvConfig, EnvParams, make_env
+from droneracing.core.env import CRASHES, EnvConfig, EnvParams, make_env, nominal_config
 from droneracing.core.generate import perturb_track, random_track
+from droneracing.core.randomization import mismatch as mismatch_ranges
 from droneracing.core.track import Track
 from droneracing.evaluation.rollout import Policy
 
@@ -44,11 +45,14 @@ class RaceResult:
     duration: Array  # () s, until the race ended (or the time limit)
 
 
-def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, record: bool = False) -> Callable:
+def make_race(env_cfg: EnvConfig, policy: Policy, num_steps: int, laps: int, record: bool = False,
+              mismatch: float | None = None) -> Callable:
     """``race(params, key) -> RaceResult`` (with ``record``: also (positions (T, 3), speeds (T,), live (T,))
     of the race up to its end); vmap it over ``params.track`` for many tracks. Without ``record`` the
-    rollout stops once the race has ended (vmapped: once every race has), with the same result."""
-    env = make_env(race_config(env_cfg, num_steps))
+    rollout stops once the race has ended (vmapped: once every race has), with the same result. With
+    ``mismatch`` (a level), the race flies a quadrotor ``key`` draws around ``params.quad``
+    (:func:`droneracing.core.randomization.mismatch`): vmap it over keys for many."""
+    env = make_env(race_config(env_cfg, num_steps, mismatch))
     dt = env_cfg.sim.ctrl_dt
 
     def race(params: EnvParams, key: Array):
@@ -137,13 +141,28 @@ def batched_race(env_cfg: EnvConfig, params: EnvParams, num_steps: int, laps: in
     return lambda policy_args, tracks: program(policy_args, params, tracks)
 
 
-def race_config(env_cfg: EnvConfig, num_steps: int) -> EnvConfig:
+def race_config(env_cfg: EnvConfig, num_steps: int, mismatch: float | None = None) -> EnvConfig:
     """The environment settings of a race of ``num_steps`` control steps: every episode from the
     track's start at rest, on the track in the parameters (the start settings of training, which a
-    race does not read, at their defaults)."""
-    return dataclasses.replace(env_cfg, init="start", max_steps=num_steps + 1, track_bank=False, race_start_prob=0.0,
-                               init_pos_noise=EnvConfig.init_pos_noise, init_yaw_noise=EnvConfig.init_yaw_noise,
-                               init_behind=EnvConfig.init_behind)
+    race does not read, at their defaults), in the nominal world (no dynamics randomization nor
+    observation noise) or, with a ``mismatch`` level, on quadrotors drawn off the nominal one by up to
+    that much, with motor lag and drag simulated."""
+    cfg = dataclasses.replace(nominal_config(env_cfg), init="start", max_steps=num_steps + 1, track_bank=False,
+                              race_start_prob=0.0, init_pos_noise=EnvConfig.init_pos_noise,
+                              init_yaw_noise=EnvConfig.init_yaw_noise, init_behind=EnvConfig.init_behind)
+    if mismatch is None:
+        return cfg
+    sim = cfg.sim
+    world = mismatch_ranges(mismatch, sim.ctrl_dt, motor_lag=sim.motor_lag, drag=sim.drag)
+    return dataclasses.replace(cfg, randomize=world, sim=dataclasses.replace(sim, motor_lag=True, drag=True))
+
+
+def mismatch_races(env_cfg: EnvConfig, params: EnvParams, num_steps: int, laps: int, policy: Policy, level: float,
+                   keys: Array) -> RaceResult:
+    """The races of ``policy`` on ``params.track`` from its start, one per key, each on the quadrotor
+    its key draws at mismatch ``level`` (:func:`make_race`); batched over the keys."""
+    race = make_race(env_cfg, policy, num_steps, laps, mismatch=level)
+    return jax.jit(jax.vmap(lambda k: race(params.replace(bank=None), k)))(keys)
 
 
 def _race_program(env_cfg: EnvConfig, num_steps: int, laps: int, policy_from: Callable, record: bool) -> Callable:

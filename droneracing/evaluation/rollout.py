@@ -16,7 +16,7 @@ import numpy as np
 from jax import Array
 
 from droneracing.core.dynamics import to_vector
-from droneracing.core.env import EnvConfig, EnvParams, EnvState, action_to_thrust, make_env
+from droneracing.core.env import EnvConfig, EnvParams, EnvState, make_env, nominal_config
 from droneracing.core.gates import gate_events
 from droneracing.core.track import Track
 
@@ -45,7 +45,7 @@ class Rollout:
 
 def make_rollout(env_cfg: EnvConfig, policy: Policy, num_steps: int) -> Callable:
     """Build rollout(params, key) -> stacked (state_before, thrust_cmd, info) over num_steps."""
-    cfg = dataclasses.replace(env_cfg, init="start", max_steps=num_steps + 1)
+    cfg = dataclasses.replace(nominal_config(env_cfg), init="start", max_steps=num_steps + 1)
     env = make_env(cfg)
 
     def rollout(params: EnvParams, key: Array):
@@ -56,7 +56,7 @@ def make_rollout(env_cfg: EnvConfig, policy: Policy, num_steps: int) -> Callable
             k_pol, k_env = jax.random.split(k)
             action = policy(state, obs, k_pol)
             nxt, obs2, _, _, _, info = env.step(k_env, params, state, action)
-            return (nxt, obs2), (state, action_to_thrust(params.quad, action), info)
+            return (nxt, obs2), (state, info.command, info)
 
         _, out = jax.lax.scan(body, (state, obs), jax.random.split(key, num_steps))
         return out

@@ -1,5 +1,5 @@
-"""``droneracing reproduce table1|table2|table3|table4|table5``: the paper's tables, our figures beside
-its own (:mod:`droneracing.experiments`)."""
+"""``droneracing reproduce table1|table2|table3|table4|table5|simreal``: the paper's tables, our figures
+beside its own, and the sim-to-real table (:mod:`droneracing.experiments`)."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from pathlib import Path
 
 from droneracing.core.validation import SEED, InputError, at_least, check, positive
 from droneracing.experiments.ablations import table4, table5
+from droneracing.experiments.simreal import MPC_QUADS, simreal
 from droneracing.experiments.table1 import TABLE1_TRACKS, table1
 from droneracing.experiments.table_runs import TableSpec
 from droneracing.experiments.tables import OPTIMAL_COURSES, SHARED_RUNS, table2, table3
@@ -18,6 +19,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if args.minutes is not None:
         check(args.minutes, positive(), "option --minutes")
     check(args.seed, SEED, "option --seed")
+    if args.samples is None:
+        args.samples = 100 if args.table == "simreal" else 1000
     check(args.samples, at_least(1), "option --samples")
     seeds = check(args.seeds, at_least(1), "option --seeds")
     runs = Path(args.runs or f"runs/{SHARED_RUNS.get(args.table, args.table)}")
@@ -30,6 +33,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             raise InputError(f"option --tracks: {args.tracks!r}: give some of {', '.join(TABLE1_TRACKS)}, "
                              "comma-separated")
         data = table1(spec, tracks)
+    elif args.table == "simreal":
+        data = simreal(spec, mpc_quads=check(args.mpc_quads, at_least(0), "option --mpc-quads"))
     elif args.table == "table3":
         data = table3(spec, check(args.optimal, at_least(0), "option --optimal"))
     else:
@@ -43,7 +48,8 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
     """``reproduce table1|table2|table3|table4|table5 [--train] [--minutes M] [--runs DIR] [--out DIR] [--samples N]
     [--seed S] [--seeds N] [--tracks A,B] [--policy best|last]``."""
     p = subparsers.add_parser("reproduce", help="regenerate one of the paper's Tables I-V (our figures beside its own)")
-    p.add_argument("table", choices=["table1", "table2", "table3", "table4", "table5"])
+    p.add_argument("table", choices=["table1", "table2", "table3", "table4", "table5", "simreal"],
+                   help="a table of the paper, or simreal: policies and MPC under model mismatch (docs/sim_to_real.md)")
     p.add_argument("--train", action="store_true", help="train the table's runs that are missing or unfinished first")
     p.add_argument("--minutes", type=float, default=None,
                    help="wall-clock training budget per run, in place of the step budgets [table1: 135 M / 227 M "
@@ -53,7 +59,10 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
                    help="directory of the table's runs [runs/<table>; table4, table5: runs/table2, whose randomized "
                         "run is a row of theirs]")
     p.add_argument("--out", default=None, help="directory for the table and its evaluations [the --runs directory]")
-    p.add_argument("--samples", type=int, default=1000, help="test tracks per row [1000]")
+    p.add_argument("--samples", type=int, default=None,
+                   help="test tracks per row [1000]; simreal: quadrotors per mismatch level [100]")
+    p.add_argument("--mpc-quads", type=int, default=MPC_QUADS,
+                   help=f"simreal: quadrotors per level the MPC flies (the first of --samples) [{MPC_QUADS}]")
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the first training run of each row; test tracks use seed + 1 [0]")
     p.add_argument("--config", default=None, metavar="FILE",

@@ -13,7 +13,7 @@ from droneracing.interfaces.train_options import add_config_options, request_of
 from droneracing.learning import checkpoint as ckpt
 from droneracing.learning.config import PPOConfig, shown
 from droneracing.learning.request import check_request, late_schedules, preset_applied, train
-from droneracing.runs.evaluation import evaluate_many, evaluate_run
+from droneracing.runs.evaluation import evaluate_many, evaluate_mismatch, evaluate_run
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -82,9 +82,31 @@ def _evaluate_many(run_dir: Path, args: argparse.Namespace) -> int:
     return 0
 
 
+def _evaluate_mismatch(run_dir: Path, args: argparse.Namespace) -> int:
+    samples = 100 if args.samples is None else args.samples
+    s = evaluate_mismatch(run_dir, args.mismatch, samples=samples, seed=args.seed, laps=args.laps, out=args.out,
+                          policy=args.policy)
+    lap = f"{s['mean_lap_time_s']:.3f} s" if s["mean_lap_time_s"] else "none"
+    margin = s["min_margin_m"]
+    closest = f"{margin['min']:.3f} m (mean of races {margin['mean']:.3f} m)" if margin else "none"
+    print(f"{s['evaluation']}: {s['tracks']} quadrotors, success {100 * s['success_rate']:.1f}%, mean lap of "
+          f"successful races {lap}, closest crossing {closest}")
+    if s["crash_kinds"]:
+        print("crashes: " + ", ".join(f"{n} {kind}" for kind, n in s["crash_kinds"].items()))
+    out = Path(args.out) if args.out else run_dir / f"eval_{s['evaluation']}"
+    print(f"wrote {out / 'summary.json'}, {out / 'races.csv'}")
+    return 0
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    """Evaluate a run's best (or last) policy: K laps of its track, or races on many tracks."""
+    """Evaluate a run's best (or last) policy: K laps of its track, races on many tracks, or on many
+    mismatched quadrotors."""
     check(args.laps, at_least(1), "option --laps")
+    if args.mismatch is not None:
+        check(args.seed, SEED, "option --seed")
+        return _evaluate_mismatch(Path(args.run_dir), args)
+    if args.samples is None:
+        args.samples = 1000
     if args.tracks is not None or args.random_tracks is not None or args.randomize_gates is not None:
         check(args.seed, SEED, "option --seed")
         return _evaluate_many(Path(args.run_dir), args)
@@ -147,10 +169,14 @@ def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
                       help="race N random courses of complexity --level (from --seed)")
     many.add_argument("--randomize-gates", type=float, default=None, metavar="LEVEL",
                       help="race --samples perturbations of the run's track at LEVEL in [0, 1]")
+    many.add_argument("--mismatch", type=float, default=None, metavar="LEVEL",
+                      help="race the run's track on --samples quadrotors off the trained one by up to LEVEL in "
+                           "[0, 1) (mass, inertia, thrust, drag, motor lag, latency)")
     p.add_argument("--level", type=float, default=1.0,
                    help="complexity in [0, 1] of the --random-tracks courses [1: full, the test of Table III]")
-    p.add_argument("--samples", type=int, default=1000, help="perturbed tracks for --randomize-gates [1000]")
-    p.add_argument("--seed", type=int, default=1, help="seed of the random or perturbed tracks [1]")
+    p.add_argument("--samples", type=int, default=None,
+                   help="perturbed tracks for --randomize-gates [1000], quadrotors for --mismatch [100]")
+    p.add_argument("--seed", type=int, default=1, help="seed of the random or perturbed tracks or the quadrotors [1]")
     p.add_argument("--out", default=None, help="directory for the results of a many-track evaluation "
                                                "[RUN_DIR/eval_<what>]")
     p.set_defaults(func=cmd_evaluate)

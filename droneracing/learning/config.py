@@ -6,7 +6,9 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Callable
 
+from droneracing.core.dynamics import ACTIONS, SimConfig
 from droneracing.core.env import EnvConfig
+from droneracing.core.randomization import RELATIVE, Randomization
 from droneracing.core.validation import (
     MAX_STEPS,
     InputError,
@@ -98,6 +100,29 @@ class PPOConfig:
         "Initial states: 'distributed' (segment centres, then the state pool) or 'start'.")
     bounds_margin: float = documented(EnvConfig.bounds_margin,
         "Margin (m) around the box of the gates and the start beyond which the drone has crashed.")
+    action: str = documented(SimConfig.action,
+        "What the policy commands: 'rotor', the four rotor thrusts (the paper's); 'rate', collective thrust and body "
+        "rates, which the simulator's rate controller turns into rotor thrusts at every physics step (the command of a"
+        " flight controller: droneracing.core.dynamics.SimConfig).")
+    motor_lag: bool = documented(SimConfig.motor_lag,
+        "Simulate the first-order motor lag (time constant 33 ms, the quadrotor's motor_tau).")
+    drag: bool = documented(SimConfig.drag, "Simulate linear aerodynamic drag (the quadrotor's drag coefficients).")
+    latency: int = documented(EnvConfig.latency,
+        "Command latency in whole control periods: an action acts this many steps after it was taken.")
+    randomize_mass: float = documented(0.0,
+        "Dynamics randomization (not in the paper): every episode flies a quadrotor whose mass is the nominal one "
+        "times U(1 - r, 1 + r), drawn at its reset; 0: the nominal mass.")
+    randomize_inertia: float = documented(0.0, "... each diagonal entry of the inertia times U(1 - r, 1 + r).")
+    randomize_thrust: float = documented(0.0,
+        "... the rotors' thrust coefficient (their thrust at a command) times U(1 - r, 1 + r).")
+    randomize_arm_length: float = documented(0.0, "... the arm length times U(1 - r, 1 + r).")
+    randomize_drag: float = documented(0.0, "... each drag coefficient times U(1 - r, 1 + r) (needs drag).")
+    randomize_motor_tau: float = documented(0.0, "... the motor time constant times U(1 - r, 1 + r) (needs motor_lag).")
+    randomize_latency: int = documented(0,
+        "... a latency of 0 to this many control periods more than the fixed latency, drawn per episode.")
+    obs_noise: tuple[float, ...] = documented(EnvConfig.obs_noise,
+        "Standard deviations of the noise on the state the policy observes in training (the estimator's error): "
+        "position (m), velocity (m/s), attitude (rad), body rates (rad/s). Evaluations observe without noise.")
     progress: float = documented(0.0,
         "Weight of the paper's path-progress reward (projection onto the segment between gates).")
     approach: float = documented(1.0,
@@ -220,6 +245,20 @@ class PPOConfig:
                 object.__setattr__(self, name, Schedule(value))
 
     @property
+    def noise_in_rotor_modes(self) -> bool:
+        """The policy's noise is drawn in the rotor thrusts' modes: rotor_modes_noise, with the rotor action
+        (a 'rate' action's collective and body rates are those modes already)."""
+        return self.rotor_modes_noise and self.action == "rotor"
+
+    @property
+    def randomization(self) -> Randomization | None:
+        """The dynamics randomization of the config's environment; None where every range is 0."""
+        ranges = {name: getattr(self, f"randomize_{name}") for name in RELATIVE}
+        if not any(ranges.values()) and not self.randomize_latency:
+            return None
+        return Randomization(**ranges, latency=self.randomize_latency)
+
+    @property
     def batch_size(self) -> int:
         """Transitions per update."""
         return self.num_envs * self.num_steps
@@ -238,6 +277,8 @@ SECTIONS: dict[str, tuple[str, ...]] = {
             "bounds_margin", "init_trajectory", "init_trajectory_prob", "race_start_prob", "pool_prob",
             "pool_crash_threshold", "pool_hysteresis", "pool_success_threshold", "pool_per_gate", "track_sampler",
             "track_level", "perturb_bounds", "train_bounds_scale", "random_gates", "track_bank"),
+    "dynamics": ("action", "motor_lag", "drag", "latency", "randomize_mass", "randomize_inertia", "randomize_thrust",
+                 "randomize_arm_length", "randomize_drag", "randomize_motor_tau", "randomize_latency", "obs_noise"),
     "reward": ("progress", "approach", "approach_funnel", "body_rate", "safety", "d_max", "crash", "crash_penalty",
                "crash_speed", "gate_bonus", "gate_scale"),
     "curriculum": ("curriculum", "curriculum_start", "curriculum_step", "curriculum_raise_below",
@@ -246,7 +287,8 @@ SECTIONS: dict[str, tuple[str, ...]] = {
                    "policy_average"),
 }
 """The sections of a config file and of a run's config.json, and the fields of each: PPO, the
-environment (track, quadrotor, starts, track sampler), the reward, the curriculum, the evaluation."""
+environment (track, quadrotor, starts, track sampler), the simulated dynamics (command interface, motor
+lag, drag, latency, randomization, observation noise), the reward, the curriculum, the evaluation."""
 
 _STEPS, _WEIGHT = steps(), at_least(0, float)
 RULES: dict[str, Rule] = {
@@ -276,6 +318,9 @@ RULES: dict[str, Rule] = {
     "curriculum_lower_above": unit(), "track_replay": unit(hi_open=True), "validation_tracks": at_least(1),
     "validation_starts": at_least(1),
     "schedule_clock": Rule(str, choices=("steps", "full_level")),
+    "action": Rule(str, choices=ACTIONS), "motor_lag": Rule(bool), "drag": Rule(bool), "latency": at_least(0),
+    **{f"randomize_{name}": unit(hi_open=True) for name in RELATIVE}, "randomize_latency": at_least(0),
+    "obs_noise": Rule(list, lo=0, hi=100),
 }
 """What each PPOConfig field may hold (every field has a rule; a schedule's start and end each)."""
 
@@ -291,6 +336,12 @@ def check_config(cfg: PPOConfig, where: Callable[[str], str] = lambda name: f"co
     the field (``where(name)``: as an option, or a file's field), its value and what is allowed."""
     check_values({f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}, where)
     named = lambda name: f"{where(name)} ({getattr(cfg, name)})"  # noqa: E731
+    if len(cfg.obs_noise) != 4:
+        raise InputError(f"{named('obs_noise')} must be four numbers: position (m), velocity (m/s), attitude (rad), "
+                         "body rates (rad/s)")
+    for name, effect in (("randomize_drag", "drag"), ("randomize_motor_tau", "motor_lag")):
+        if getattr(cfg, name) and not getattr(cfg, effect):
+            raise InputError(f"{named(name)} needs {where(effect)} on (it randomizes what is not simulated)")
     if len(cfg.perturb_bounds) != 4:
         raise InputError(f"{named('perturb_bounds')} must be four numbers: dx, dy, dz (m), dyaw (rad)")
     if cfg.twr and cfg.twr <= 1.0:

@@ -34,8 +34,9 @@ class ActorCritic(nn.Module):
     init_log_std: float = -1.0
     min_log_std: float = -20.0
     """Floor of the log standard deviation, so exploration cannot collapse."""
-    action_bias: float = 0.0
-    """The initial mean action (e.g. hover thrust): an offset before the tanh, or added to a linear mean."""
+    action_bias: float | tuple[float, ...] = 0.0
+    """The initial mean action (e.g. hover thrust), one for all or one per action: an offset before the
+    tanh, or added to a linear mean."""
     tanh_mean: bool = True
     """Mean = tanh(actor); false: the actor's output itself (unbounded; actions are clipped where they act)."""
 
@@ -43,9 +44,9 @@ class ActorCritic(nn.Module):
     def __call__(self, obs: Array) -> tuple[Array, Array, Array]:
         pre = MLP(self.hidden, self.action_dim, out_scale=0.01, name="actor")(obs)
         if self.tanh_mean:
-            mean = jnp.tanh(pre + jnp.arctanh(jnp.clip(self.action_bias, -0.99, 0.99)))
+            mean = jnp.tanh(pre + jnp.arctanh(jnp.clip(jnp.asarray(self.action_bias), -0.99, 0.99)))
         else:
-            mean = pre + self.action_bias
+            mean = pre + jnp.asarray(self.action_bias)
         log_std = self.param("log_std", nn.initializers.constant(self.init_log_std), (self.action_dim,))
         log_std = jnp.maximum(log_std, self.min_log_std)
         value = MLP(self.hidden, 1, out_scale=1.0, name="critic")(obs)[..., 0]
@@ -129,7 +130,7 @@ def make_policy(model: ActorCritic, net_params, stats: RunningStats, determinist
     """An evaluate.py policy ``policy(state, obs, key) -> action`` from trained parameters.
 
     The stochastic policy (``deterministic=False``) samples like training only when given the
-    training's noise basis, ``noise_basis(cfg.rotor_modes_noise)``.
+    training's noise basis, ``noise_basis(cfg.noise_in_rotor_modes)``.
     """
 
     def policy(state, obs: Array, key: Array) -> Array:

@@ -79,7 +79,7 @@ def ppo_loss(net_params, apply_fn: Callable, batch: Batch, cfg: PPOConfig,
     """Clipped surrogate + clipped value loss - entropy bonus; advantages normalized per minibatch
     (a minibatch split over devices under ``axis_name`` is normalized as a whole)."""
     mean, log_std, value = apply_fn(net_params, batch.obs)
-    log_prob = gaussian_log_prob(mean, log_std, batch.action, noise_basis(cfg.rotor_modes_noise))
+    log_prob = gaussian_log_prob(mean, log_std, batch.action, noise_basis(cfg.noise_in_rotor_modes))
     ratio = jnp.exp(log_prob - batch.log_prob)
     adv = _normalized(batch.advantage, axis_name)
     policy_loss = -jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - cfg.clip_eps, 1 + cfg.clip_eps) * adv).mean()

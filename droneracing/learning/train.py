@@ -103,7 +103,7 @@ def rollout(key: Array, env: Env, apply_fn: Callable, ts: TrainState, cfg: PPOCo
     crash memory): the memory (:func:`droneracing.learning.tracks.remember_crashes`) holds each env's last
     course it crashed on in this rollout when replay_slots(cfg) > 0, else it is None."""
     step = jax.vmap(env.step, in_axes=(0, None, 0, 0))
-    basis = noise_basis(cfg.rotor_modes_noise)
+    basis = noise_basis(cfg.noise_in_rotor_modes)
     replay = replay_slots(cfg) > 0
 
     def body(carry, k):
@@ -222,12 +222,14 @@ def _optimizer(cfg: PPOConfig, lr) -> optax.GradientTransformation:
 
 
 def policy_model(cfg: PPOConfig, quad: QuadParams) -> ActorCritic:
-    """The actor-critic of a config for a quadrotor: its action offset is the hover thrust and its
-    noise is scaled to the quadrotor (:func:`noise_shift`)."""
-    hover = thrust_to_action(quad, quad.mass * quad.gravity / 4.0)
+    """The actor-critic of a config for a quadrotor: its action offset is the hover command (every rotor's
+    hover thrust, or the collective thrust of hover at zero body rates) and its noise is scaled to the
+    quadrotor (:func:`noise_shift`)."""
+    hover = float(thrust_to_action(quad, quad.mass * quad.gravity / 4.0))
     shift = noise_shift(quad)
+    bias = hover if cfg.action == "rotor" else (hover, 0.0, 0.0, 0.0)
     return ActorCritic(hidden=tuple(cfg.hidden), init_log_std=cfg.init_log_std + shift,
-                       min_log_std=cfg.min_log_std.lowest + shift, action_bias=float(hover), tanh_mean=cfg.tanh_mean)
+                       min_log_std=cfg.min_log_std.lowest + shift, action_bias=bias, tanh_mean=cfg.tanh_mean)
 
 
 def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | None = None,

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import jax
 import numpy as np
 
-from droneracing.core.env import make_params
+from droneracing.core.env import episode_world, make_params
 from droneracing.core.files import provenance, write_csv_rows, write_json
 from droneracing.core.track import load_track, stack_tracks, track_length, unpad_track
 from droneracing.core.validation import InputError, at_least, check, unit
@@ -158,4 +159,52 @@ def evaluate_many(run_dir: str | Path, *, tracks_dir: str | Path | None = None, 
         plot_track_grid([t for t, *_ in grid], [tr for _, tr, *_ in grid],
                         [f"{n}{'' if ok else ' (x)'}" for _, _, n, ok in grid], out / "races.png",
                         title=f"{kind}: {agg}")
+    return summary
+
+
+def evaluate_mismatch(run_dir: str | Path, level: float, samples: int = 100, seed: int = 1, laps: int = 4,
+                      out: str | Path | None = None, policy: str = "best") -> dict:
+    """Race the run's ``policy`` on its track from the start at rest, ``samples`` times, each on a
+    quadrotor drawn off the run's by up to ``level`` (mass, inertia, thrust, drag, motor lag, latency:
+    :func:`droneracing.core.randomization.mismatch`; motor lag and drag always simulated). Writes
+    summary.json (success rate, mean lap, closest crossing, every race with its quadrotor) and
+    races.csv to ``out`` (default: a directory in the run); returns the summary."""
+    check(level, unit(hi_open=True), "option --mismatch")
+    check(samples, at_least(1), "option --samples")
+    check(laps, at_least(1), "option --laps")
+    if policy not in POLICIES:
+        raise InputError(f"option --policy: {policy!r} is not one of {', '.join(POLICIES)}")
+    run = Run.load(run_dir, policy)
+    cfg, env_cfg = run.config, run.env_config
+    if cfg.track_sampler == "random":
+        raise InputError("option --mismatch: the run was trained on random tracks; it has no track to race")
+    params = make_params(run.quad, run.track)
+    steps = mt.race_steps(run.track, laps, cfg.eval_max_lap_s, env_cfg.sim.ctrl_dt)
+    keys = jax.random.split(jax.random.PRNGKey(seed), samples)
+    racer = DeterministicPolicy(run.model)(run.net_params, run.stats)
+    result = jax.tree.map(np.asarray, mt.mismatch_races(env_cfg, params, steps, laps, racer, level, keys))
+    world = mt.race_config(env_cfg, steps, level).randomize
+    quads, latency = jax.device_get(jax.vmap(lambda k: episode_world(world, k, run.quad))(keys))
+    nominal = {"mass": float(run.quad.mass), "thrust_max": float(run.quad.thrust_max)}
+    extra = {"mass_factor": [round(float(m) / nominal["mass"], 5) for m in quads.mass],
+             "thrust_factor": [round(float(f) / nominal["thrust_max"], 5) for f in quads.thrust_max],
+             "inertia_kg_m2": [[round(float(v), 7) for v in j] for j in quads.inertia],
+             "drag_1_s": [[round(float(v), 5) for v in d] for d in quads.drag],
+             "motor_tau_s": [round(float(t), 5) for t in quads.motor_tau],
+             "latency_periods": [int(env_cfg.latency + k) for k in latency]}
+    races = mt.rows(result, [f"quad_{i:04d}" for i in range(samples)], extra)
+    kind = f"mismatch_{level:g}_{samples}_seed{seed}" + ("" if policy == "best" else f"_{policy}")
+    out = Path(out) if out is not None else Path(run_dir) / f"eval_{kind}"
+    out.mkdir(parents=True, exist_ok=True)
+    meta = ckpt.load_meta(run_dir) if (Path(run_dir) / ckpt.CHECKPOINT).exists() else {}
+    summary = {"run": str(run_dir), "policy_file": run.policy_file, "train_steps": meta.get("steps"),
+               "evaluation": kind, "mismatch": level, "laps_on_circuits": laps,
+               "world": {**dataclasses.asdict(world), "motor_lag": True, "drag": True},
+               **mt.aggregate(result),
+               **provenance(seed, {"mismatch": level, "samples": samples, "laps": laps,
+                                   "train_config": config_to_dict(cfg)}),
+               "races": races}
+    write_json(out / "summary.json", summary)
+    write_csv_rows(out / "races.csv", [{k: (";".join(map(str, v)) if isinstance(v, list) else v)
+                                        for k, v in row.items()} for row in races])
     return summary

@@ -95,6 +95,13 @@ def policy_metadata(run) -> dict:
             "formula": "thrust_i = thrust_min + 0.5 * (action_i + 1) * (thrust_max - thrust_min)",
             "rotors": "f1..f4: roll torque l(f1 - f2 - f3 + f4), pitch l(-f1 - f2 + f3 + f4), "
                       "yaw kappa(f1 - f2 + f3 - f4), l = arm_length / sqrt(2)"},
+        "action": env_cfg.sim.action,
+        **({} if env_cfg.sim.action == "rotor" else {"action_to_rate_command": {
+            "collective_formula": "c = 4 * (thrust_min + 0.5 * (action_0 + 1) * (thrust_max - thrust_min)) / mass "
+                                  "(m/s^2)",
+            "rate_formula": "omega_i = action_i * max_rate_i (rad/s, body x, y, z)",
+            "max_rate_rad_s": list(env_cfg.sim.max_rate), "mass_kg": float(quad.mass),
+            "rate_gain_1_s": list(env_cfg.sim.rate_gain)}}),
         "ctrl_dt_s": env_cfg.sim.ctrl_dt,
         "track": track_metadata(run),
         "quad": {f.name: np.asarray(getattr(quad, f.name)).tolist() for f in dataclasses.fields(quad)},
@@ -181,8 +188,10 @@ def export_policy(run, fmt: str = "onnx", out: str | Path | None = None) -> Path
     if fmt == "c":  # a directory: droneracing_policy.h and .c (droneracing.runs.export_c)
         out = Path(out) if out is not None else run.directory / "policy_c"
         out.mkdir(parents=True, exist_ok=True)
+        sim = run.env_config.sim
         atomic_write_bytes(out / HEADER, c_header(policy, float(run.quad.thrust_min), float(run.quad.thrust_max),
-                                                  metadata).encode())
+                                                  metadata, float(run.quad.mass),
+                                                  sim.max_rate if sim.action == "rate" else None).encode())
         atomic_write_bytes(out / SOURCE, c_source(policy).encode())
         return out
     out = Path(out) if out is not None else run.directory / f"policy.{fmt}"

@@ -11,7 +11,10 @@ the observation's z-score clipped to +-obs_clip, the actor's tanh layers, the fi
 rotor commands to [-1, 1]. float32 throughout, weights as ``static const float`` arrays, no heap, no
 state: call it at the control rate with the observation of :mod:`droneracing.core.observation`. A
 command a in [-1, 1] is rotor thrust ``THRUST_MIN + (a + 1) / 2 (THRUST_MAX - THRUST_MIN)`` newtons
-(the header's DRONERACING_THRUST_MIN_N / _MAX_N, the quadrotor the policy was trained on).
+(the header's DRONERACING_THRUST_MIN_N / _MAX_N, the quadrotor the policy was trained on). A policy of
+the rate interface (``DRONERACING_ACTION_RATE 1``) commands instead the collective thrust
+``4 (THRUST_MIN + (a0 + 1) / 2 (THRUST_MAX - THRUST_MIN)) / MASS`` m/s^2 and the body rates
+``a1..a3 * DRONERACING_MAX_RATE_X/_Y/_Z`` rad/s, for the flight controller's rate loop.
 """
 
 from __future__ import annotations
@@ -41,9 +44,16 @@ def _floats(values: np.ndarray, per_line: int = 8) -> str:
     return ",\n    ".join(rows)
 
 
-def c_header(policy: ExportedPolicy, thrust_min: float, thrust_max: float, metadata: dict) -> str:
-    """The header: the interface and the policy's provenance as a comment."""
+def c_header(policy: ExportedPolicy, thrust_min: float, thrust_max: float, metadata: dict, mass: float,
+             max_rate: tuple[float, float, float] | None = None) -> str:
+    """The header: the interface and the policy's provenance as a comment; ``max_rate`` for a policy
+    of the rate interface (None: rotor commands)."""
     about = json.dumps(metadata, sort_keys=True)[:2000].replace("*/", "* /")
+    rate = "" if max_rate is None else "".join(
+        f"#define DRONERACING_MAX_RATE_{axis} {_lit(v)}  /* rad/s at a command of 1 */\n"
+        for axis, v in zip("XYZ", max_rate))
+    what = ("4 rotor commands in [-1, 1]" if max_rate is None else
+            "collective thrust and body rates x, y, z, each in [-1, 1]")
     return f"""/* droneracing policy, exported for a flight controller. Generated; do not edit.
  * {about}
  */
@@ -54,12 +64,14 @@ def c_header(policy: ExportedPolicy, thrust_min: float, thrust_max: float, metad
 #define DRONERACING_ACT_DIM 4
 #define DRONERACING_THRUST_MIN_N {_lit(thrust_min)}
 #define DRONERACING_THRUST_MAX_N {_lit(thrust_max)}
-
+#define DRONERACING_MASS_KG {_lit(mass)}
+#define DRONERACING_ACTION_RATE {0 if max_rate is None else 1}  /* 0: rotor commands; 1: collective and body rates */
+{rate}
 #ifdef __cplusplus
 extern "C" {{
 #endif
 
-/* obs: DRONERACING_OBS_DIM floats (droneracing.core.observation); action: 4 rotor commands in [-1, 1]. */
+/* obs: DRONERACING_OBS_DIM floats (droneracing.core.observation); action: {what}. */
 void droneracing_act(const float *obs, float *action);
 
 #ifdef __cplusplus
