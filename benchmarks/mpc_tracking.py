@@ -4,11 +4,13 @@ The reference is the time-optimal lap of Split-S planned for the paper's quadrot
 ``thrust_max`` x (1 - margin) and 0.1 m between the body and the frames, preceded by the minimum-time
 lead-in from the start at rest (``droneracing.baselines.tracking.lead_in``). Three controllers fly it
 from the start at rest for 2 timed laps through ``droneracing.core.env`` (10 m crash box, as
-``droneracing plan``): the MPC with IPOPT (its default), the MPC with the SQP solver, and the SE(3)
-tracker; each on the quadrotor it models, on one 20% lighter and one 20% heavier (the controllers
-keep the nominal mass; their commands are normalized with the model's rotor bounds), and with the
-simulator's motor lag and drag on, which none of them models. Tracking error:
-the distance from the reference's position at the same time, every control period.
+``droneracing plan``): the MPC with IPOPT (its default), the MPC with the SQP solver, both with the
+rigid-body model (``MPCConfig(motor_lag=False, drag=False)``), and the SE(3) tracker; each on the
+quadrotor it models, on one 20% lighter and one 20% heavier (the controllers keep the nominal mass;
+their commands are normalized with the model's rotor bounds), and with the simulator's motor lag and
+drag on, which none of them models. In that last world a fourth row flies the MPC (IPOPT) whose model
+has the lag and the drag (``MPCConfig(motor_lag=True, drag=True)``, reading the produced rotor thrusts).
+Tracking error: the distance from the reference's position at the same time, every control period.
 
 Usage: .venv/bin/python benchmarks/mpc_tracking.py [--margin 0.1] [--laps 2] [--out PATH]
 Writes benchmarks/results/mpc_tracking.json (by default).
@@ -38,6 +40,10 @@ RESULTS = Path(__file__).parent / "results"
 ENV = EnvConfig(bounds_margin=10.0)  # as `droneracing plan`
 UNMODELLED = dataclasses.replace(ENV, sim=SimConfig(motor_lag=True, drag=True))  # what no controller models
 CASES = ((1.0, ENV), (0.8, ENV), (1.2, ENV), (1.0, UNMODELLED))  # (flown mass / modelled mass, environment)
+RIGID = MPCConfig(motor_lag=False, drag=False)
+"""The MPC of the rows "mpc" and "mpc-sqp": the rigid-body model, whatever the simulator."""
+MODELLED = MPCConfig(motor_lag=True, drag=True)
+"""The MPC of the row "mpc-lagdrag" (in the lag+drag world only): its model has the motor lag and the drag."""
 
 
 def se3_flight(reference, track, world, model, env: EnvConfig, laps: int, max_time: float) -> dict:
@@ -59,7 +65,7 @@ def mpc_flight(reference, track, world, model, env: EnvConfig, laps: int, mpc: M
 
 
 def main() -> None:
-    """Plan Split-S, fly the reference with both controllers and write the figures."""
+    """Plan Split-S, fly the reference with every controller in every world and write the figures."""
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--margin", type=float, default=0.1, help="share of thrust_max kept back in the plan")
     ap.add_argument("--laps", type=int, default=2)
@@ -72,25 +78,27 @@ def main() -> None:
     reference = reference_for_plan(plan, track, weak)
     lead_in_s = float(reference.loop_start)
     max_time = lead_in_s + (args.laps + 0.5) * plan.lap_time + 2.0
-    mpc = MPCConfig()
+    mpcs = {"mpc": RIGID, "mpc-sqp": dataclasses.replace(RIGID, solver="sqp"), "mpc-lagdrag": MODELLED}
     rows = []
     for factor, env in CASES:
         world = model.replace(mass=model.mass * factor)
-        for name in ("mpc", "mpc-sqp", "se3"):
+        names = ("mpc", "mpc-sqp", "se3") + (("mpc-lagdrag",) if env.sim.motor_lag or env.sim.drag else ())
+        for name in names:
             load = os.getloadavg()[0]
             if name == "se3":
                 figures = se3_flight(reference, track, world, model, env, args.laps, max_time)
+                modelled = {"model_motor_lag": False, "model_drag": False}
             else:
-                cfg = mpc if name == "mpc" else dataclasses.replace(mpc, solver="sqp")
-                figures = mpc_flight(reference, track, world, model, env, args.laps, cfg)
+                figures = mpc_flight(reference, track, world, model, env, args.laps, mpcs[name])
+                modelled = {"model_motor_lag": mpcs[name].motor_lag, "model_drag": mpcs[name].drag}
             row = {"controller": name, "mass_factor": factor, "motor_lag": env.sim.motor_lag, "drag": env.sim.drag,
-                   "load_1min": load, **figures}
+                   **modelled, "load_1min": load, **figures}
             rows.append(row)
             print({k: v for k, v in row.items() if k != "summary"}, flush=True)
     write_json(args.out, {
         "track": "split_s", "thrust_to_weight": meta["thrust_to_weight"], "margin": args.margin, "laps": args.laps,
         "planned_lap_s": plan.lap_time, "plan_status": plan.solver_status, "lead_in_s": lead_in_s,
-        "mpc": dataclasses.asdict(mpc), "se3": dataclasses.asdict(SE3Gains()),
+        "mpc": {name: dataclasses.asdict(cfg) for name, cfg in mpcs.items()}, "se3": dataclasses.asdict(SE3Gains()),
         "env": {"bounds_margin": ENV.bounds_margin}, "rows": rows, "cpus": os.cpu_count(),
         **provenance(config={**vars(args), "out": str(args.out)})})
 

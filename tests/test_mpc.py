@@ -1,8 +1,12 @@
-"""The tracking MPC (droneracing.baselines.mpc): references, the time index, flights through the judge."""
+"""The tracking MPC (droneracing.baselines.mpc): references, the time index, flights through the judge, the
+model's motor lag, drag and delay compensation."""
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from droneracing.baselines.casadi_model import model_step_sx
 from droneracing.baselines.mpc import (
     MPCConfig,
     MPCController,
@@ -14,7 +18,7 @@ from droneracing.baselines.mpc import (
 )
 from droneracing.baselines.timeopt import TimeOptConfig, plan_time_optimal
 from droneracing.baselines.tracking import reduce_thrust
-from droneracing.core.dynamics import paper_quad, to_vector
+from droneracing.core.dynamics import SimConfig, from_vector, make_step, paper_quad, to_vector
 from droneracing.core.env import EnvConfig, make_params
 from droneracing.core.files import write_trajectory_csv
 from droneracing.core.track import make_track
@@ -130,14 +134,92 @@ def test_commands_are_shares_of_the_model_rotor_range(forward_flight):
     np.testing.assert_allclose(flight.rollout.thrusts[0], 1.1 * hover, rtol=1e-3)
 
 
-def test_mpc_tracks_a_time_optimal_lap(five_gates):
+_PLANNED: dict = {}
+"""The five-gate plan of :func:`five_gate_lap`, planned once for this module's tests."""
+
+
+@pytest.fixture
+def five_gate_lap(five_gates):
+    """(track, plan, reference): the lap of ``five_gates`` planned time-optimal for 85% of the rotor thrust,
+    and its reference with the lead-in from rest."""
+    if "lap" not in _PLANNED:
+        weak = reduce_thrust(QUAD, 0.15)
+        plan = plan_time_optimal(five_gates, weak, TimeOptConfig(clearance=0.1))
+        _PLANNED["lap"] = five_gates, plan, reference_for_plan(plan, five_gates, weak)
+    return _PLANNED["lap"]
+
+
+def test_mpc_tracks_a_time_optimal_lap(five_gate_lap):
     """Planned for 85% of the rotor thrust, flown on the full quadrotor, from rest through one timed lap."""
-    weak = reduce_thrust(QUAD, 0.15)
-    plan = plan_time_optimal(five_gates, weak, TimeOptConfig(clearance=0.1))
-    flight = fly_mpc(reference_for_plan(plan, five_gates, weak), five_gates, QUAD, QUAD, laps=1,
-                     env_cfg=EnvConfig(bounds_margin=10.0))
+    track, plan, reference = five_gate_lap
+    flight = fly_mpc(reference, track, QUAD, QUAD, laps=1, env_cfg=EnvConfig(bounds_margin=10.0))
     f, s = flight.figures(), summarize(flight.rollout, 1)
     assert not f["crashed"] and s["laps_completed"] == 1 and s["gates_passed"] == 6
     assert abs(f["lap_times_s"][0] - plan.lap_time) < 0.02, (f["lap_times_s"], plan.lap_time)
     assert f["rms_error_m"] < 0.02 and f["max_error_m"] < 0.05, f
     assert f["peak_speed_mps"] > 10.0
+
+
+@pytest.mark.parametrize("motor_lag, drag", [(False, True), (True, True)])
+def test_casadi_model_step_equals_the_simulator_step(motor_lag, drag):
+    """One control period of model_step_sx equals make_step's (float64) with the same sub-steps."""
+    sim = SimConfig(motor_lag=motor_lag, drag=drag)
+    step, model = jax.jit(make_step(sim)), model_step_sx(QUAD, sim.num_substeps, motor_lag, drag)
+    rng = np.random.default_rng(2)
+    with jax.enable_x64(True):
+        p64 = jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), QUAD)
+        for _ in range(10):
+            x = np.r_[rng.normal(size=3), rng.normal(size=4), 3 * rng.normal(size=3), 5 * rng.normal(size=3)]
+            x[3:7] /= np.linalg.norm(x[3:7])
+            f0, u = rng.uniform(0.0, float(QUAD.thrust_max), (2, 4))
+            new = step(p64, from_vector(jnp.asarray(x), jnp.asarray(f0)), jnp.asarray(u))
+            want = np.r_[np.asarray(to_vector(new)), np.asarray(new.thrust) if motor_lag else []]
+            got = np.asarray(model(np.r_[x, f0] if motor_lag else x, u, sim.ctrl_dt)).ravel()
+            np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+
+
+def test_config_follows_the_simulator_unless_set():
+    sim = SimConfig(motor_lag=True, drag=True)
+    assert MPCConfig().resolved(sim) == MPCConfig(motor_lag=True, drag=True)
+    assert MPCConfig(drag=False).resolved(sim) == MPCConfig(motor_lag=True, drag=False)
+    assert MPCConfig().resolved(SimConfig()) == MPCConfig(motor_lag=False, drag=False)
+
+
+def test_a_lagged_model_needs_the_produced_thrust(forward_flight):
+    t, states, thrusts = forward_flight
+    ref = reference_from_arrays(t, states, thrusts, QUAD)
+    controller = MPCController(ref, QUAD, MPCConfig(motor_lag=True))
+    assert controller.nx == 17
+    with pytest.raises(ValueError, match="produced rotor thrusts"):
+        controller(t[60], states[60])
+    u = controller(t[60], states[60], thrusts[60])  # on the reference in its steady part, the motors at its thrust
+    np.testing.assert_allclose(u, thrusts[60], atol=1e-3)
+
+
+def test_modelling_lag_and_drag_flies_the_lap_that_a_rigid_body_model_crashes(five_gate_lap):
+    """The world's simulator has motor lag and drag. The MPC that models both (by default: as the simulator)
+    flies the time-optimal lap from rest, within 1.5 cm RMS; with the rigid-body model it crashes before gate 1."""
+    track, plan, reference = five_gate_lap
+    env = EnvConfig(bounds_margin=10.0, sim=SimConfig(motor_lag=True, drag=True))
+    flight = fly_mpc(reference, track, QUAD, QUAD, laps=1, env_cfg=env)
+    f, s = flight.figures(), summarize(flight.rollout, 1)
+    assert not f["crashed"] and s["laps_completed"] == 1 and s["gates_passed"] == 6, f
+    assert abs(f["lap_times_s"][0] - plan.lap_time) < 0.02, (f["lap_times_s"], plan.lap_time)
+    assert f["rms_error_m"] < 0.015 and f["max_error_m"] < 0.05, f
+    rigid = fly_mpc(reference, track, QUAD, QUAD, laps=1, env_cfg=env, mpc=MPCConfig(motor_lag=False, drag=False))
+    g = rigid.figures()
+    assert g["crashed"] and summarize(rigid.rollout, 1)["gates_passed"] == 0, g
+    assert g["rms_error_m"] > 10 * f["rms_error_m"], (g, f)
+
+
+def test_delay_compensation_tracks_through_a_command_latency(forward_flight):
+    """With one control period of latency, solving from the state the model predicts under the command still in
+    the delay line tracks the open-loop flight exactly (model = world); solving from the measurement lags it."""
+    t, states, thrusts = forward_flight
+    ref = reference_from_arrays(t, states, thrusts, QUAD)
+    env = EnvConfig(latency=1)
+    on, off = (fly_mpc(ref, straight_course(), QUAD, QUAD, laps=1, env_cfg=env, max_time=1.5,
+                       mpc=MPCConfig(delay_compensation=c)).figures() for c in (True, False))
+    assert not on["crashed"] and not off["crashed"]
+    assert on["rms_error_m"] < 1e-3 and on["max_error_m"] < 2e-3, on
+    assert off["rms_error_m"] > 0.01 and off["rms_error_m"] > 20 * on["rms_error_m"], (on, off)

@@ -3,6 +3,7 @@ model-mismatch races: checked against the nominal simulator and against analytic
 
 import dataclasses
 import math
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -201,6 +202,8 @@ def test_a_run_trains_on_rate_commands_with_randomized_dynamics_and_races_mismat
     assert env_cfg.sim.action == "rate" and env_cfg.sim.motor_lag and env_cfg.latency == 1
     assert env_cfg.randomize == Randomization(mass=0.1, thrust=0.1, motor_tau=0.2, latency=1)
     assert run.model.action_bias[1:] == (0.0, 0.0, 0.0)  # hover: the collective of hover at zero body rates
+    header = (tmp_path / "metrics.csv").read_text().splitlines()[0].split(",")
+    assert {"dynamics/mass_factor_std", "dynamics/latency_periods_mean"} <= set(header)  # the draws are logged
 
     nominal = evaluate_run(tmp_path, laps=1)
     zero = evaluate_mismatch(tmp_path, 0.0, samples=3, laps=1)
@@ -210,6 +213,33 @@ def test_a_run_trains_on_rate_commands_with_randomized_dynamics_and_races_mismat
     assert len({r["duration_s"] for r in zero["races"]}) == 1
     assert {(r["mass_factor"], r["thrust_factor"], r["latency_periods"]) for r in zero["races"]} == {(1.0, 1.0, 1)}
     assert (tmp_path / "eval_mismatch_0_3_seed1" / "races.csv").exists()
+    # The sim-to-real table's MPC flies the very quadrotors the policy's mismatch races drew.
+    from droneracing.experiments.simreal import mismatched_worlds
+    off = evaluate_mismatch(tmp_path, 0.3, samples=4, laps=1, out=tmp_path / "off")
+    worlds = mismatched_worlds(run, 0.3, 1, 4)
+    factors = [round(float(q.mass) / float(run.quad.mass), 5) for q, _ in worlds]
+    assert factors == [r["mass_factor"] for r in off["races"]]
+    assert [c.latency for _, c in worlds] == [r["latency_periods"] for r in off["races"]]
+    assert all(c.sim.motor_lag and c.sim.drag and c.randomize is None for _, c in worlds)
 
     header = (export_policy(run, "c", tmp_path / "c") / "droneracing_policy.h").read_text()
     assert "#define DRONERACING_ACTION_RATE 1" in header and "#define DRONERACING_MAX_RATE_X 12.0f" in header
+
+
+def test_the_sim_to_real_table_gives_every_method_at_every_level_and_the_nominal_lap_cost():
+    from droneracing.experiments.simreal import simreal_lines
+    from droneracing.experiments.table_runs import TableSpec, over_seeds
+
+    def cell(ok, lap, err=None):
+        return {"success_rate": ok, "mean_lap_time_s": lap, "rms_error_m": err, "closest_m": 0.1}
+
+    rows = [{"track": "split_s", "seed": 0, "mismatch": level, "base": cell(1.0 - level, 6.19),
+             "nominal": cell(1.0 - 2 * level, 6.25), "randomized": cell(1.0, 6.40),
+             "mpc_policy": cell(0.5, 6.3, 0.05), "mpc_time_optimal": cell(0.0, None, 1.2),
+             "nominal_lap_s": {"nominal": 6.25, "randomized": 6.40}} for level in (0.0, 0.3)]
+    data = {"samples": 100, "mpc_quads": 5, "test_seed": 1, "levels": [0.0, 0.3], "rows": rows, "runs": [],
+            "nominal_lap_cost_pct": {"split_s": over_seeds([100 * (6.40 / 6.25 - 1)])}}
+    text = "\n".join(simreal_lines(data, TableSpec(runs=Path("r"), out=Path("o"))))
+    row = "| split_s | 30% | 70% / 6.190 | 40% / 6.250 | 100% / 6.400 | 50% / 6.300 / 0.05 m | 0% / - / 1.20 m |"
+    assert row in text
+    assert "split_s +2.40" in text

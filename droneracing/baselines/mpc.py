@@ -8,7 +8,7 @@ of a finite reference, the lap repeated for a periodic one)::
          + sum_{k=0..N-1} R |u_k - r_u(t + k dt)|^2
     s.t. x_{k+1} = F(x_k, u_k, dt),   thrust_min <= u_k <= thrust_max (per rotor),
 
-with F the RK4 step of the CasADi twin of the simulator (:mod:`droneracing.baselines.casadi_model`)
+with F the step of the CasADi twin of the simulator (:func:`droneracing.baselines.casadi_model.model_step_sx`)
 for the controller's own ``model`` quadrotor, Q = diag(pos, quat, vel, body rates) weights,
 w_k = 1 but w_N = ``MPCConfig.terminal``, and the reference's quaternions flipped to the sign nearest
 the state's (q and -q are one attitude), which makes the attitude term |q - q_ref|^2 ~ angle^2 / 4.
@@ -17,6 +17,16 @@ measurement), warm started from the previous solution shifted by one control per
 u_0 is sent as a normalized command with the MODEL's rotor bounds (``thrust_to_action(model, u_0)``,
 as a flight controller would); the flown quadrotor (``world``) maps it with its own bounds, so the two
 may differ (model mismatch).
+
+The model may have the simulator's linear drag (``MPCConfig.drag``: the acceleration includes
+-R diag(drag) R^T v) and first-order motor lag (``MPCConfig.motor_lag``): then the state is
+x = [pos, quat, vel, body rates, f] (17,) with f the produced rotor thrusts, df/dt = (u - f) / motor_tau,
+x_0 holds the measured produced thrusts (``EnvState.quad.thrust``), u is the commanded thrust, and the
+reference's rotor thrusts r_u remain the reference of u only (Q weighs no f: the cost is the lag-free
+one; weighing f - r_u too changed the RMS error of the five-gate test lap by 0.03 mm). With a
+command latency of L control periods (``EnvConfig.latency``) and ``MPCConfig.delay_compensation``, x_0
+is the measurement predicted L periods ahead with the model and the L commands already sent, and the
+reference is read from t + L ctrl_dt on: u_0 acts then.
 """
 
 from __future__ import annotations
@@ -26,6 +36,7 @@ import functools
 import math
 import time
 import types
+from collections import deque
 from pathlib import Path
 
 import casadi as ca
@@ -33,11 +44,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from droneracing.baselines.casadi_model import rk4_step_sx
+from droneracing.baselines.casadi_model import model_step_sx
 from droneracing.baselines.se3 import Reference, reference_from_plan, sample
 from droneracing.baselines.tracking import lead_in
 from droneracing.baselines.trajectory import Plan
-from droneracing.core.dynamics import QuadParams, to_vector
+from droneracing.core.dynamics import QuadParams, SimConfig, to_vector
 from droneracing.core.env import CRASHES, EnvConfig, make_env, make_params, thrust_to_action
 from droneracing.core.files import read_trajectory_csv
 from droneracing.core.track import Track
@@ -76,6 +87,23 @@ class MPCConfig:
     """Iteration limit of one solve; the last iterate is used if it is reached."""
     tol: float = 1e-4
     """Convergence tolerance of one solve (IPOPT's ``tol``; the SQP's primal and dual tolerances)."""
+    motor_lag: bool | None = None
+    """Model first-order motor lag with the model quadrotor's ``motor_tau``: the produced rotor thrusts
+    join the state (measured at every solve) and u is their command. None: as the flown simulator
+    (``env_cfg.sim.motor_lag`` in :func:`fly_mpc`, :meth:`resolved`); a controller built with None
+    leaves it out."""
+    drag: bool | None = None
+    """Model the linear drag ``-R diag(drag) R^T v`` with the model quadrotor's ``drag``. None: as the
+    flown simulator (``env_cfg.sim.drag``), like ``motor_lag``."""
+    delay_compensation: bool = True
+    """With a command latency of L > 0 control periods, solve from the state predicted L periods ahead
+    with the model and the L commands already sent (the first L taken as the model's hover thrust, as
+    the environment's delay line starts); False: solve from the measured state."""
+
+    def resolved(self, sim: SimConfig) -> MPCConfig:
+        """This configuration with ``motor_lag`` and ``drag`` of None replaced by the simulator's ``sim``."""
+        return dataclasses.replace(self, motor_lag=sim.motor_lag if self.motor_lag is None else self.motor_lag,
+                                   drag=sim.drag if self.drag is None else self.drag)
 
 
 def reference_from_arrays(t: np.ndarray, states: np.ndarray, thrusts: np.ndarray, params: QuadParams,
@@ -135,33 +163,46 @@ def _align_quats(q: np.ndarray, q0: np.ndarray) -> np.ndarray:
 class MPCController:
     """The tracking MPC for one reference and one model quadrotor; call it every control period.
 
-    ``controller(t, x)`` returns the rotor thrusts u_0 (4,) in newtons for the state ``x`` (13,) at
-    time ``t`` (s since the start). Solve times (s) and the solver's success of every call are kept in
-    ``solve_times`` and ``successes``; :meth:`reset` clears them and the warm start.
+    ``controller(t, x, thrust)`` returns the commanded rotor thrusts u_0 (4,) in newtons for the state
+    ``x`` (13,) at time ``t`` (s since the start); ``thrust`` (4,) N, the produced rotor thrusts, is
+    needed when the model has motor lag. ``latency``: the command latency in control periods, which
+    :attr:`MPCConfig.delay_compensation` compensates. ``motor_lag`` and ``drag`` of None in ``mpc`` are
+    read as off (:meth:`MPCConfig.resolved` sets them from a simulator). Solve times (s) and the solver's
+    success of every call are kept in ``solve_times`` and ``successes``; :meth:`reset` clears them, the
+    warm start and the commands sent.
     """
 
     def __init__(self, reference: Reference, model: QuadParams, mpc: MPCConfig = MPCConfig(),
-                 ctrl_dt: float = 0.02):
+                 ctrl_dt: float = 0.02, latency: int = 0):
         if mpc.horizon < 1 or mpc.dt <= 0 or mpc.num_substeps < 1:
             raise ValueError(f"MPC horizon, dt and num_substeps must be positive, got {mpc}")
         if mpc.solver not in ("ipopt", "sqp"):
             raise ValueError(f"MPCConfig.solver must be 'ipopt' or 'sqp', got {mpc.solver!r}")
+        if latency < 0:
+            raise ValueError(f"latency must be >= 0 control periods, got {latency}")
         self.reference, self.model, self.cfg, self.ctrl_dt = reference, model, mpc, float(ctrl_dt)
+        self.motor_lag, self.drag = bool(mpc.motor_lag), bool(mpc.drag)
+        self.latency = int(latency)
+        self.predicts = self.latency > 0 and mpc.delay_compensation
+        """Whether each solve starts from the state predicted ``latency`` periods ahead."""
+        self.nx = 17 if self.motor_lag else 13
+        """Size of the model's state: [pos, quat, vel, body rates] and, with motor lag, the rotor thrusts."""
         n = mpc.horizon
         self._offsets = jnp.asarray(np.arange(n + 1) * mpc.dt, jnp.float32)
+        self._step = model_step_sx(model, mpc.num_substeps, self.motor_lag, self.drag)
         self._solver, self._lbx, self._ubx = self._build(n)
         self.reset()
 
     def _build(self, n: int):
-        mpc, model = self.cfg, self.model
-        step = rk4_step_sx(model, mpc.num_substeps).map(n)
-        x0, xr, ur = ca.MX.sym("x0", 13), ca.MX.sym("xr", 13, n), ca.MX.sym("ur", 4, n)
-        X, U = ca.MX.sym("X", 13, n), ca.MX.sym("U", 4, n)
+        mpc, model, nx = self.cfg, self.model, self.nx
+        step = self._step.map(n)
+        x0, xr, ur = ca.MX.sym("x0", nx), ca.MX.sym("xr", 13, n), ca.MX.sym("ur", 4, n)
+        X, U = ca.MX.sym("X", nx, n), ca.MX.sym("U", 4, n)
         q = np.r_[[mpc.w_pos] * 3, [mpc.w_quat] * 4, [mpc.w_vel] * 3, [mpc.w_rate] * 3]
         node = np.ones(n)
         node[-1] = mpc.terminal
         weights = ca.DM(q[:, None] * node[None, :])
-        e, d = X - xr, U - ur
+        e, d = X[:13, :] - xr, U - ur  # the produced thrusts of a lagged model are not weighed
         cost = ca.sum1(ca.sum2(weights * e * e)) + mpc.w_thrust * ca.sumsqr(d)
         starts = ca.horzcat(x0, X[:, :n - 1])
         g = ca.vec(step(starts, U, mpc.dt) - X)
@@ -179,15 +220,18 @@ class MPCController:
                     "tol_du": mpc.tol, "print_header": False, "print_iteration": False, "print_status": False,
                     "print_time": False, "error_on_fail": False, "expand": True}
             solver = ca.nlpsol("mpc", "sqpmethod", nlp, opts)
-        lbx = np.r_[np.full(13 * n, -np.inf), np.full(4 * n, float(model.thrust_min))]
-        ubx = np.r_[np.full(13 * n, np.inf), np.full(4 * n, float(model.thrust_max))]
+        lbx = np.r_[np.full(nx * n, -np.inf), np.full(4 * n, float(model.thrust_min))]
+        ubx = np.r_[np.full(nx * n, np.inf), np.full(4 * n, float(model.thrust_max))]
         return solver, lbx, ubx
 
     def reset(self) -> None:
-        """Forget the warm start and the solve statistics."""
-        self._guess: tuple[np.ndarray, ...] | None = None  # the last solution: X (13, N), U (4, N), lam_x, lam_g
+        """Forget the warm start, the solve statistics and the commands sent (the delay line is taken as
+        full of the model's hover thrust again)."""
+        self._guess: tuple[np.ndarray, ...] | None = None  # the last solution: X (nx, N), U (4, N), lam_x, lam_g
         self.solve_times: list[float] = []
         self.successes: list[bool] = []
+        hover = np.full(4, float(self.model.mass * self.model.gravity) / 4)
+        self._sent = deque([hover] * self.latency, maxlen=max(self.latency, 1))  # oldest first
 
     def horizon_reference(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The reference states (13, N + 1) and thrusts (4, N + 1) at t + k dt, k = 0..N, quaternion
@@ -198,25 +242,44 @@ class MPCController:
         return xs.T, np.asarray(r.thrust, float).T
 
     def _warm_start(self, xr: np.ndarray, ur: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """Initial guess (primal, duals): the previous solution read one control period later (states
-        interpolated, inputs and multipliers from the interval that time falls in, the last held), or the
-        reference and no duals at the first call."""
-        n, dt = self.cfg.horizon, self.cfg.dt
+        """Initial guess (primal, duals) for the reference states ``xr`` (13, N + 1) and thrusts ``ur``
+        (4, N + 1): the previous solution read one control period later (states interpolated, inputs and
+        multipliers from the interval that time falls in, the last held), or the reference (its thrusts
+        also those a lagged model produces) and no duals at the first call."""
+        n, dt, nx = self.cfg.horizon, self.cfg.dt, self.nx
         if self._guess is None:
-            return np.r_[xr[:, 1:].T.ravel(), ur[:, :n].T.ravel()], None
+            states = np.concatenate([xr, ur]) if self.motor_lag else xr
+            return np.r_[states[:, 1:].T.ravel(), ur[:, :n].T.ravel()], None
         X, U, lam_x, lam_g = self._guess  # X[:, j] is node j + 1, (j + 1) dt after the previous solve
         grid = np.arange(1, n + 1) * dt
-        Xs = np.stack([np.interp(self.ctrl_dt + grid, grid, X[i]) for i in range(13)])
+        Xs = np.stack([np.interp(self.ctrl_dt + grid, grid, X[i]) for i in range(nx)])
         Xs[3:7] = _align_quats(Xs[3:7].T, xr[3:7, 1]).T
         idx = np.minimum(np.floor(np.arange(n) + self.ctrl_dt / dt + 1e-9).astype(int), n - 1)
-        lx = lam_x[:13 * n].reshape(n, 13)[idx], lam_x[13 * n:].reshape(n, 4)[idx]
-        lam = np.r_[lx[0].ravel(), lx[1].ravel(), lam_g.reshape(n, 13)[idx].ravel()]
+        lx = lam_x[:nx * n].reshape(n, nx)[idx], lam_x[nx * n:].reshape(n, 4)[idx]
+        lam = np.r_[lx[0].ravel(), lx[1].ravel(), lam_g.reshape(n, nx)[idx].ravel()]
         return np.r_[Xs.T.ravel(), U[:, idx].T.ravel()], lam
 
-    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
-        """Rotor thrusts u_0 (4,) N of the MPC solved at state ``x`` (13,) and time ``t`` (s)."""
+    def initial_state(self, x: np.ndarray, thrust: np.ndarray | None = None) -> np.ndarray:
+        """The model state (nx,) a solve starts from: the measured ``x`` (13,) and, with motor lag, the
+        produced rotor thrusts ``thrust`` (4,) N; with delay compensation, that state advanced
+        ``latency`` control periods by the model under the commands already sent."""
+        z = np.asarray(x, float)
+        if self.motor_lag:
+            if thrust is None:
+                raise ValueError("a model with motor lag needs the produced rotor thrusts (thrust=...)")
+            z = np.r_[z, np.asarray(thrust, float)]
+        if self.predicts:
+            for u in self._sent:
+                z = np.asarray(self._step(z, u, self.ctrl_dt), float).ravel()
+        return z
+
+    def __call__(self, t: float, x: np.ndarray, thrust: np.ndarray | None = None) -> np.ndarray:
+        """Commanded rotor thrusts u_0 (4,) N of the MPC solved at state ``x`` (13,) and time ``t`` (s);
+        ``thrust`` (4,) N: the produced rotor thrusts, which a model with motor lag needs."""
         n = self.cfg.horizon
-        x = np.asarray(x, float)
+        x = self.initial_state(x, thrust)
+        if self.predicts:
+            t = t + self.latency * self.ctrl_dt  # u_0 acts then
         xr, ur = self.horizon_reference(t, x)
         w0, lam = self._warm_start(xr, ur)
         args = {"x0": w0, "p": np.r_[x, xr[:, 1:].T.ravel(), ur[:, :n].T.ravel()], "lbx": self._lbx,
@@ -228,9 +291,12 @@ class MPCController:
         self.solve_times.append(time.perf_counter() - start)
         self.successes.append(bool(self._solver.stats()["success"]))
         w = np.asarray(sol["x"], float).ravel()
-        X, U = w[:13 * n].reshape(n, 13).T, w[13 * n:].reshape(n, 4).T
+        X, U = w[:self.nx * n].reshape(n, self.nx).T, w[self.nx * n:].reshape(n, 4).T
         self._guess = (X, U, np.asarray(sol["lam_x"], float).ravel(), np.asarray(sol["lam_g"], float).ravel())
-        return np.clip(U[:, 0], float(self.model.thrust_min), float(self.model.thrust_max))
+        u = np.clip(U[:, 0], float(self.model.thrust_min), float(self.model.thrust_max))
+        if self.latency:
+            self._sent.append(u)  # drops the oldest: the one that acts now
+        return u
 
 
 @dataclasses.dataclass
@@ -300,12 +366,16 @@ def _env_functions(env_cfg: EnvConfig):
 
 def fly_mpc(reference: Reference, track: Track, world: QuadParams, model: QuadParams, laps: int = 4,
             env_cfg: EnvConfig = EnvConfig(), mpc: MPCConfig = MPCConfig(),
-            max_time: float | None = None) -> MPCFlight:
+            max_time: float | None = None, known_latency: int | None = None) -> MPCFlight:
     """Fly ``reference`` with the tracking MPC (internal model ``model``) on the quadrotor ``world``.
 
     Steps the project's environment (``make_env``, from the track's start at rest) one control period at
     a time, solving the MPC at the flight's clock time and sending its first rotor thrusts as actions
-    normalized with the model's rotor bounds. Stops at a crash, at the course's end (open tracks),
+    normalized with the model's rotor bounds. The MPC models motor lag and drag where ``mpc`` says so,
+    as ``env_cfg.sim`` for None (:meth:`MPCConfig.resolved`); with lag it reads the produced rotor
+    thrusts of the environment's state (``EnvState.quad.thrust``); it compensates ``known_latency``
+    periods (default ``env_cfg.latency``: give the nominal one where the flown world's latency is an
+    unknown error). Stops at a crash, at the course's end (open tracks),
     after ``laps`` timed laps (closed) or after ``max_time`` s (default :func:`default_max_time`); the
     record is cut as :func:`droneracing.evaluation.rollout.evaluate` cuts it. Near and past the end of a
     finite reference the horizon reads its clamped last state, which the MPC steers to.
@@ -316,12 +386,14 @@ def fly_mpc(reference: Reference, track: Track, world: QuadParams, model: QuadPa
     max_time = default_max_time(reference, laps) if max_time is None else max_time
     reset, step = _env_functions(env_cfg)
     params = make_params(world, track)
-    controller = MPCController(reference, model, mpc, dt)
+    latency = env_cfg.latency if known_latency is None else known_latency
+    controller = MPCController(reference, model, mpc.resolved(env_cfg.sim), dt, latency)
     state = reset(params)
     x = np.asarray(to_vector(state.quad), float)
     records = []
     for _ in range(max(1, int(math.ceil(max_time / dt - 1e-9)))):
-        u = controller(float(state.time), x)
+        produced = np.asarray(state.quad.thrust, float) if controller.motor_lag else None
+        u = controller(float(state.time), x, produced)
         nxt, thrust, info, x_next = step(params, model, state, jnp.asarray(u, jnp.float32))
         records.append(jax.device_get((state, thrust, info)))
         x = np.asarray(x_next, float)

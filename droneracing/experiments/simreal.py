@@ -8,9 +8,10 @@ Per track (Split-S and AlphaPilot) and seed, three runs (``<runs>/<track>_<run>/
   (REAL_WORLD: motor lag and drag simulated), without randomization;
 * ``randomized``: the same fine-tune with dynamics randomization (RANDOMIZATION).
 
-Both fine-tuned policies, and the tracking MPC (:mod:`droneracing.baselines.mpc`, a rigid-body model
-without lag or drag: its model error in the nominal world too) of the nominal policy's deterministic
-4-lap race (the paper's deployment) and of the time-optimal plan, fly the same quadrotors: at each
+The three policies, and the tracking MPC (:mod:`droneracing.baselines.mpc`; its model is the nominal
+quadrotor with motor lag and drag, and it compensates the nominal latency, not a drawn one) of the
+nominal policy's deterministic 4-lap race (the paper's deployment) and of the time-optimal plan, fly
+the same quadrotors (the base policy, trained without lag and drag, flies its own world's): at each
 mismatch level, the ``--samples`` quadrotors of ``evaluate RUN --mismatch LEVEL --seed S`` (S: the
 table's test seed) drawn around the nominal one (:func:`droneracing.core.randomization.mismatch`), of
 which the MPC flies the first ``mpc_quads`` (it solves an optimization every control period).
@@ -124,7 +125,8 @@ def mpc_row(out: Path, name: str, run: Run, reference, level: float, seed: int, 
         return read_summary(path)
     flights = []
     for quad, cfg in mismatched_worlds(run, level, seed, n):
-        flight = fly_mpc(reference, run.track, quad, run.quad, laps=laps, env_cfg=cfg, mpc=MPCConfig())
+        flight = fly_mpc(reference, run.track, quad, run.quad, laps=laps, env_cfg=cfg, mpc=MPCConfig(),
+                         known_latency=run.env_config.latency)
         figures = flight.figures()
         ok = not figures["crashed"] and len(figures["lap_times_s"]) >= laps
         lap, _ = race_times(flight.rollout)
@@ -158,6 +160,7 @@ def simreal(spec: TableSpec, tracks: tuple[str, ...] = SIMREAL_TRACKS, levels: t
         runs = simreal_runs(track)
         made += spec.run_rows(runs)
         for k in spec.keys:
+            base_dir = need_run(spec.run(f"{track}_base", k, runs[f"{track}_base"]))
             nominal_dir = need_run(spec.run(f"{track}_nominal", k, runs[f"{track}_nominal"]))
             randomized_dir = need_run(spec.run(f"{track}_randomized", k, runs[f"{track}_randomized"]))
             nominal_race = raced_run(nominal_dir, spec.policy)  # writes the 4-lap trajectory.csv the MPC tracks
@@ -169,7 +172,7 @@ def simreal(spec: TableSpec, tracks: tuple[str, ...] = SIMREAL_TRACKS, levels: t
                                                                  reduce_thrust(run.quad, TRACK_MARGIN))}
             for level in levels:
                 row = {"track": track, "seed": k, "mismatch": level}
-                for name, run_dir in (("nominal", nominal_dir), ("randomized", randomized_dir)):
+                for name, run_dir in (("base", base_dir), ("nominal", nominal_dir), ("randomized", randomized_dir)):
                     s = _policy_row(spec, run_dir, level)
                     row[name] = {"success_rate": s["success_rate"], "mean_lap_time_s": s["mean_lap_time_s"],
                                  "closest_m": (s["min_margin_m"] or {}).get("min")}
@@ -206,15 +209,15 @@ def simreal_lines(data: dict, spec: TableSpec) -> list[str]:
              f"{data['mpc_quads']} for the MPC (test seed {data['test_seed']}). Cells: success % / mean flying lap of "
              "the successful races (s), median over seeds (each seed in brackets); MPC also its mean RMS tracking "
              f"error (m). Anchor: {ANCHOR}.", "",
-             "| track | mismatch | policy, nominal | policy, randomized | MPC on the policy's race "
-             "| MPC on time-optimal |",
-             "|---|---|---|---|---|---|"]
+             "| track | mismatch | policy, paper's simulator | policy, nominal | policy, randomized "
+             "| MPC on the policy's race | MPC on time-optimal |",
+             "|---|---|---|---|---|---|---|"]
     by = {}
     for r in data["rows"]:
         by.setdefault((r["track"], r["mismatch"]), []).append(r)
     for (track, level), group in by.items():
         cells = []
-        for name in ("nominal", "randomized", "mpc_policy", "mpc_time_optimal"):
+        for name in ("base", "nominal", "randomized", "mpc_policy", "mpc_time_optimal"):
             ok = _pct([g[name]["success_rate"] for g in group])
             lap = seeds_cell([g[name]["mean_lap_time_s"] for g in group], ".3f")
             err = (" / " + seeds_cell([g[name]["rms_error_m"] for g in group], ".2f") + " m"

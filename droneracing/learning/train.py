@@ -310,6 +310,14 @@ def make_train(cfg: PPOConfig, track: Track | None = None, quad: QuadParams | No
                    "weights/lr": jnp.float32(lr_now)}
         if not cfg.min_log_std.constant:
             metrics["weights/min_log_std"] = floor
+        if env_state.world is not None:  # the quadrotors flown now (dynamics randomization), against the nominal one
+            nominal = ts.env_params.quad
+            for name, value, ref in (("mass", env_state.world.mass, nominal.mass),
+                                     ("thrust", env_state.world.thrust_max, nominal.thrust_max)):
+                metrics[f"dynamics/{name}_factor_mean"] = (value / ref).mean()
+                metrics[f"dynamics/{name}_factor_std"] = (value / ref).std()
+        if env_state.delay is not None:
+            metrics["dynamics/latency_periods_mean"] = env_state.delay.mean().astype(jnp.float32)
         crash_ema = jnp.where(metrics["episode/count_hover"] > 0,
                               0.9 * ts.crash_ema + 0.1 * metrics["episode/crash_ratio_hover"], ts.crash_ema)
         env_params = refresh_pool(k_pool, ts.env_params, pooled, crash_ema, metrics["episode/gate_success_hover"], cfg,
