@@ -85,3 +85,33 @@ def test_the_python_api_refuses_a_policy_of_the_other_mean_before_it_writes_a_co
     with pytest.raises(InputError, match=r"init_policy .*trained with tanh_mean true, this run has false"):
         run_training(cfg, tmp_path / "linear", steps=TINY.batch_size, quiet=True)
     assert not (tmp_path / "linear" / ckpt.INIT_POLICY).exists()
+
+
+def test_a_policy_starts_a_run_that_observes_more_and_acts_as_before(tmp_path):
+    """A policy of the paper's observation starts a run that also observes its last actions: the new
+    inputs get zero weights, so the policy's mean action and value are the same whatever they hold."""
+    from droneracing.core.dynamics import paper_quad
+    from droneracing.learning.networks import normalize
+    from droneracing.learning.train import policy_model
+
+    small = make_train(TINY).init(jax.random.PRNGKey(0))
+    ckpt.save_policy(tmp_path / "p.msgpack", small.net_params, small.stats)
+    wide_cfg = dataclasses.replace(TINY, observed_actions=2, init_policy=str(tmp_path / "p.msgpack"))
+    wide = ckpt.start_from_policy(make_train(wide_cfg).init(jax.random.PRNGKey(1)), wide_cfg.init_policy, tmp_path)
+    n = small.stats.mean.shape[0]
+    assert wide.stats.mean.shape[0] == n + 8
+    obs = np.random.default_rng(0).normal(size=(5, n)).astype(np.float32)
+    actions = np.random.default_rng(1).uniform(-1, 1, size=(5, 8)).astype(np.float32)
+    quad = paper_quad()
+    before = policy_model(TINY, quad).apply(small.net_params, normalize(small.stats, obs))
+    wide_obs = np.concatenate([obs, actions], 1)
+    after = policy_model(wide_cfg, quad).apply(wide.net_params, normalize(wide.stats, wide_obs))
+    for a, b in zip(before, after):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-6)
+    with pytest.raises(InputError, match="does not fit"):  # fewer inputs is no prefix: refused as before
+        ckpt.start_from_policy(small, _saved(wide, tmp_path), tmp_path)
+
+
+def _saved(state, where) -> str:
+    ckpt.save_policy(where / "wide.msgpack", state.net_params, state.stats)
+    return str(where / "wide.msgpack")

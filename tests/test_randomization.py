@@ -91,6 +91,24 @@ def test_a_latency_of_k_periods_delays_the_response_by_k_steps(k):
     assert not np.allclose(late.pos, _flight(EnvConfig(init="start"), actions)[0].pos)
 
 
+def test_the_last_actions_are_observed_latest_first_after_the_hover_command():
+    cfg = EnvConfig(observed_actions=2, latency=1)
+    env, plain = make_env(cfg), make_env(EnvConfig(latency=1))
+    assert cfg.obs_size == EnvConfig().obs_size + 8
+    params = make_params(QUAD, SPLIT_S)
+    state, obs = env.reset(jax.random.PRNGKey(2), params)
+    hover = np.asarray(hover_action(SimConfig(), QUAD))
+    np.testing.assert_array_equal(np.asarray(obs[-8:]), np.tile(hover, 2))
+    actions = _actions(3)
+    for a in actions:
+        state, obs, *_ = env.step(jax.random.PRNGKey(0), params, state, jnp.asarray(a))
+    np.testing.assert_array_equal(np.asarray(obs[-8:]), np.concatenate([actions[2], actions[1]]))
+    other, _ = plain.reset(jax.random.PRNGKey(2), params)  # observing them changes nothing of the flight
+    for a in actions:
+        other, *_ = plain.step(jax.random.PRNGKey(0), params, other, jnp.asarray(a))
+    np.testing.assert_array_equal(np.asarray(other.quad.pos), np.asarray(state.quad.pos))
+
+
 def test_observation_noise_perturbs_what_the_policy_sees_not_the_flight():
     env, noisy = make_env(EnvConfig()), make_env(EnvConfig(obs_noise=(0.1, 0.2, 0.05, 0.3)))
     params = make_params(QUAD, SPLIT_S)
@@ -191,7 +209,8 @@ def test_a_run_trains_on_rate_commands_with_randomized_dynamics_and_races_mismat
     from droneracing.runs.export import export_policy
     from droneracing.runs.run import Run
 
-    cfg = dataclasses.replace(TINY, action="rate", motor_lag=True, drag=True, latency=1, randomize_mass=0.1,
+    cfg = dataclasses.replace(TINY, action="rate", motor_lag=True, drag=True, latency=1, observed_actions=2,
+                              randomize_mass=0.1,
                               randomize_thrust=0.1, randomize_motor_tau=0.2, randomize_latency=1,
                               obs_noise=(0.01, 0.02, 0.01, 0.05))
     run_training(cfg, tmp_path, steps=2 * TINY.batch_size, quiet=True)

@@ -45,6 +45,7 @@ class EnvSettings(Protocol):
     motor_lag: bool
     drag: bool
     latency: int
+    observed_actions: int
     obs_noise: tuple[float, ...]
     randomization: Randomization | None  # the dynamics randomization, None: off
 
@@ -74,7 +75,8 @@ def env_config(s: EnvSettings, **extra) -> EnvConfig:
     return EnvConfig(sim=sim, max_steps=s.max_episode_steps, init=s.init, race_start_prob=s.race_start_prob,
                      bounds_margin=s.bounds_margin, gate_frame_obs=s.gate_frame_obs,
                      num_gates_observed=s.num_gates_observed, track_bank=s.track_sampler != "fixed",
-                     latency=s.latency, randomize=s.randomization, obs_noise=tuple(map(float, s.obs_noise)), **extra)
+                     latency=s.latency, observed_actions=s.observed_actions, randomize=s.randomization,
+                     obs_noise=tuple(map(float, s.obs_noise)), **extra)
 
 
 def environment(s: EnvSettings, **extra) -> Env:

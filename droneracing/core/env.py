@@ -58,6 +58,10 @@ class EnvConfig:
     """Dynamics randomization: every episode flies a quadrotor drawn at its reset (and a latency of
     up to ``randomize.latency`` more periods) around ``params.quad``, which the rate controller keeps
     as its model; None: every episode flies ``params.quad`` itself."""
+    observed_actions: int = 0
+    """The last K actions the policy took, also observed (K x 4 values after the paper's observation,
+    the latest first; the hover command before the first): what a flight controller knows of the
+    commands still in its delay line."""
     obs_noise: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     """Standard deviations of the noise on the state the policy observes (the estimator's error):
     position (m), velocity (m/s), attitude (rad, a rotation about a random axis), body rates (rad/s)."""
@@ -96,12 +100,15 @@ class EnvConfig:
 
     @property
     def delay_line(self) -> int:
-        """Past actions the environment keeps: the largest latency an episode may have."""
-        return self.latency + (self.randomize.latency if self.randomize is not None else 0)
+        """Past actions the environment keeps: the largest latency an episode may have, or the
+        observed actions if more."""
+        return max(self.latency + (self.randomize.latency if self.randomize is not None else 0),
+                   self.observed_actions)
 
     @property
     def obs_size(self) -> int:
-        return QUAD_OBS_SIZE + GATE_OBS_SIZE * self.num_gates_observed + GATE_FRAME_OBS_SIZE * self.gate_frame_obs
+        return (QUAD_OBS_SIZE + GATE_OBS_SIZE * self.num_gates_observed + GATE_FRAME_OBS_SIZE * self.gate_frame_obs
+                + 4 * self.observed_actions)
 
 
 @struct.dataclass
@@ -403,8 +410,11 @@ def make_env(cfg: EnvConfig = EnvConfig()) -> Env:
         raise ValueError(f"EnvConfig.latency must be >= 0 control periods, got {cfg.latency}")
 
     def observe_state(params: EnvParams, state: EnvState) -> Array:
-        return observe(course(params, state), state.quad, state.acc, state.next_gate, cfg.num_gates_observed,
-                       cfg.gate_frame_obs)
+        obs = observe(course(params, state), state.quad, state.acc, state.next_gate, cfg.num_gates_observed,
+                      cfg.gate_frame_obs)
+        if not cfg.observed_actions:
+            return obs
+        return jnp.concatenate([obs, state.queue[:cfg.observed_actions].reshape(-1)])
 
     def observed(key: Array, params: EnvParams, state: EnvState) -> Array:
         """What the policy observes: the state, through the estimator's noise if there is any."""

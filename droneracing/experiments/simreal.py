@@ -27,7 +27,7 @@ import jax
 import numpy as np
 
 from droneracing.baselines.mpc import MPCConfig, fly_mpc, reference_for_plan, reference_from_csv
-from droneracing.baselines.timeopt import plan_time_optimal
+from droneracing.baselines.timeopt import TimeOptConfig, plan_time_optimal
 from droneracing.baselines.tracking import reduce_thrust
 from droneracing.baselines.trajectory import Plan
 from droneracing.core.env import episode_world
@@ -58,13 +58,17 @@ MPC_QUADS = 10
 """Quadrotors per level that the MPC flies (the first of the policies' samples)."""
 FINE_TUNE_STEPS = 39_976_960
 """Steps of the nominal and randomized fine-tunes: 61 chunks of 20 updates of 512 x 64 steps (about 40 M)."""
-REAL_WORLD: RunOptions = {"motor_lag": True, "drag": True}
-"""The simulator of the fine-tunes: motor lag and drag, as a real quadrotor has them."""
+REAL_WORLD: RunOptions = {"motor_lag": True, "drag": True, "observed_actions": 2}
+"""The simulator of the fine-tunes: motor lag and drag, as a real quadrotor has them; the policy also
+observes its last two actions (the commands a latency holds back; the base policy's weights are
+widened with zeros for them, ``checkpoint.widened_policy``)."""
 RANDOMIZATION: RunOptions = {"randomize_mass": 0.3, "randomize_inertia": 0.3, "randomize_thrust": 0.3,
                              "randomize_drag": 0.3, "randomize_motor_tau": 0.3, "randomize_latency": 2}
 """The randomized fine-tune's ranges: the widest mismatch of the table (0.3, a latency of up to 2 periods)."""
 TRACK_MARGIN = 0.15
 """Share of rotor thrust the MPC's time-optimal reference leaves for feedback (``plan --track-margin``)."""
+TRACK_CLEARANCE = 0.1
+"""Distance (m) the MPC's time-optimal reference keeps between the body and the frames (``plan --track-clearance``)."""
 ANCHOR = "Song et al. 2023 report learned policies keeping 100% success at 0-30% model mismatch where trackers fail"
 
 
@@ -79,19 +83,20 @@ def simreal_runs(track: str) -> dict[str, RunOptions]:
 
 
 def _plan_file(out: Path, track: str) -> Path:
-    return out / "plans" / f"{track}_time-optimal_tracked.npz"
+    return out / "plans" / f"{track}_time-optimal_tracked_m{TRACK_MARGIN:g}_c{TRACK_CLEARANCE:g}.npz"
 
 
 def tracked_plan(out: Path, run: Run) -> Plan:
-    """The time-optimal plan of the run's track for its quadrotor with TRACK_MARGIN of the thrust kept
-    (planned once into out/plans/<track>_time-optimal_tracked.npz)."""
+    """The time-optimal plan of the run's track for its quadrotor with TRACK_MARGIN of the thrust kept and
+    TRACK_CLEARANCE from the frames, the tracked reference of ``droneracing plan`` (planned once into
+    out/plans/<track>_time-optimal_tracked.npz)."""
     path = _plan_file(out, run.config.track)
     if path.exists():
         z = np.load(path, allow_pickle=False)
         meta = json.loads(str(z["meta"]))
         return Plan(method="time-optimal", times=z["times"], states=z["states"], thrusts=z["thrusts"],
                     gate_times=z["gate_times"], gate_index=z["gate_index"], gate_error=z["gate_error"], **meta)
-    plan = plan_time_optimal(run.track, reduce_thrust(run.quad, TRACK_MARGIN))
+    plan = plan_time_optimal(run.track, reduce_thrust(run.quad, TRACK_MARGIN), TimeOptConfig(clearance=TRACK_CLEARANCE))
     path.parent.mkdir(parents=True, exist_ok=True)
     meta = {"lap_time": plan.lap_time, "closed": plan.closed, "compute_time_s": plan.compute_time_s,
             "solver_status": plan.solver_status, "iterations": plan.iterations}

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from droneracing.core.validation import SEED, InputError, at_least, check, positive
 from droneracing.experiments.ablations import table4, table5
-from droneracing.experiments.simreal import MPC_QUADS, simreal
+from droneracing.experiments.simreal import MPC_QUADS, SIMREAL_TRACKS, simreal
 from droneracing.experiments.table1 import TABLE1_TRACKS, table1
 from droneracing.experiments.table_runs import TableSpec
 from droneracing.experiments.tables import OPTIMAL_COURSES, SHARED_RUNS, table2, table3
@@ -27,14 +27,18 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     spec = TableSpec(runs=runs, out=Path(args.out or runs), minutes=args.minutes, seed=args.seed, seeds=seeds,
                      samples=args.samples, train=args.train, quiet=args.quiet, config=args.config, policy=args.policy)
     if args.table == "table1":
-        tracks = [t.strip() for t in args.tracks.split(",") if t.strip()]
+        tracks = [t.strip() for t in (args.tracks or ",".join(TABLE1_TRACKS)).split(",") if t.strip()]
         unknown = [t for t in tracks if t not in TABLE1_TRACKS]
         if unknown or not tracks:
             raise InputError(f"option --tracks: {args.tracks!r}: give some of {', '.join(TABLE1_TRACKS)}, "
                              "comma-separated")
         data = table1(spec, tracks)
     elif args.table == "simreal":
-        data = simreal(spec, mpc_quads=check(args.mpc_quads, at_least(0), "option --mpc-quads"))
+        tracks = args.tracks.split(",") if args.tracks else list(SIMREAL_TRACKS)
+        if not tracks or any(t not in SIMREAL_TRACKS for t in tracks):
+            raise InputError(f"option --tracks: {args.tracks!r}: give some of {', '.join(SIMREAL_TRACKS)}, "
+                             "comma-separated")
+        data = simreal(spec, tuple(tracks), mpc_quads=check(args.mpc_quads, at_least(0), "option --mpc-quads"))
     elif args.table == "table3":
         data = table3(spec, check(args.optimal, at_least(0), "option --optimal"))
     else:
@@ -72,7 +76,8 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
                         f"[{OPTIMAL_COURSES}]")
     p.add_argument("--seeds", type=int, default=3,
                    help="training seeds per run (seed, seed + 1, ...), each in <runs>/<run>/seed<k> [3]")
-    p.add_argument("--tracks", default=",".join(TABLE1_TRACKS), help=f"table1: tracks [{','.join(TABLE1_TRACKS)}]")
+    p.add_argument("--tracks", default=None, help=f"table1: tracks [{','.join(TABLE1_TRACKS)}]; simreal: "
+                                                  f"[{','.join(SIMREAL_TRACKS)}]")
     p.add_argument("--policy", choices=["best", "last"], default="best",
                    help="which policy of each run races: the one its validation kept, or the last [best]")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

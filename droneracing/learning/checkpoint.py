@@ -154,8 +154,10 @@ def start_from_policy(state, value: str, run_dir: str | Path, where: str = "init
                       tanh_mean: bool = True):
     """``state`` (a new run's TrainState) with the weights and observation statistics of the policy
     that ``value`` names (:func:`init_policy_file`), the moving average of the weights starting there
-    too; the file is copied to run_dir/INIT_POLICY. An InputError if its arrays do not have the
-    config's shapes (other network sizes, or another observation) or its run had another ``tanh_mean``."""
+    too; the file is copied to run_dir/INIT_POLICY. A policy whose observation the config's extends (values
+    appended, e.g. ``observed_actions``) starts with zero weights from the new values
+    (:func:`widened_policy`). An InputError if its arrays do not have the config's shapes (other network
+    sizes, or another observation) or its run had another ``tanh_mean``."""
     path = init_policy_file(value, where)
     net_params, stats = _fitting_policy(path, state, where)
     _check_tanh_mean(path, value, where, tanh_mean)
@@ -185,12 +187,48 @@ def _check_tanh_mean(path: Path, value: str, where: str, tanh_mean: bool) -> Non
 
 
 def _fitting_policy(path: Path, state, where: str) -> tuple:
-    """(net_params, stats) of the policy file ``path`` in ``state``'s structure; an InputError naming
+    """(net_params, stats) of the policy file ``path`` in ``state``'s structure, a policy whose
+    observation is a prefix of the config's widened to it (:func:`widened_policy`); an InputError naming
     ``where`` if the file is unreadable, not a policy or of other shapes."""
     try:
         return load_policy(path, state.net_params, state.stats)
     except ValueError as err:
-        raise InputError(f"{where}: {err}") from None
+        try:
+            saved = _read(path)
+        except ValueError:
+            saved = None
+        wide = widened_policy(saved, _shape(state.stats.mean)[0]) if isinstance(saved, dict) else None
+        if wide is None:
+            raise InputError(f"{where}: {err}") from None
+        try:
+            out = _restore(path, {"net_params": state.net_params, "stats": state.stats}, wide)
+        except ValueError:
+            raise InputError(f"{where}: {err}") from None
+        return out["net_params"], out["stats"]
+
+
+def widened_policy(saved: dict, obs_size: int) -> dict | None:
+    """A policy file's state dict ``saved`` for an observation of ``obs_size`` values that its own is the
+    start of (values appended after it, e.g. ``observed_actions``): the first layers of the actor and
+    the critic get zero weights from the new inputs, whose statistics start at mean 0 and variance 1,
+    so that the policy acts and values as before; None where ``saved`` is no such policy."""
+    try:
+        stats, params = saved["stats"], saved["net_params"]["params"]
+        n = int(np.shape(stats["mean"])[0])
+        first = {net: params[net]["Dense_0"]["kernel"] for net in ("actor", "critic")}
+    except (KeyError, TypeError, IndexError):
+        return None
+    extra = obs_size - n
+    if extra <= 0 or any(np.shape(k)[0] != n for k in first.values()):
+        return None
+    def grown(k):
+        return np.concatenate([k, np.zeros((extra, np.shape(k)[1]), np.asarray(k).dtype)])
+
+    params = {**params, **{net: {**params[net], "Dense_0": {**params[net]["Dense_0"], "kernel": grown(k)}}
+                           for net, k in first.items()}}
+    stats = {**stats, "mean": np.concatenate([stats["mean"], np.zeros(extra, np.asarray(stats["mean"]).dtype)]),
+             "var": np.concatenate([stats["var"], np.ones(extra, np.asarray(stats["var"]).dtype)])}
+    return {**saved, "net_params": {**saved["net_params"], "params": params}, "stats": stats}
 
 
 def save_config(run_dir: str | Path, cfg: PPOConfig, extra: dict | None = None) -> None:

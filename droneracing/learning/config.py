@@ -120,6 +120,9 @@ class PPOConfig:
     randomize_motor_tau: float = documented(0.0, "... the motor time constant times U(1 - r, 1 + r) (needs motor_lag).")
     randomize_latency: int = documented(0,
         "... a latency of 0 to this many control periods more than the fixed latency, drawn per episode.")
+    observed_actions: int = documented(EnvConfig.observed_actions,
+        "Also observe the last K actions taken (not in the paper): with a command latency, the commands still in the"
+        " delay line, which a flight controller knows and the state does not show.")
     obs_noise: tuple[float, ...] = documented(EnvConfig.obs_noise,
         "Standard deviations of the noise on the state the policy observes in training (the estimator's error): "
         "position (m), velocity (m/s), attitude (rad), body rates (rad/s). Evaluations observe without noise.")
@@ -278,7 +281,8 @@ SECTIONS: dict[str, tuple[str, ...]] = {
             "pool_crash_threshold", "pool_hysteresis", "pool_success_threshold", "pool_per_gate", "track_sampler",
             "track_level", "perturb_bounds", "train_bounds_scale", "random_gates", "track_bank"),
     "dynamics": ("action", "motor_lag", "drag", "latency", "randomize_mass", "randomize_inertia", "randomize_thrust",
-                 "randomize_arm_length", "randomize_drag", "randomize_motor_tau", "randomize_latency", "obs_noise"),
+                 "randomize_arm_length", "randomize_drag", "randomize_motor_tau", "randomize_latency",
+                 "observed_actions", "obs_noise"),
     "reward": ("progress", "approach", "approach_funnel", "body_rate", "safety", "d_max", "crash", "crash_penalty",
                "crash_speed", "gate_bonus", "gate_scale"),
     "curriculum": ("curriculum", "curriculum_start", "curriculum_step", "curriculum_raise_below",
@@ -320,6 +324,7 @@ RULES: dict[str, Rule] = {
     "schedule_clock": Rule(str, choices=("steps", "full_level")),
     "action": Rule(str, choices=ACTIONS), "motor_lag": Rule(bool), "drag": Rule(bool), "latency": at_least(0),
     **{f"randomize_{name}": unit(hi_open=True) for name in RELATIVE}, "randomize_latency": at_least(0),
+    "observed_actions": at_least(0),
     "obs_noise": Rule(list, lo=0, hi=100),
 }
 """What each PPOConfig field may hold (every field has a rule; a schedule's start and end each)."""

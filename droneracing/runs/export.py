@@ -48,6 +48,9 @@ def obs_layout(env_cfg) -> list[dict]:
                       f"from the previous one ({frame}), and alpha rad between its normal and the direction to it"))
     if env_cfg.gate_frame_obs:
         parts.append(("gate_frame", GATE_FRAME_OBS_SIZE, "position (m) and velocity (m/s) in the next gate's frame"))
+    for k in range(env_cfg.observed_actions):
+        parts.append((f"action_{k + 1}", 4, f"the action (in [-1, 1]) the policy took {k + 1} control period(s) ago "
+                      "(the hover command before the first)"))
     starts = np.cumsum([0] + [p[1] for p in parts])
     return [{"name": n, "start": int(s), "size": k, "description": d} for (n, k, d), s in zip(parts, starts)]
 
