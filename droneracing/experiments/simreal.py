@@ -127,24 +127,29 @@ def mpc_row(out: Path, name: str, run: Run, reference, level: float, seed: int, 
     rate, mean flying lap, RMS tracking error; kept in out/eval_simreal/<name>_<level>.json."""
     path = out / "eval_simreal" / f"{name}_mismatch{level:g}_seed{seed}_{n}.json"
     if path.exists():
-        return read_summary(path)
+        return _with_flying_laps(read_summary(path))
     flights = []
     for quad, cfg in mismatched_worlds(run, level, seed, n):
         flight = fly_mpc(reference, run.track, quad, run.quad, laps=laps, env_cfg=cfg, mpc=MPCConfig(),
                          known_latency=run.env_config.latency)
         figures = flight.figures()
         ok = not figures["crashed"] and len(figures["lap_times_s"]) >= laps
-        lap, _ = race_times(flight.rollout)
-        flights.append({**figures, "success": ok, "lap_time_s": lap if ok else None})
-    laps_ok = [f["lap_time_s"] for f in flights if f["success"] and f["lap_time_s"]]
+        rest, _ = race_times(flight.rollout)
+        flights.append({**figures, "success": ok, "from_rest_s": rest if ok else None})
     summary = {"name": name, "mismatch": level, "quads": n, "seed": seed,
                "success_rate": sum(f["success"] for f in flights) / max(n, 1),
-               "mean_lap_time_s": float(np.mean(laps_ok)) if laps_ok else None,
                "rms_error_m": float(np.mean([f["rms_error_m"] for f in flights])) if flights else None,
                "solve_ms_mean": float(np.mean([f["solve_ms_mean"] for f in flights if f["solve_ms_mean"]]))
                if flights else None, "flights": flights}
     write_json(path, summary)
-    return summary
+    return _with_flying_laps(summary)
+
+
+def _with_flying_laps(summary: dict) -> dict:
+    """An MPC row with the mean flying lap (laps 2..K, as the policies' races) of its successful flights."""
+    laps = [float(np.mean(f["lap_times_s"][1:])) for f in summary["flights"]
+            if f["success"] and len(f["lap_times_s"]) > 1]
+    return {**summary, "mean_lap_time_s": float(np.mean(laps)) if laps else None}
 
 
 def _policy_row(spec: TableSpec, run_dir: Path, level: float) -> dict:
