@@ -128,14 +128,17 @@ def mpc_row(out: Path, name: str, run: Run, reference, level: float, seed: int, 
     path = out / "eval_simreal" / f"{name}_mismatch{level:g}_seed{seed}_{n}.json"
     if path.exists():
         return _with_flying_laps(read_summary(path))
-    flights = []
+    flights, flown = [], {}
     for quad, cfg in mismatched_worlds(run, level, seed, n):
-        flight = fly_mpc(reference, run.track, quad, run.quad, laps=laps, env_cfg=cfg, mpc=MPCConfig(),
-                         known_latency=run.env_config.latency)
-        figures = flight.figures()
-        ok = not figures["crashed"] and len(figures["lap_times_s"]) >= laps
-        rest, _ = race_times(flight.rollout)
-        flights.append({**figures, "success": ok, "from_rest_s": rest if ok else None})
+        same = (cfg.latency, *(np.asarray(x).tobytes() for x in jax.tree.leaves(quad)))
+        if same not in flown:  # the flight is deterministic: an equal quadrotor (every one at level 0) is flown once
+            flight = fly_mpc(reference, run.track, quad, run.quad, laps=laps, env_cfg=cfg, mpc=MPCConfig(),
+                             known_latency=run.env_config.latency)
+            figures = flight.figures()
+            ok = not figures["crashed"] and len(figures["lap_times_s"]) >= laps
+            rest, _ = race_times(flight.rollout)
+            flown[same] = {**figures, "success": ok, "from_rest_s": rest if ok else None}
+        flights.append(flown[same])
     summary = {"name": name, "mismatch": level, "quads": n, "seed": seed,
                "success_rate": sum(f["success"] for f in flights) / max(n, 1),
                "rms_error_m": float(np.mean([f["rms_error_m"] for f in flights])) if flights else None,
