@@ -262,3 +262,6 @@ def test_the_sim_to_real_table_gives_every_method_at_every_level_and_the_nominal
     row = "| split_s | 30% | 70% / 6.190 | 40% / 6.250 | 100% / 6.400 | 50% / 6.300 / 0.05 m | 0% / - / 1.20 m |"
     assert row in text
     assert "split_s +2.40" in text
+    from droneracing.experiments.simreal import mpc_row
+    skipped = mpc_row(Path("o"), "x", None, None, 0.1, 1, 0, 4)  # --mpc-quads 0: nothing flown, no 0%
+    assert skipped["success_rate"] is None and skipped["quads"] == 0

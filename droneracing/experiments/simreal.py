@@ -125,6 +125,9 @@ def mismatched_worlds(run: Run, level: float, seed: int, n: int) -> list[tuple]:
 def mpc_row(out: Path, name: str, run: Run, reference, level: float, seed: int, n: int, laps: int) -> dict:
     """The MPC's flights of ``reference`` on the first ``n`` mismatched quadrotors of ``level``: success
     rate, mean flying lap, RMS tracking error; kept in out/eval_simreal/<name>_<level>.json."""
+    if n == 0:  # the MPC not flown (--mpc-quads 0): no figures, not a 0% success
+        return {"name": name, "mismatch": level, "quads": 0, "success_rate": None, "mean_lap_time_s": None,
+                "rms_error_m": None, "solve_ms_mean": None, "flights": []}
     path = out / "eval_simreal" / f"{name}_mismatch{level:g}_seed{seed}_{n}.json"
     if path.exists():
         return _with_flying_laps(read_summary(path))
@@ -235,7 +238,7 @@ def simreal_lines(data: dict, spec: TableSpec) -> list[str]:
             lap = seeds_cell([g[name]["mean_lap_time_s"] for g in group], ".3f")
             err = (" / " + seeds_cell([g[name]["rms_error_m"] for g in group], ".2f") + " m"
                    if name.startswith("mpc") else "")
-            cells.append(f"{ok}% / {lap}{err}")
+            cells.append(f"{ok}{'' if ok == '-' else '%'} / {lap}{err}")
         lines.append(f"| {track} | {100 * level:.0f}% | " + " | ".join(cells) + " |")
     costs = data["nominal_lap_cost_pct"]
     lines += ["", "Cost of randomization on the nominal lap (the randomized fine-tune's 4-lap race against the nominal "
