@@ -26,7 +26,7 @@ from droneracing.core.dynamics import (
 )
 from droneracing.core.gates import GATE_CRASHES, gate_events
 from droneracing.core.observation import GATE_FRAME_OBS_SIZE, GATE_OBS_SIZE, QUAD_OBS_SIZE, observe
-from droneracing.core.randomization import Randomization, draw_latency, draw_quad
+from droneracing.core.randomization import Randomization, episode_world
 from droneracing.core.rewards import (
     RewardParams,
     RewardTerms,
@@ -296,12 +296,6 @@ def state_noise(key: Array, quad: QuadState, std: tuple[float, float, float, flo
                         quat=quat_mul(quad.quat, dq), ang_vel=quad.ang_vel + std[3] * jax.random.normal(k_rate, (3,)))
 
 
-def episode_world(r: Randomization, key: Array, quad: QuadParams) -> tuple[QuadParams, Array]:
-    """(quadrotor, extra latency in periods) that a reset with ``key`` draws around ``quad``."""
-    k = jax.random.fold_in(key, WORLD_KEY)
-    return draw_quad(k, quad, r), draw_latency(jax.random.fold_in(k, 1), r)
-
-
 def nominal_config(cfg: EnvConfig) -> EnvConfig:
     """``cfg`` without dynamics randomization and observation noise: the world every evaluation flies
     (fixed latency, motor lag, drag and the command interface stay)."""
@@ -365,8 +359,6 @@ def _distributed_quad(cfg: EnvConfig, key: Array, params: EnvParams, t: Track) -
 
 RACE_START_KEY = 0x5747
 """Folded into a reset's key for the draw of EnvConfig.race_start_prob."""
-WORLD_KEY = 0x3D0
-"""Folded into a reset's key for the draw of the episode's quadrotor and latency (EnvConfig.randomize)."""
 NOISE_KEY = 0x0B5
 """Folded into a reset's or step's key for the observation noise (EnvConfig.obs_noise)."""
 

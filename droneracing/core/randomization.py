@@ -24,6 +24,8 @@ from droneracing.core.dynamics import QuadParams
 RELATIVE = ("mass", "inertia", "thrust", "arm_length", "drag", "motor_tau")
 """The Randomization fields that are relative half-widths, in the order of their keys."""
 
+WORLD_KEY = 0x3D0
+"""Folded into a reset's key for the draw of the episode's quadrotor and latency (EnvConfig.randomize)."""
 MISMATCH_LATENCY_S = 0.1
 """Latency (s) of a mismatch of level 1: level L adds up to round(L x this / control period) periods."""
 
@@ -88,6 +90,12 @@ def draw_quad(key: Array, nominal: QuadParams, r: Randomization) -> QuadParams:
 def draw_latency(key: Array, r: Randomization) -> Array:
     """() int: the extra latency of one drawn quadrotor, uniform in 0..r.latency periods."""
     return jax.random.randint(key, (), 0, r.latency + 1)
+
+
+def episode_world(r: Randomization, key: Array, quad: QuadParams) -> tuple[QuadParams, Array]:
+    """(quadrotor, extra latency in periods) that an environment's reset with ``key`` draws around ``quad``."""
+    k = jax.random.fold_in(key, WORLD_KEY)
+    return draw_quad(k, quad, r), draw_latency(jax.random.fold_in(k, 1), r)
 
 
 def mismatch(level: float, ctrl_dt: float, motor_lag: bool, drag: bool) -> Randomization:

@@ -30,8 +30,8 @@ from droneracing.baselines.mpc import MPCConfig, fly_mpc, reference_for_plan, re
 from droneracing.baselines.timeopt import TimeOptConfig, plan_time_optimal
 from droneracing.baselines.tracking import reduce_thrust
 from droneracing.baselines.trajectory import Plan
-from droneracing.core.env import episode_world
 from droneracing.core.files import read_summary, write_json
+from droneracing.core.randomization import episode_world
 from droneracing.evaluation.races import race_config
 from droneracing.evaluation.rollout import race_times
 from droneracing.experiments.table1 import TABLE1_TRACKS

@@ -8,8 +8,9 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from droneracing.core.env import episode_world, make_params
+from droneracing.core.env import make_params
 from droneracing.core.files import provenance, write_csv_rows, write_json
+from droneracing.core.randomization import episode_world
 from droneracing.core.track import load_track, stack_tracks, track_length, unpad_track
 from droneracing.core.validation import InputError, at_least, check, unit
 from droneracing.evaluation import races as mt
